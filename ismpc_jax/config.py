@@ -1,0 +1,720 @@
+"""Typed, frozen configuration: sections as pytrees, TOML loading, validation and presets.
+
+A :class:`Config` holds one section per concern. In each section, *static* fields (sample
+counts, horizons, option names, solver caps) live in the pytree metadata and select the
+compiled program; *traced* fields (heights, sizes, gains, r, disturbances) are leaves that
+can be vmapped and differentiated. Every value is checked when a config is built from
+user input, before anything is traced; the error names the field, the value and the rule.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import difflib
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from ismpc_jax._pytree import field, is_static, pytree_dataclass, static_field
+
+__all__ = [
+    "ConfigError",
+    "Robot",
+    "Gait",
+    "Mpc",
+    "Solver",
+    "Reference",
+    "Footsteps",
+    "Simulation",
+    "FootstepPlacement",
+    "Robust",
+    "Terrain",
+    "TwoMass",
+    "Config",
+    "load",
+    "loads",
+    "preset",
+    "preset_names",
+    "from_dict",
+    "to_dict",
+    "to_toml",
+    "override",
+    "stack",
+]
+
+
+class ConfigError(ValueError):
+    """Invalid configuration value: the message names the field, the value and the rule."""
+
+
+# --------------------------------------------------------------------------------------
+# rules: each returns None when the value is valid, otherwise the rule it breaks
+# --------------------------------------------------------------------------------------
+Rule = Callable[[Any], "str | None"]
+
+
+def _concrete(value: Any) -> np.ndarray | None:
+    """Value as a float array, or None when it is a tracer (no check is possible then)."""
+    try:
+        return np.asarray(value, dtype=float)
+    except Exception:  # jax tracers, abstract values
+        return None
+
+
+def _numeric(pred: Callable[[np.ndarray], np.ndarray], text: str) -> Rule:
+    def rule(value: Any) -> str | None:
+        if isinstance(value, bool):
+            return f"must be a number ({text}), not a boolean"
+        arr = _concrete(value)
+        if arr is None:
+            return None
+        if not np.all(np.isfinite(arr)):
+            return f"must be finite and {text}"
+        return None if np.all(pred(arr)) else f"must be {text}"
+
+    return rule
+
+
+positive = _numeric(lambda a: a > 0, "> 0")
+nonnegative = _numeric(lambda a: a >= 0, ">= 0")
+finite = _numeric(lambda a: np.ones_like(a, bool), "finite")
+open_unit = _numeric(lambda a: (a > 0) & (a < 1), "in (0, 1)")
+unit_closed = _numeric(lambda a: (a >= 0) & (a <= 1), "in [0, 1]")
+at_least_one = _numeric(lambda a: a >= 1, ">= 1")
+half_turn = _numeric(lambda a: (a > 0) & (a <= math.pi), "in (0, pi] rad")
+alpha_range = _numeric(lambda a: (a > 0) & (a < 2), "in (0, 2)")
+
+
+def positive_int(value: Any) -> str | None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        return "must be an integer > 0"
+    return None if value > 0 else "must be an integer > 0"
+
+
+def nonnegative_int(value: Any) -> str | None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        return "must be an integer >= 0"
+    return None if value >= 0 else "must be an integer >= 0"
+
+
+def choice(*options: str) -> Rule:
+    def rule(value: Any) -> str | None:
+        if value in options:
+            return None
+        near = difflib.get_close_matches(str(value), options, n=1)
+        hint = f" (did you mean {near[0]!r}?)" if near else ""
+        return f"must be one of {', '.join(repr(o) for o in options)}{hint}"
+
+    return rule
+
+
+def boolean(value: Any) -> str | None:
+    return None if isinstance(value, (bool, np.bool_)) else "must be true or false"
+
+
+def vector(length: int | None = None, elem: Rule = finite, min_length: int = 1) -> Rule:
+    def rule(value: Any) -> str | None:
+        arr = _concrete(value)
+        if arr is None:
+            return None
+        if arr.ndim != 1:
+            return f"must be a 1-D list of numbers, got shape {arr.shape}"
+        if length is not None and arr.shape[0] != length:
+            return f"must have exactly {length} entries, got {arr.shape[0]}"
+        if arr.shape[0] < min_length:
+            return f"must have at least {min_length} entr{'y' if min_length == 1 else 'ies'}, got {arr.shape[0]}"
+        msg = elem(arr)
+        return None if msg is None else f"entries {msg}"
+
+    return rule
+
+
+def _rules(**rules: Rule) -> dict[str, Rule]:
+    return rules
+
+
+def _param(default: Any, rule: Rule, doc: str, *, static: bool = False) -> Any:
+    meta = {"rule": rule, "doc": doc}
+    if isinstance(default, (list, np.ndarray)):
+        arr = np.asarray(default, dtype=float)
+        factory = lambda arr=arr: arr.copy()  # noqa: E731
+        if static:
+            raise TypeError("static fields must be hashable")
+        return field(default_factory=factory, metadata=meta)
+    if static:
+        return static_field(default, metadata=meta)
+    return field(default, metadata=meta)
+
+
+def _traced(default: Any, rule: Rule, doc: str) -> Any:
+    return _param(default, rule, doc)
+
+
+def _static(default: Any, rule: Rule, doc: str) -> Any:
+    return _param(default, rule, doc, static=True)
+
+
+class _Section:
+    """Base of every config section: validates its fields at construction."""
+
+    section: str = ""
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, (list, tuple)) and not is_static(f):
+                value = np.asarray(value, dtype=float)
+                object.__setattr__(self, f.name, value)
+            if isinstance(value, (int, np.integer)) and not isinstance(value, bool) and not is_static(f):
+                # traced numbers are floats; integers from TOML are promoted
+                if f.metadata.get("rule") not in (positive_int, nonnegative_int):
+                    value = float(value)
+                    object.__setattr__(self, f.name, value)
+            rule = f.metadata.get("rule")
+            if rule is not None:
+                msg = rule(value)
+                if msg is not None:
+                    raise ConfigError(f"{self.section}.{f.name} = {_show(value)}: {msg}")
+        self._check()
+
+    def _check(self) -> None:
+        """Cross-field rules of this section."""
+
+    def _fail(self, name: str, msg: str) -> None:
+        raise ConfigError(f"{self.section}.{name} = {_show(getattr(self, name))}: {msg}")
+
+
+def _show(value: Any) -> str:
+    if isinstance(value, np.ndarray):
+        return np.array2string(value, separator=", ", threshold=8)
+    return repr(value)
+
+
+def _is_multiple(value: float, step: float, tol: float = 1e-9) -> bool:
+    ratio = value / step
+    return abs(ratio - round(ratio)) <= tol * max(1.0, abs(ratio))
+
+
+# --------------------------------------------------------------------------------------
+# sections
+# --------------------------------------------------------------------------------------
+@pytree_dataclass
+class Robot(_Section):
+    """Physical parameters of the LIP and of the feet."""
+
+    section = "robot"
+    name: str = _static("hrp4", lambda v: None if isinstance(v, str) and v else "must be a non-empty string", "robot name")
+    com_height: float = _traced(0.78, positive, "constant CoM height z̄_c [m]")
+    gravity: float = _traced(9.81, positive, "gravity g [m/s²]")
+    mass: float = _traced(39.0, positive, "total mass m [kg], converts forces into w = F/m")
+    zmp_box_x: float = _traced(0.04, positive, "ZMP admissible region d_{x,z} [m], sagittal")
+    zmp_box_y: float = _traced(0.04, positive, "ZMP admissible region d_{y,z} [m], coronal")
+    foot_length: float = _traced(0.22, positive, "sole length [m] (simulation, plots)")
+    foot_width: float = _traced(0.12, positive, "sole width [m] (simulation, plots)")
+
+    def _check(self) -> None:
+        if _concrete(self.zmp_box_x) is not None and float(self.zmp_box_x) > float(self.foot_length) + 1e-12:
+            self._fail("zmp_box_x", f"must not exceed robot.foot_length = {self.foot_length}")
+        if _concrete(self.zmp_box_y) is not None and float(self.zmp_box_y) > float(self.foot_width) + 1e-12:
+            self._fail("zmp_box_y", f"must not exceed robot.foot_width = {self.foot_width}")
+
+
+@pytree_dataclass
+class Gait(_Section):
+    """Footstep timing (5.1), support split and kinematic limits (5.3)."""
+
+    section = "gait"
+    timing: str = _static("rule", choice("rule", "fixed"), "step timing: rule (5.1) or fixed duration")
+    cruise_velocity: float = _traced(0.15, positive, "cruise velocity v̄ [m/s]")
+    cruise_step_duration: float = _traced(0.8, positive, "cruise step duration T̄_s [s]")
+    cruise_step_length: float = _traced(0.12, positive, "cruise step length L̄_s [m] (= v̄ T̄_s)")
+    timing_alpha: float = _traced(0.1, positive, "timing rule constant α [m/s], ΔL = α ΔT")
+    step_duration: float = _traced(0.8, positive, "step duration T_s [s] when timing = 'fixed'")
+    single_support_fraction: float = _traced(0.6, open_unit, "fraction of each step in single support")
+    initial_double_support: float = _traced(0.0, nonnegative, "initial double support [s] before the first step; 0: one step's double support")
+    coronal_distance: float = _traced(0.18, positive, "reference coronal distance ℓ between the feet [m]")
+    kinematic_box_x: float = _traced(0.3, positive, "kinematically admissible region d_{k,x} [m]")
+    kinematic_box_y: float = _traced(0.07, positive, "kinematically admissible region d_{k,y} [m]")
+    max_step_rotation: float = _traced(math.pi / 8, half_turn, "θ_max, largest rotation between consecutive footsteps [rad]")
+    step_height: float = _traced(0.05, nonnegative, "swing-foot apex height [m]")
+    first_support: str = _static("right", choice("left", "right"), "foot that supports the first step")
+
+    def _check(self) -> None:
+        v, t, length = (_concrete(x) for x in (self.cruise_velocity, self.cruise_step_duration, self.cruise_step_length))
+        if v is not None and t is not None and length is not None and np.any(np.abs(v * t - length) > 1e-6 * np.maximum(1.0, length)):
+            self._fail(
+                "cruise_step_length",
+                f"must equal cruise_velocity × cruise_step_duration = {float(np.ravel(v * t)[0]):.6g} (v̄ = L̄_s / T̄_s)",
+            )
+        ell, dky = _concrete(self.coronal_distance), _concrete(self.kinematic_box_y)
+        if ell is not None and dky is not None and np.any(dky / 2 >= ell):
+            self._fail("kinematic_box_y", f"must be < 2 ℓ = {2 * float(np.ravel(ell)[0]):.6g}, or the feet may cross")
+
+
+@pytree_dataclass
+class Mpc(_Section):
+    """Sampling, horizons and the tail of the stability constraint (static: they fix shapes)."""
+
+    section = "mpc"
+    scheme: str = _static("ismpc", choice("ismpc", "standard"), "IS-MPC, or the standard MPC baseline of Sect. 5.6.4")
+    sampling_time: float = _static(0.01, positive, "MPC sampling time δ [s]")
+    control_horizon: float = _static(1.6, positive, "control horizon T_c [s], a multiple of δ")
+    preview_horizon: float = _static(3.2, positive, "preview horizon T_p [s], a multiple of δ, ≥ T_c")
+    tail: str = _static("anticipative", choice("truncated", "periodic", "anticipative"), "tail of the stability constraint")
+    residual_tail: str = _static("truncated", choice("truncated", "periodic"), "tail after T_p for the anticipative tail")
+    max_footsteps: int = _static(8, positive_int, "largest number of footsteps in the preview horizon")
+    resolve_period: float = _static(0.0, nonnegative, "re-solve period [s]; 0: every δ")
+    jerk_weight: float = _traced(1.0, positive, "weight of ‖CoM jerk‖² in the standard MPC baseline")
+
+    def _check(self) -> None:
+        d = self.sampling_time
+        for name in ("control_horizon", "preview_horizon"):
+            value = getattr(self, name)
+            if not _is_multiple(value, d):
+                self._fail(name, f"must be a positive multiple of mpc.sampling_time = {d}")
+        if self.preview_horizon < self.control_horizon - 1e-12:
+            self._fail("preview_horizon", f"must be >= mpc.control_horizon = {self.control_horizon}")
+        if self.resolve_period > 0:
+            if self.resolve_period > d + 1e-12:
+                self._fail("resolve_period", f"must be <= mpc.sampling_time = {d}")
+
+    @property
+    def control_samples(self) -> int:
+        """C, samples in the control horizon."""
+        return int(round(self.control_horizon / self.sampling_time))
+
+    @property
+    def preview_samples(self) -> int:
+        """P, samples in the preview horizon."""
+        return int(round(self.preview_horizon / self.sampling_time))
+
+    @property
+    def period(self) -> float:
+        """Re-solve period [s]."""
+        return self.resolve_period if self.resolve_period > 0 else self.sampling_time
+
+
+@pytree_dataclass
+class Solver(_Section):
+    """ADMM settings (static: they select the compiled solver)."""
+
+    section = "solver"
+    rho: float = _static(0.1, positive, "ADMM step ρ on inequality rows")
+    rho_eq_scale: float = _static(1e3, at_least_one, "ρ_eq = rho_eq_scale · ρ on equality rows")
+    sigma: float = _static(1e-6, positive, "proximal weight σ on x")
+    alpha: float = _static(1.6, alpha_range, "over-relaxation α")
+    max_iter: int = _static(4000, positive_int, "iteration cap")
+    check_every: int = _static(10, positive_int, "termination checked every k iterations")
+    eps_abs: float = _static(1e-4, positive, "absolute tolerance (∞-norm)")
+    eps_rel: float = _static(1e-4, nonnegative, "relative tolerance (∞-norm)")
+    eps_primal_infeasible: float = _static(1e-5, positive, "primal infeasibility tolerance")
+    eps_dual_infeasible: float = _static(1e-5, positive, "dual infeasibility tolerance")
+    scaling_iterations: int = _static(10, nonnegative_int, "Ruiz equilibration passes; 0 disables")
+    adaptive_rho: bool = _static(False, boolean, "OSQP-style ρ adaptation (refactors; off for shared factors)")
+    adaptive_rho_tolerance: float = _static(5.0, at_least_one, "adapt only when ρ changes by more than this factor")
+    warm_start: bool = _static(True, boolean, "warm-start each MPC step from the shifted previous solution")
+    linear_solver: str = _static("cholesky", choice("cholesky", "inverse"), "K⁻¹r by Cholesky solves, or by an explicit inverse (mat-vec)")
+    refinement_steps: int = _static(-1, lambda v: None if isinstance(v, int) and not isinstance(v, bool) and v >= -1 else "must be an integer >= -1", "iterative-refinement passes of each K⁻¹r; -1: one for a float32 explicit inverse, else none")
+    diff_regularization: float = _static(1e-10, positive, "relative regularization of the active-set KKT system in implicit differentiation")
+
+
+@pytree_dataclass
+class Reference(_Section):
+    """High-level reference velocities (v_x, v_y, ω), piecewise constant from each time on."""
+
+    section = "reference"
+    times: np.ndarray = _traced([0.0], vector(elem=nonnegative), "start times of the pieces [s], increasing, first = 0")
+    vx: np.ndarray = _traced([0.2], vector(), "sagittal velocity v_x [m/s] per piece (robot frame)")
+    vy: np.ndarray = _traced([0.0], vector(), "coronal velocity v_y [m/s] per piece (robot frame)")
+    omega: np.ndarray = _traced([0.0], vector(), "angular velocity ω [rad/s] per piece")
+
+    def _check(self) -> None:
+        arrs = [_concrete(getattr(self, n)) for n in ("times", "vx", "vy", "omega")]
+        if any(a is None for a in arrs):
+            return
+        n = arrs[0].shape[-1]
+        for name, arr in zip(("vx", "vy", "omega"), arrs[1:]):
+            if arr.shape[-1] != n:
+                self._fail(name, f"must have one entry per reference.times entry ({n}), got {arr.shape[-1]}")
+        t = arrs[0]
+        if np.any(np.abs(t[..., 0]) > 0):
+            self._fail("times", "must start at 0")
+        if np.any(np.diff(t, axis=-1) <= 0):
+            self._fail("times", "must be strictly increasing")
+
+
+@pytree_dataclass
+class Footsteps(_Section):
+    """Where footsteps come from: the generator of Sect. 5.1, or a given sequence."""
+
+    section = "footsteps"
+    mode: str = _static("generated", choice("generated", "given"), "generated from the reference, or given")
+    x: np.ndarray = _traced([], vector(min_length=0), "given footstep x positions [m] (mode = 'given')")
+    y: np.ndarray = _traced([], vector(min_length=0), "given footstep y positions [m] (mode = 'given')")
+    theta: np.ndarray = _traced([], vector(min_length=0), "given footstep orientations [rad]; empty: all 0")
+
+    def _check(self) -> None:
+        x, y, th = (_concrete(v) for v in (self.x, self.y, self.theta))
+        if x is None or y is None or th is None:
+            return
+        if self.mode == "given":
+            if x.shape[-1] == 0:
+                self._fail("x", "must list at least one footstep when footsteps.mode = 'given'")
+        if y.shape[-1] != x.shape[-1]:
+            self._fail("y", f"must have as many entries as footsteps.x ({x.shape[-1]}), got {y.shape[-1]}")
+        if th.shape[-1] not in (0, x.shape[-1]):
+            self._fail("theta", f"must be empty or have as many entries as footsteps.x ({x.shape[-1]}), got {th.shape[-1]}")
+
+
+@pytree_dataclass
+class Simulation(_Section):
+    """Closed-loop run: duration and initial state."""
+
+    section = "simulation"
+    duration: float = _static(10.0, positive, "simulated time [s]")
+    initial_com: np.ndarray = _traced([0.0, 0.0], vector(2), "initial CoM (x_c, y_c) [m]")
+    initial_com_velocity: np.ndarray = _traced([0.0, 0.0], vector(2), "initial CoM velocity [m/s]")
+    initial_zmp: np.ndarray = _traced([0.0, 0.0], vector(2), "initial ZMP (x_z, y_z) [m]")
+    seed: int = _static(0, nonnegative_int, "random seed for anything stochastic")
+
+
+@pytree_dataclass
+class FootstepPlacement(_Section):
+    """Automatic footstep placement (Ch. 6)."""
+
+    section = "footstep_placement"
+    automatic: bool = _static(False, boolean, "footsteps in the control horizon are decision variables")
+    orientations: bool = _static(False, boolean, "orientations are decision variables too (Sect. 6.3)")
+    objective: str = _static("candidates", choice("candidates", "goal"), "track candidate footsteps, or walk to a goal")
+    weight: float = _traced(1e4, positive, "β, weight of footstep deviation (or goal distance) in the cost")
+    goal: np.ndarray = _traced([0.0, 0.0, 0.0], vector(3), "goal pose (x, y, θ) for objective = 'goal'")
+    goal_tolerance: float = _traced(0.05, positive, "radius of the goal region [m]")
+    goal_time: float = _traced(0.0, nonnegative, "time by which the goal must be reached [s]; 0: no deadline")
+    reduced_zmp_box_x: float = _traced(0.0, nonnegative, "d̃_{x,z} of Sect. 6.3 [m]; 0: d_{x,z}/√2")
+    reduced_zmp_box_y: float = _traced(0.0, nonnegative, "d̃_{y,z} of Sect. 6.3 [m]; 0: d_{y,z}/√2")
+    reduced_kinematic_box_x: float = _traced(0.0, nonnegative, "d̃_{x,f} of Sect. 6.3 [m]; 0: d_{k,x}")
+    reduced_kinematic_box_y: float = _traced(0.0, nonnegative, "d̃_{y,f} of Sect. 6.3 [m]; 0: d_{k,y}")
+
+
+@pytree_dataclass
+class Robust(_Section):
+    """Robust IS-MPC (Ch. 7): compensation, ZMP restriction and observer."""
+
+    section = "robust"
+    compensation: str = _static("none", choice("none", "known", "observer"), "disturbance compensation in (7.3)-(7.4)")
+    restriction: str = _static("none", choice("none", "linear", "saturated"), "ZMP restriction R(t), (7.8)")
+    restriction_slope: float = _traced(0.0, nonnegative, "r, slope of R(t) = r t [m/s]")
+    restriction_margin: float = _traced(0.0, nonnegative, "saturated R(t) = min(r t, d/2 - margin) [m]")
+    disturbance_range: float = _traced(0.0, nonnegative, "Δ_max, bound on |w - w_m| [m/s²]")
+    observer_poles: np.ndarray = _traced([-20.0, -21.0, -22.0, -23.0, -24.0], vector(5, elem=_numeric(lambda a: a < 0, "< 0")), "observer poles [1/s]")
+
+
+@pytree_dataclass
+class Terrain(_Section):
+    """Uneven ground (Ch. 8): box ZMP constraint and the tree footstep planner."""
+
+    section = "terrain"
+    enabled: bool = _static(False, boolean, "3D LIP on a world of stairs")
+    vertical_zmp_box: float = _traced(0.03, positive, "d_{z,z} [m]")
+    height_weight: float = _traced(1.0, nonnegative, "β on (z_z - z_f)² in the 3D cost")
+    planner_alpha: float = _traced(1.0, nonnegative, "α in the planner metric γ")
+    max_height_step: float = _traced(0.08, positive, "Δz_max [m]")
+    swing_height_min: float = _traced(0.02, positive, "h_min [m]")
+    swing_height_max: float = _traced(0.12, positive, "h_max [m]")
+    swing_height_increment: float = _traced(0.02, positive, "Δh [m]")
+    map_resolution: float = _traced(0.02, positive, "elevation-map cell size [m]")
+    goal_radius: float = _traced(0.5, positive, "goal region radius [m]")
+    max_iterations: int = _static(5000, positive_int, "planner iteration cap i_max")
+
+
+@pytree_dataclass
+class TwoMass(_Section):
+    """Two-mass model (Ch. 9)."""
+
+    section = "two_mass"
+    enabled: bool = _static(False, boolean, "use the two-mass model")
+    secondary_mass_fraction: float = _traced(0.3, unit_closed, "m / (m + M)")
+    velocity_gain: float = _traced(10.0, nonnegative, "k_v on (ẋ_M - v_x)²")
+    swing_apex: float = _traced(0.02, nonnegative, "z_m^max [m]")
+
+
+_SECTIONS: dict[str, type] = {
+    "robot": Robot,
+    "gait": Gait,
+    "mpc": Mpc,
+    "solver": Solver,
+    "reference": Reference,
+    "footsteps": Footsteps,
+    "simulation": Simulation,
+    "footstep_placement": FootstepPlacement,
+    "robust": Robust,
+    "terrain": Terrain,
+    "two_mass": TwoMass,
+}
+
+
+@pytree_dataclass
+class Config:
+    """The whole configuration; each attribute is a section."""
+
+    robot: Robot = field(default_factory=Robot)
+    gait: Gait = field(default_factory=Gait)
+    mpc: Mpc = field(default_factory=Mpc)
+    solver: Solver = field(default_factory=Solver)
+    reference: Reference = field(default_factory=Reference)
+    footsteps: Footsteps = field(default_factory=Footsteps)
+    simulation: Simulation = field(default_factory=Simulation)
+    footstep_placement: FootstepPlacement = field(default_factory=FootstepPlacement)
+    robust: Robust = field(default_factory=Robust)
+    terrain: Terrain = field(default_factory=Terrain)
+    two_mass: TwoMass = field(default_factory=TwoMass)
+
+    def __post_init__(self) -> None:
+        for name, cls in _SECTIONS.items():
+            if not isinstance(getattr(self, name), cls):
+                raise ConfigError(f"{name}: must be a {cls.__name__} section")
+        self._check()
+
+    def _check(self) -> None:
+        g, m = self.gait, self.mpc
+        d = m.sampling_time
+        if g.timing == "fixed" and _concrete(g.step_duration) is not None:
+            ts = np.asarray(g.step_duration, float)
+            if np.any(ts < d - 1e-12):
+                raise ConfigError(f"gait.step_duration = {_show(g.step_duration)}: must be >= mpc.sampling_time = {d}")
+            tss = ts * np.asarray(g.single_support_fraction, float)
+            if np.any(tss < d - 1e-12) or np.any(ts - tss < d - 1e-12):
+                raise ConfigError(
+                    f"gait.single_support_fraction = {_show(g.single_support_fraction)}: single and double support "
+                    f"must each last at least mpc.sampling_time = {d} (step_duration = {_show(g.step_duration)})"
+                )
+        if g.timing == "rule" and _concrete(g.cruise_step_duration) is not None:
+            if np.any(np.asarray(g.cruise_step_duration, float) < d - 1e-12):
+                raise ConfigError(f"gait.cruise_step_duration = {_show(g.cruise_step_duration)}: must be >= mpc.sampling_time = {d}")
+        if self.simulation.duration < d - 1e-12:
+            raise ConfigError(f"simulation.duration = {self.simulation.duration!r}: must be >= mpc.sampling_time = {d}")
+        needed = self.footsteps_in_preview()
+        if needed is not None and needed > m.max_footsteps:
+            raise ConfigError(
+                f"mpc.max_footsteps = {m.max_footsteps}: too small, a preview horizon of {m.preview_horizon} s "
+                f"can hold {needed} footsteps (current support, previous swing origin and the steps that start "
+                f"in T_p) with the shortest step of this config; set it to >= {needed}"
+            )
+
+    def shortest_step(self) -> float | None:
+        """Shortest step duration [s] this config can produce, or None when traced."""
+        g = self.gait
+        if g.timing == "fixed":
+            ts = _concrete(g.step_duration)
+            return None if ts is None else float(np.min(ts))
+        vals = [_concrete(v) for v in (g.cruise_step_duration, g.cruise_velocity, g.timing_alpha,
+                                        self.reference.vx, self.reference.vy)]
+        if any(v is None for v in vals):
+            return None
+        t_bar, v_bar, alpha, vx, vy = vals
+        v_max = float(np.max(np.hypot(vx, vy)))
+        return float(np.min(t_bar * (alpha + v_bar) / (alpha + v_max)))
+
+    def footsteps_in_preview(self) -> int | None:
+        """Footstep slots the preview window needs: ceil(T_p / shortest step) + 2."""
+        shortest = self.shortest_step()
+        if shortest is None:
+            return None
+        d = self.mpc.sampling_time
+        shortest = max(d, round(shortest / d) * d)
+        return int(math.ceil(self.mpc.preview_horizon / shortest - 1e-9)) + 2
+
+
+# --------------------------------------------------------------------------------------
+# dict / TOML conversion
+# --------------------------------------------------------------------------------------
+def _field_names(cls: type) -> list[str]:
+    return [f.name for f in dataclasses.fields(cls)]
+
+
+def _unknown(kind: str, key: str, valid: list[str]) -> ConfigError:
+    near = difflib.get_close_matches(key, valid, n=1, cutoff=0.5)
+    hint = f"; did you mean {near[0]!r}?" if near else ""
+    return ConfigError(f"unknown {kind} {key!r}{hint} Valid: {', '.join(valid)}")
+
+
+def from_dict(data: Mapping[str, Any], *, base: Config | None = None) -> Config:
+    """Build a validated Config from nested dicts (as parsed from TOML), over ``base``."""
+    base = base or Config()
+    sections = {}
+    for key in data:
+        if key == "extends":
+            continue
+        if key not in _SECTIONS:
+            raise _unknown("section", key, list(_SECTIONS))
+        if not isinstance(data[key], Mapping):
+            raise ConfigError(f"{key}: must be a table of settings, got {_show(data[key])}")
+    for name, cls in _SECTIONS.items():
+        current = getattr(base, name)
+        values = {f: getattr(current, f) for f in _field_names(cls)}
+        given = data.get(name, {})
+        for key, value in given.items():
+            if key not in values:
+                raise _unknown(f"key in [{name}]:", key, _field_names(cls))
+            values[key] = _from_toml_value(value)
+        sections[name] = cls(**values) if given else current
+    return Config(**sections)
+
+
+def _from_toml_value(value: Any) -> Any:
+    if isinstance(value, list):
+        return np.asarray(value, dtype=float)
+    return value
+
+
+def to_dict(cfg: Config) -> dict[str, dict[str, Any]]:
+    """Nested plain-Python dict of every setting (arrays become lists)."""
+    out: dict[str, dict[str, Any]] = {}
+    for name in _SECTIONS:
+        section = getattr(cfg, name)
+        entries = {}
+        for f in dataclasses.fields(section):
+            value = getattr(section, f.name)
+            if isinstance(value, np.ndarray) or hasattr(value, "shape"):
+                arr = np.asarray(value)
+                value = arr.tolist() if arr.ndim else arr.item()
+            entries[f.name] = value
+        out[name] = entries
+    return out
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        if math.isnan(v):
+            return "nan"
+        return repr(v)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} to TOML")
+
+
+def to_toml(cfg: Config) -> str:
+    """The resolved config as TOML text; ``loads(to_toml(cfg))`` rebuilds ``cfg``."""
+    lines = ["# resolved ismpc-jax configuration"]
+    for name, entries in to_dict(cfg).items():
+        lines.append("")
+        lines.append(f"[{name}]")
+        for key, value in entries.items():
+            lines.append(f"{key} = {_toml_value(value)}")
+    return "\n".join(lines) + "\n"
+
+
+def _deep_merge(base: dict, top: Mapping) -> dict:
+    out = copy.deepcopy(base)
+    for key, value in top.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = _deep_merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def _resolve(data: dict, origin: Path | None, seen: tuple[str, ...] = ()) -> dict:
+    parent = data.get("extends")
+    if parent is None:
+        return data
+    if not isinstance(parent, str):
+        raise ConfigError(f"extends = {parent!r}: must be a preset name or a path to a TOML file")
+    if parent in seen:
+        raise ConfigError(f"extends = {parent!r}: circular chain {' -> '.join(seen + (parent,))}")
+    if parent in preset_names():
+        parent_data = tomllib.loads(_preset_text(parent))
+        parent_origin = None
+    else:
+        path = Path(parent)
+        if not path.is_absolute() and origin is not None:
+            path = origin.parent / path
+        if not path.exists():
+            raise ConfigError(f"extends = {parent!r}: neither a preset ({', '.join(preset_names())}) nor an existing file")
+        parent_data = tomllib.loads(path.read_text())
+        parent_origin = path
+    parent_data = _resolve(parent_data, parent_origin, seen + (parent,))
+    child = {k: v for k, v in data.items() if k != "extends"}
+    return _deep_merge({k: v for k, v in parent_data.items() if k != "extends"}, child)
+
+
+def loads(text: str, *, origin: Path | None = None) -> Config:
+    """Parse TOML text into a validated Config (``extends`` names a preset or a file)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        where = f"{origin}: " if origin else ""
+        raise ConfigError(f"{where}invalid TOML: {exc}") from None
+    return from_dict(_resolve(data, origin))
+
+
+def load(path: str | Path) -> Config:
+    """Load and validate a TOML config file."""
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError(f"config file {str(path)!r} does not exist")
+    try:
+        return loads(path.read_text(), origin=path)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+
+
+def preset_names() -> list[str]:
+    """Names of the presets embedded in the package."""
+    folder = resources.files("ismpc_jax") / "presets"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def _preset_text(name: str) -> str:
+    return (resources.files("ismpc_jax") / "presets" / f"{name}.toml").read_text()
+
+
+def preset(name: str) -> Config:
+    """An embedded preset by name, e.g. ``preset("hrp4")``."""
+    names = preset_names()
+    if name not in names:
+        raise _unknown("preset", name, names)
+    return loads(_preset_text(name))
+
+
+def override(cfg: Config, changes: Mapping[str, Any]) -> Config:
+    """Apply dotted-key changes (``{"mpc.control_horizon": 1.0}``) with full validation."""
+    data: dict[str, dict[str, Any]] = {}
+    for dotted, value in changes.items():
+        section, _, key = dotted.partition(".")
+        if not key:
+            raise ConfigError(f"override {dotted!r}: expected 'section.key'")
+        data.setdefault(section, {})[key] = value
+    return from_dict(data, base=cfg)
+
+
+def stack(configs: list[Config]) -> Config:
+    """Stack configs that share every static field into one batched config (leading axis)."""
+    import jax
+
+    if not configs:
+        raise ConfigError("stack: need at least one config")
+    structure = jax.tree_util.tree_structure(configs[0])
+    for i, c in enumerate(configs[1:], start=1):
+        if jax.tree_util.tree_structure(c) != structure:
+            raise ConfigError(f"stack: config {i} differs from config 0 in a static field; batch only traced fields")
+    return jax.tree.map(lambda *xs: np.stack([np.asarray(x, dtype=float) for x in xs]), *configs)
+
+
+def describe(cls: type) -> list[tuple[str, str, bool]]:
+    """(name, doc, static) for each field of a section class."""
+    return [(f.name, f.metadata.get("doc", ""), is_static(f)) for f in dataclasses.fields(cls)]

@@ -1,0 +1,164 @@
+"""OSQP's ADMM iteration (Stellato et al., 2020), jit-compiled end to end, on any operator.
+
+The problem is ½xᵀPx + qᵀx s.t. l ≤ Ax ≤ u, held in scaled form by the operator. One
+iteration:
+
+    x̃ = K⁻¹(σx − q̄ + Āᵀ(ρ∘z − y)),  z̃ = Āx̃
+    x⁺ = αx̃ + (1−α)x,  ẑ = αz̃ + (1−α)z
+    z⁺ = Π_[l̄,ū](ẑ + y/ρ),  y⁺ = y + ρ∘(ẑ − z⁺)
+
+Termination (checked every ``check_every`` iterations) uses OSQP's unscaled ∞-norm
+criteria; primal and dual infeasibility use OSQP's certificates on the last iterate
+differences. Under ``vmap`` each instance stops on its own: JAX's batched while-loop
+keeps a finished instance's carry unchanged.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax import Array
+
+from ismpc_jax.config import Solver
+from ismpc_jax.qp.operators import RHO_MAX, RHO_MIN
+from ismpc_jax.qp.problem import INFINITY, Status
+
+__all__ = ["Iterate", "run"]
+
+_DIVISION_TOL = 1e-30
+
+
+class Iterate(NamedTuple):
+    """Scaled ADMM iterates and bookkeeping."""
+
+    x: Array
+    z: Array
+    y: Array
+    status: Array  # int32 Status
+    iterations: Array  # int32
+    primal_residual: Array
+    dual_residual: Array
+    rho_ratio: Array  # last ρ-update estimate (diagnostic)
+
+
+def _inf_norm(v: Array) -> Array:
+    return jnp.max(jnp.abs(v), initial=0.0)
+
+
+def _step(op, q, l, u, x, z, y, alpha: float):
+    sigma = op.sigma
+    rhs = sigma * x - q + op.rmatvec(op.rho * z - y)
+    xt = op.kkt_solve(rhs)
+    zt = op.matvec(xt)
+    x_new = alpha * xt + (1 - alpha) * x
+    z_hat = alpha * zt + (1 - alpha) * z
+    z_new = jnp.clip(z_hat + y / op.rho, l, u)
+    y_new = y + op.rho * (z_hat - z_new)
+    return x_new, z_new, y_new
+
+
+def _residuals(op, q, x, z, y, s: Solver):
+    """Unscaled primal/dual residuals and their tolerances; also quantities reused by the ρ update."""
+    Ax = op.matvec(x)
+    Px = op.pmatvec(x)
+    ATy = op.rmatvec(y)
+    einv, dinv, cinv = 1.0 / op.E, 1.0 / op.D, 1.0 / op.c
+    prim = _inf_norm(einv * (Ax - z))
+    dual = cinv * _inf_norm(dinv * (Px + q + ATy))
+    prim_scale = jnp.maximum(_inf_norm(einv * Ax), _inf_norm(einv * z))
+    dual_scale = cinv * jnp.maximum(jnp.maximum(_inf_norm(dinv * Px), _inf_norm(dinv * ATy)), _inf_norm(dinv * q))
+    eps_prim = s.eps_abs + s.eps_rel * prim_scale
+    eps_dual = s.eps_abs + s.eps_rel * dual_scale
+    # scaled-space norms for the ρ update, as OSQP
+    rho_ratio = jnp.sqrt(
+        (_inf_norm(Ax - z) / (jnp.maximum(_inf_norm(Ax), _inf_norm(z)) + 1e-30))
+        / (_inf_norm(Px + q + ATy) / (jnp.maximum(jnp.maximum(_inf_norm(Px), _inf_norm(ATy)), _inf_norm(q)) + 1e-30) + 1e-30)
+    )
+    return prim, dual, eps_prim, eps_dual, rho_ratio
+
+
+def _primal_infeasible(op, l, u, dy, eps: float):
+    """OSQP certificate: ‖Aᵀδy‖ ≤ ε‖δy‖ and uᵀδy₊ + lᵀδy₋ < −ε‖δy‖ (unscaled)."""
+    upper_inf, lower_inf = u >= INFINITY, l <= -INFINITY
+    dy = jnp.where(upper_inf & lower_inf, 0.0, dy)
+    dy = jnp.where(upper_inf & ~lower_inf, jnp.minimum(dy, 0.0), dy)
+    dy = jnp.where(lower_inf & ~upper_inf, jnp.maximum(dy, 0.0), dy)
+    norm = _inf_norm(op.E * dy)
+    support = jnp.sum(jnp.where(upper_inf, 0.0, u * jnp.maximum(dy, 0.0))) + jnp.sum(jnp.where(lower_inf, 0.0, l * jnp.minimum(dy, 0.0)))
+    ATdy = _inf_norm(op.rmatvec(dy) / op.D)
+    return (norm > _DIVISION_TOL) & (support < -eps * norm) & (ATdy < eps * norm)
+
+
+def _dual_infeasible(op, q, l, u, dx, eps: float):
+    """OSQP certificate: ‖Pδx‖ ≤ ε‖δx‖, qᵀδx < −ε‖δx‖ and Aδx in the recession cone of [l, u]."""
+    norm = _inf_norm(op.D * dx)
+    cost = jnp.dot(q, dx) < -op.c * eps * norm
+    pdx = _inf_norm(op.pmatvec(dx) / op.D) < op.c * eps * norm
+    adx = op.matvec(dx) / op.E
+    upper_inf, lower_inf = u >= INFINITY, l <= -INFINITY
+    tol = eps * norm
+    ok_rows = jnp.where(upper_inf & lower_inf, True,
+              jnp.where(upper_inf, adx >= -tol, jnp.where(lower_inf, adx <= tol, jnp.abs(adx) <= tol)))
+    return (norm > _DIVISION_TOL) & cost & pdx & jnp.all(ok_rows)
+
+
+def _finite(*arrays) -> Array:
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in arrays]))
+
+
+def run(op, q: Array, l: Array, u: Array, settings: Solver, x0: Array, z0: Array, y0: Array,
+        status0: Array | None = None) -> tuple[Iterate, object]:
+    """Iterate from scaled (x0, z0, y0) until a status is reached; returns the final iterate and operator."""
+    s = settings
+    dtype = q.dtype
+    k = max(1, min(s.check_every, s.max_iter))
+    zero = jnp.asarray(0.0, dtype)
+    start = jnp.asarray(Status.UNSOLVED, jnp.int32) if status0 is None else status0
+    init = Iterate(x0, jnp.clip(z0, l, u), y0, start, jnp.asarray(0, jnp.int32),
+                   jnp.asarray(jnp.inf, dtype), jnp.asarray(jnp.inf, dtype), jnp.asarray(1.0, dtype))
+
+    def cond(carry):
+        it, _ = carry
+        return (it.status == Status.UNSOLVED) & (it.iterations < s.max_iter)
+
+    def body(carry):
+        it, op_c = carry
+
+        def inner(_, xzy):
+            return _step(op_c, q, l, u, *xzy, s.alpha)
+
+        x, z, y = jax.lax.fori_loop(0, k - 1, inner, (it.x, it.z, it.y))
+        x_new, z_new, y_new = _step(op_c, q, l, u, x, z, y, s.alpha)
+        prim, dual, eps_p, eps_d, ratio = _residuals(op_c, q, x_new, z_new, y_new, s)
+        finite = _finite(x_new, z_new, y_new, prim, dual)
+        solved = (prim <= eps_p) & (dual <= eps_d)
+        p_inf = _primal_infeasible(op_c, l, u, y_new - y, s.eps_primal_infeasible)
+        d_inf = _dual_infeasible(op_c, q, l, u, x_new - x, s.eps_dual_infeasible)
+        status = jnp.where(~finite, Status.NON_FINITE,
+                 jnp.where(solved, Status.SOLVED,
+                 jnp.where(p_inf, Status.PRIMAL_INFEASIBLE,
+                 jnp.where(d_inf, Status.DUAL_INFEASIBLE, Status.UNSOLVED)))).astype(jnp.int32)
+        # a non-finite chunk is discarded: keep the last finite iterate, never return NaN
+        keep = lambda new, old: jnp.where(finite, new, old)  # noqa: E731
+        new = Iterate(keep(x_new, it.x), keep(z_new, it.z), keep(y_new, it.y), status,
+                      it.iterations + k, keep(prim, it.primal_residual), keep(dual, it.dual_residual),
+                      jnp.where(finite, ratio, it.rho_ratio))
+        if s.adaptive_rho and hasattr(op_c, "with_rho"):
+            op_c = _adapt_rho(op_c, new, ratio, s)
+        return new, op_c
+
+    final, op_final = jax.lax.while_loop(cond, body, (init, op))
+    status = jnp.where(final.status == Status.UNSOLVED, Status.MAX_ITER, final.status).astype(jnp.int32)
+    return final._replace(status=status), op_final
+
+
+def _adapt_rho(op, it: Iterate, ratio: Array, s: Solver):
+    """OSQP's ρ update: scale every row's ρ by the residual ratio when it moves by more than the tolerance."""
+    ratio = jnp.where(jnp.isfinite(ratio) & (ratio > 0), ratio, 1.0)
+    # free rows (both bounds infinite) keep RHO_MIN, as in OSQP
+    new_rho = jnp.where(op.rho <= RHO_MIN, op.rho, jnp.clip(op.rho * ratio, RHO_MIN, RHO_MAX))
+    change = (ratio > s.adaptive_rho_tolerance) | (ratio < 1.0 / s.adaptive_rho_tolerance)
+    change &= it.status == Status.UNSOLVED
+    return jax.lax.cond(change, lambda o: o.with_rho(new_rho), lambda o: o, op)

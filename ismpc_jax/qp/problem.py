@@ -1,0 +1,110 @@
+"""QP result types and input checks for ½xᵀPx + qᵀx s.t. l ≤ Ax ≤ u."""
+
+from __future__ import annotations
+
+import enum
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from ismpc_jax._pytree import pytree_dataclass
+
+__all__ = ["Status", "Solution", "WarmStart", "INFINITY", "check_shapes", "check_values", "input_status", "is_concrete"]
+
+# Bounds at or beyond this magnitude are infinite (as in OSQP).
+INFINITY = 1e20
+
+
+class Status(enum.IntEnum):
+    """Outcome of a solve; an int32 array under vmap."""
+
+    UNSOLVED = 0  # internal: still iterating
+    SOLVED = 1
+    MAX_ITER = 2
+    PRIMAL_INFEASIBLE = 3
+    DUAL_INFEASIBLE = 4
+    NON_FINITE = 5
+    INVALID_INPUT = 6
+
+
+@pytree_dataclass
+class Solution:
+    """Primal x (n,), dual y (m,), z = Ax (m,); status and iteration count (int32); ∞-norm residuals."""
+
+    x: Array
+    y: Array
+    z: Array
+    status: Array
+    iterations: Array
+    primal_residual: Array
+    dual_residual: Array
+
+    @property
+    def solved(self) -> Array:
+        return self.status == Status.SOLVED
+
+
+class WarmStart(NamedTuple):
+    """Initial iterates (x (n,), z (m,), y (m,)); any may be None (zeros)."""
+
+    x: Array | None = None
+    z: Array | None = None
+    y: Array | None = None
+
+
+def is_concrete(*arrays) -> bool:
+    """True when no argument is a tracer, i.e. the call is eager and can raise."""
+    return not any(isinstance(leaf, jax.core.Tracer) for a in arrays for leaf in jax.tree.leaves(a))
+
+
+def check_shapes(P, q, A, l, u) -> tuple[int, int]:
+    """Raise ValueError naming the shapes unless P (n, n), q (n,), A (m, n), l (m,), u (m,)."""
+    shapes = {name: tuple(jnp.shape(v)) for name, v in zip("PqAlu", (P, q, A, l, u))}
+    text = ", ".join(f"{k}{list(v)}" for k, v in shapes.items())
+    if len(shapes["A"]) != 2 or len(shapes["P"]) != 2:
+        raise ValueError(f"P and A must be 2-D matrices; got {text}")
+    m, n = shapes["A"]
+    expected = {"P": (n, n), "q": (n,), "A": (m, n), "l": (m,), "u": (m,)}
+    bad = [k for k in "PqAlu" if shapes[k] != expected[k]]
+    if bad:
+        want = ", ".join(f"{k}{list(expected[k])}" for k in bad)
+        raise ValueError(f"mismatched QP shapes: got {text}; with A of shape (m={m}, n={n}) expected {want}")
+    return n, m
+
+
+def check_values(P, q, A, l, u) -> None:
+    """Eager checks: finite P, q, A; l ≤ u; no NaN bounds; P symmetric. Raises ValueError."""
+    for name, v in (("P", P), ("q", q), ("A", A)):
+        arr = np.asarray(v)
+        if not np.all(np.isfinite(arr)):
+            idx = np.argwhere(~np.isfinite(arr))[0]
+            raise ValueError(f"{name}{list(idx)} = {arr[tuple(idx)]}: must be finite (only l and u may be ±inf)")
+    lo, hi = np.asarray(l), np.asarray(u)
+    for name, arr in (("l", lo), ("u", hi)):
+        if np.any(np.isnan(arr)):
+            i = int(np.argwhere(np.isnan(arr))[0][0])
+            raise ValueError(f"{name}[{i}] is NaN: bounds must be numbers or ±inf")
+    if np.any(lo == np.inf):
+        i = int(np.argwhere(lo == np.inf)[0][0])
+        raise ValueError(f"l[{i}] = +inf: a lower bound may be -inf but not +inf")
+    if np.any(hi == -np.inf):
+        i = int(np.argwhere(hi == -np.inf)[0][0])
+        raise ValueError(f"u[{i}] = -inf: an upper bound may be +inf but not -inf")
+    if np.any(lo > hi):
+        i = int(np.argwhere(lo > hi)[0][0])
+        raise ValueError(f"row {i}: l[{i}] = {lo[i]} > u[{i}] = {hi[i]}; need l <= u on every row")
+    p = np.asarray(P)
+    scale = max(1.0, float(np.max(np.abs(p)))) if p.size else 1.0
+    if p.size and np.max(np.abs(p - p.T)) > 1e-8 * scale:
+        raise ValueError("P must be symmetric (P = Pᵀ)")
+
+
+def input_status(P, q, A, l, u) -> Array:
+    """Traced counterpart of ``check_values``: INVALID_INPUT where inputs break the rules, else UNSOLVED."""
+    bad = ~jnp.all(jnp.isfinite(P)) | ~jnp.all(jnp.isfinite(q)) | ~jnp.all(jnp.isfinite(A))
+    bad |= jnp.any(jnp.isnan(l)) | jnp.any(jnp.isnan(u)) | jnp.any(l > u)
+    bad |= jnp.any(l == jnp.inf) | jnp.any(u == -jnp.inf)
+    return jnp.where(bad, Status.INVALID_INPUT, Status.UNSOLVED).astype(jnp.int32)
