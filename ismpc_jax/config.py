@@ -66,10 +66,18 @@ def _concrete(value: Any) -> np.ndarray | None:
         return None
 
 
-def _numeric(pred: Callable[[np.ndarray], np.ndarray], text: str) -> Rule:
+def _example(rule: Rule, violation: Any) -> Rule:
+    """Attach a value that breaks the rule (the config tests exercise every rule with it)."""
+    rule.violation = violation  # type: ignore[attr-defined]
+    return rule
+
+
+def _numeric(pred: Callable[[np.ndarray], np.ndarray], text: str, violation: Any) -> Rule:
     def rule(value: Any) -> str | None:
         if isinstance(value, bool):
             return f"must be a number ({text}), not a boolean"
+        if isinstance(value, str):
+            return f"must be a number ({text}), not a string"
         arr = _concrete(value)
         if arr is None:
             return None
@@ -77,29 +85,32 @@ def _numeric(pred: Callable[[np.ndarray], np.ndarray], text: str) -> Rule:
             return f"must be finite and {text}"
         return None if np.all(pred(arr)) else f"must be {text}"
 
-    return rule
+    return _example(rule, violation)
 
 
-positive = _numeric(lambda a: a > 0, "> 0")
-nonnegative = _numeric(lambda a: a >= 0, ">= 0")
-finite = _numeric(lambda a: np.ones_like(a, bool), "finite")
-open_unit = _numeric(lambda a: (a > 0) & (a < 1), "in (0, 1)")
-unit_closed = _numeric(lambda a: (a >= 0) & (a <= 1), "in [0, 1]")
-at_least_one = _numeric(lambda a: a >= 1, ">= 1")
-half_turn = _numeric(lambda a: (a > 0) & (a <= math.pi), "in (0, pi] rad")
-alpha_range = _numeric(lambda a: (a > 0) & (a < 2), "in (0, 2)")
+positive = _numeric(lambda a: a > 0, "> 0", 0.0)
+nonnegative = _numeric(lambda a: a >= 0, ">= 0", -1.0)
+finite = _numeric(lambda a: np.ones_like(a, bool), "finite", float("nan"))
+open_unit = _numeric(lambda a: (a > 0) & (a < 1), "in (0, 1)", 1.0)
+unit_closed = _numeric(lambda a: (a >= 0) & (a <= 1), "in [0, 1]", 1.5)
+at_least_one = _numeric(lambda a: a >= 1, ">= 1", 0.5)
+half_turn = _numeric(lambda a: (a > 0) & (a <= math.pi), "in (0, pi] rad", 4.0)
+alpha_range = _numeric(lambda a: (a > 0) & (a < 2), "in (0, 2)", 2.0)
+negative = _numeric(lambda a: a < 0, "< 0", 1.0)
 
 
-def positive_int(value: Any) -> str | None:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        return "must be an integer > 0"
-    return None if value > 0 else "must be an integer > 0"
+def _integer(minimum: int) -> Rule:
+    def rule(value: Any) -> str | None:
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+            return f"must be an integer >= {minimum}"
+        return None if value >= minimum else f"must be an integer >= {minimum}"
+
+    return _example(rule, minimum - 1)
 
 
-def nonnegative_int(value: Any) -> str | None:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        return "must be an integer >= 0"
-    return None if value >= 0 else "must be an integer >= 0"
+positive_int = _integer(1)
+nonnegative_int = _integer(0)
+refinement_int = _integer(-1)
 
 
 def choice(*options: str) -> Rule:
@@ -110,11 +121,21 @@ def choice(*options: str) -> Rule:
         hint = f" (did you mean {near[0]!r}?)" if near else ""
         return f"must be one of {', '.join(repr(o) for o in options)}{hint}"
 
-    return rule
+    return _example(rule, options[0][:-1] + "x")
 
 
-def boolean(value: Any) -> str | None:
+def _boolean(value: Any) -> str | None:
     return None if isinstance(value, (bool, np.bool_)) else "must be true or false"
+
+
+boolean = _example(_boolean, "yes")
+
+
+def _name(value: Any) -> str | None:
+    return None if isinstance(value, str) and value else "must be a non-empty string"
+
+
+name_rule = _example(_name, "")
 
 
 def vector(length: int | None = None, elem: Rule = finite, min_length: int = 1) -> Rule:
@@ -131,11 +152,8 @@ def vector(length: int | None = None, elem: Rule = finite, min_length: int = 1) 
         msg = elem(arr)
         return None if msg is None else f"entries {msg}"
 
-    return rule
-
-
-def _rules(**rules: Rule) -> dict[str, Rule]:
-    return rules
+    bad = [elem.violation] * (length or max(min_length, 1))  # type: ignore[attr-defined]
+    return _example(rule, bad)
 
 
 def _param(default: Any, rule: Rule, doc: str, *, static: bool = False) -> Any:
@@ -208,7 +226,7 @@ class Robot(_Section):
     """Physical parameters of the LIP and of the feet."""
 
     section = "robot"
-    name: str = _static("hrp4", lambda v: None if isinstance(v, str) and v else "must be a non-empty string", "robot name")
+    name: str = _static("hrp4", name_rule, "robot name")
     com_height: float = _traced(0.78, positive, "constant CoM height z̄_c [m]")
     gravity: float = _traced(9.81, positive, "gravity g [m/s²]")
     mass: float = _traced(39.0, positive, "total mass m [kg], converts forces into w = F/m")
@@ -317,9 +335,10 @@ class Solver(_Section):
     scaling_iterations: int = _static(10, nonnegative_int, "Ruiz equilibration passes; 0 disables")
     adaptive_rho: bool = _static(False, boolean, "OSQP-style ρ adaptation (refactors; off for shared factors)")
     adaptive_rho_tolerance: float = _static(5.0, at_least_one, "adapt only when ρ changes by more than this factor")
+    adaptive_rho_interval: int = _static(50, positive_int, "iterations between ρ updates (rounded up to a multiple of check_every)")
     warm_start: bool = _static(True, boolean, "warm-start each MPC step from the shifted previous solution")
     linear_solver: str = _static("cholesky", choice("cholesky", "inverse"), "K⁻¹r by Cholesky solves, or by an explicit inverse (mat-vec)")
-    refinement_steps: int = _static(-1, lambda v: None if isinstance(v, int) and not isinstance(v, bool) and v >= -1 else "must be an integer >= -1", "iterative-refinement passes of each K⁻¹r; -1: one for a float32 explicit inverse, else none")
+    refinement_steps: int = _static(-1, refinement_int, "iterative-refinement passes of each K⁻¹r; -1: one for a float32 explicit inverse, else none")
     diff_regularization: float = _static(1e-10, positive, "relative regularization of the active-set KKT system in implicit differentiation")
 
 
@@ -411,7 +430,7 @@ class Robust(_Section):
     restriction_slope: float = _traced(0.0, nonnegative, "r, slope of R(t) = r t [m/s]")
     restriction_margin: float = _traced(0.0, nonnegative, "saturated R(t) = min(r t, d/2 - margin) [m]")
     disturbance_range: float = _traced(0.0, nonnegative, "Δ_max, bound on |w - w_m| [m/s²]")
-    observer_poles: np.ndarray = _traced([-20.0, -21.0, -22.0, -23.0, -24.0], vector(5, elem=_numeric(lambda a: a < 0, "< 0")), "observer poles [1/s]")
+    observer_poles: np.ndarray = _traced([-20.0, -21.0, -22.0, -23.0, -24.0], vector(5, elem=negative), "observer poles [1/s]")
 
 
 @pytree_dataclass

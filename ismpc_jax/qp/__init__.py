@@ -109,8 +109,11 @@ def _solve_dense(P, q, A, l, u, settings: Solver, warm: WarmStart | None) -> Sol
     l_ = jnp.where(ok, l, -jnp.inf)
     u_ = jnp.where(ok, u, jnp.inf)
     op = factor(P_, A_, l_, u_, settings)
-    # an indefinite P shows up as a non-finite factor
-    status0 = jnp.where(ok & ~jnp.all(jnp.isfinite(op.factor)), Status.INVALID_INPUT, status0).astype(jnp.int32)
+    # a non-finite factor is an overflow when the ADMM matrix itself overflows, else an indefinite P
+    k_diag = jnp.diag(op.P) + op.sigma + jnp.sum(op.rho[:, None] * op.A**2, axis=0)
+    overflow = ~jnp.all(jnp.isfinite(k_diag)) | ~jnp.all(jnp.isfinite(op.P)) | ~jnp.all(jnp.isfinite(op.A))
+    broken = ok & ~jnp.all(jnp.isfinite(op.factor))
+    status0 = jnp.where(broken, jnp.where(overflow, Status.NON_FINITE, Status.INVALID_INPUT), status0).astype(jnp.int32)
     op = jax.tree.map(lambda v: jnp.where(jnp.isfinite(v), v, 0.0) if jnp.issubdtype(v.dtype, jnp.floating) else v, op)
     return solve_operator(op, q_, l_, u_, settings, warm, status0)
 

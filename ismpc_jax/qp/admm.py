@@ -146,7 +146,8 @@ def run(op, q: Array, l: Array, u: Array, settings: Solver, x0: Array, z0: Array
                       it.iterations + k, keep(prim, it.primal_residual), keep(dual, it.dual_residual),
                       jnp.where(finite, ratio, it.rho_ratio))
         if s.adaptive_rho and hasattr(op_c, "with_rho"):
-            op_c = _adapt_rho(op_c, new, ratio, s)
+            interval = k * max(1, -(-s.adaptive_rho_interval // k))
+            op_c = _adapt_rho(op_c, new, ratio, s, (new.iterations % interval) == 0)
         return new, op_c
 
     final, op_final = jax.lax.while_loop(cond, body, (init, op))
@@ -154,11 +155,11 @@ def run(op, q: Array, l: Array, u: Array, settings: Solver, x0: Array, z0: Array
     return final._replace(status=status), op_final
 
 
-def _adapt_rho(op, it: Iterate, ratio: Array, s: Solver):
+def _adapt_rho(op, it: Iterate, ratio: Array, s: Solver, due: Array):
     """OSQP's ρ update: scale every row's ρ by the residual ratio when it moves by more than the tolerance."""
     ratio = jnp.where(jnp.isfinite(ratio) & (ratio > 0), ratio, 1.0)
     # free rows (both bounds infinite) keep RHO_MIN, as in OSQP
     new_rho = jnp.where(op.rho <= RHO_MIN, op.rho, jnp.clip(op.rho * ratio, RHO_MIN, RHO_MAX))
     change = (ratio > s.adaptive_rho_tolerance) | (ratio < 1.0 / s.adaptive_rho_tolerance)
-    change &= it.status == Status.UNSOLVED
+    change &= (it.status == Status.UNSOLVED) & due
     return jax.lax.cond(change, lambda o: o.with_rho(new_rho), lambda o: o, op)

@@ -80,8 +80,9 @@ def check_values(P, q, A, l, u) -> None:
     for name, v in (("P", P), ("q", q), ("A", A)):
         arr = np.asarray(v)
         if not np.all(np.isfinite(arr)):
-            idx = np.argwhere(~np.isfinite(arr))[0]
-            raise ValueError(f"{name}{list(idx)} = {arr[tuple(idx)]}: must be finite (only l and u may be ±inf)")
+            idx = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
+            where = f"[{', '.join(map(str, idx))}]"
+            raise ValueError(f"{name}{where} = {arr[idx]}: must be finite (only l and u may be ±inf)")
     lo, hi = np.asarray(l), np.asarray(u)
     for name, arr in (("l", lo), ("u", hi)):
         if np.any(np.isnan(arr)):
