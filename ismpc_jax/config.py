@@ -338,7 +338,7 @@ class Solver(_Section):
     adaptive_rho_interval: int = _static(50, positive_int, "iterations between ρ updates (rounded up to a multiple of check_every)")
     warm_start: bool = _static(True, boolean, "warm-start each MPC step from the shifted previous solution")
     linear_solver: str = _static("cholesky", choice("cholesky", "inverse"), "K⁻¹r by Cholesky solves, or by an explicit inverse (mat-vec)")
-    refinement_steps: int = _static(-1, refinement_int, "iterative-refinement passes of each K⁻¹r; -1: one for a float32 explicit inverse, else none")
+    refinement_steps: int = _static(-1, refinement_int, "iterative-refinement passes of each dense K⁻¹r; -1: one for a float32 explicit inverse, else none")
     diff_regularization: float = _static(1e-10, positive, "relative regularization of the active-set KKT system in implicit differentiation")
 
 

@@ -155,8 +155,8 @@ def factor(P: Array, A: Array, l: Array | None = None, u: Array | None = None, s
         l, u = jnp.asarray(l, dtype), jnp.asarray(u, dtype)
     rho = row_steps(l, u, A.shape[0], settings.rho, settings.rho_eq_scale, dtype, equality)
     method = settings.linear_solver
-    from ismpc_jax.qp.structured import resolve_refinement
-
-    steps = resolve_refinement(settings, dtype, explicit_inverse=method == "inverse")
+    steps = settings.refinement_steps
+    if steps < 0:  # an explicit float32 inverse is not backward stable: one refinement pass mends it
+        steps = 1 if method == "inverse" and jnp.dtype(dtype) == jnp.float32 else 0
     return DenseOperator(Ps, As, D, E, c, rho, _factorize(Ps, As, rho, settings.sigma, method),
                          sigma=settings.sigma, linear_solver=method, refinement_steps=steps)

@@ -9,36 +9,42 @@ Rows, in this order (m = k·C + k):
     r_0 = cos θ_i p_x + sin θ_i p_y,  r_1 = −sin θ_i p_x + cos θ_i p_y  (and r_2 = p_z);
   * one stability row per coordinate (5.19): a_cᵀ U_c (equality).
 
-With the same ρ on both rows of a rotated pair, the rotations cancel in AᵀRA, so the ADMM
-matrix is blockdiag_c(cH_c + σI + ρ LᵀL + ρ_eq ā_c ā_cᵀ): it does not depend on footstep
-orientations, on the state or on time. The part cH_c + σI + ρLᵀL is inverted once (M_c, a
-constant when H_c = I), and the stability row enters by a Sherman–Morrison update, so each
-iteration costs cumulative sums, 2×2 rotations and one C×C product per coordinate.
-Row scaling is fixed (no Ruiz pass): ZMP rows by 1/δ (entries of L become 1), stability
-rows by 1/‖a_c‖∞.
+Cost: ½ Σ_c U_cᵀ H_c U_c + qᵀu with H_c = h0_c I + h1_c δ² LᵀL (identity for IS-MPC; the
+vertical ZMP cost of Ch. 8 adds the LᵀL term).
+
+With the same ρ on both rows of a rotated pair the rotations cancel in AᵀRA, so the ADMM
+matrix is blockdiag_c(H̄_c + σI + ρLᵀL + ρ_eq ā_c ā_cᵀ): it depends neither on footstep
+orientations nor on the state or the time. LᵀL = V Λ Vᵀ is diagonalized once (V orthogonal,
+a constant per C), so
+
+    K_c⁻¹ r = V (d_c ∘ Vᵀr) − γ_c V(d_c ∘ Vᵀā_c) (…)ᵀ r,   d_c = 1/(h̄_c(Λ) + σ + ρΛ),
+
+two products with the shared V plus O(C) per instance. The solve is backward stable (V is
+orthogonal, no explicit inverse), so float32 needs no refinement, and ρ can adapt per
+instance at O(C) cost while V stays shared by the whole batch. Rows are scaled by 1/δ (ZMP,
+entries of L become 1) and 1/‖a_c‖∞ (stability); columns are not scaled.
 """
 
 from __future__ import annotations
 
 import functools
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from ismpc_jax._pytree import pytree_dataclass, static_field
+from ismpc_jax._pytree import pytree_dataclass, replace, static_field
 from ismpc_jax.config import Solver
 
-__all__ = ["ZmpOperator", "zmp_operator", "constant_inverse"]
+__all__ = ["ZmpOperator", "zmp_operator", "cumsum_eigenbasis"]
 
 
 @functools.lru_cache(maxsize=64)
-def constant_inverse(C: int, weight: float, rho: float, sigma: float) -> np.ndarray:
-    """(weight·I + σI + ρ LᵀL)⁻¹ (C, C) in float64, L the lower-triangular ones matrix."""
+def cumsum_eigenbasis(C: int) -> tuple[np.ndarray, np.ndarray]:
+    """Eigen-decomposition LᵀL = V diag(λ) Vᵀ (float64), L the C×C lower-triangular ones matrix."""
     L = np.tril(np.ones((C, C)))
-    K = (weight + sigma) * np.eye(C) + rho * L.T @ L
-    return np.linalg.inv(K)
+    lam, V = np.linalg.eigh(L.T @ L)
+    return lam, V
 
 
 def _cumsum(U: Array) -> Array:
@@ -56,18 +62,18 @@ class ZmpOperator:
     cos: Array  # (C,) rotation of ZMP sample i = 1..C
     sin: Array  # (C,)
     weights: Array  # (k, C) scaled stability rows ā_c = a_c / ‖a_c‖∞
-    H: Array  # (k, C, C) scaled cost blocks cH_c (identity blocks are not multiplied, see identity_cost)
-    M: Array  # (k, C, C) (cH_c + σI + ρLᵀL)⁻¹
-    MW: Array  # (k, C) M_c ā_c
-    gamma: Array  # (k,) ρ_eq / (1 + ρ_eq ā_cᵀ M_c ā_c)
+    V: Array  # (C, C) eigenvectors of LᵀL (shared constant)
+    lam: Array  # (C,) eigenvalues of LᵀL
+    cost0: Array  # (k,) h0_c
+    cost1: Array  # (k,) h1_c δ² (coefficient of LᵀL in H_c)
+    weights_v: Array  # (k, C) Vᵀ ā_c
+    step: Array  # () ρ on the ZMP rows (scaled space); ρ_eq = rho_eq_scale · ρ
     D: Array  # (n,) column scaling (ones)
     E: Array  # (m,) row scaling
     c: Array  # () cost scaling
-    rho: Array  # (m,) per-row ρ in scaled space
     sigma: float = static_field(1e-6)
-    identity_cost: bool = static_field(True)
+    rho_eq_scale: float = static_field(1e3)
     stability: bool = static_field(True)
-    refinement_steps: int = static_field(0)
 
     @property
     def k(self) -> int:
@@ -76,6 +82,19 @@ class ZmpOperator:
     @property
     def C(self) -> int:
         return self.cos.shape[-1]
+
+    @property
+    def rho(self) -> Array:
+        """Per-row ρ (m,)."""
+        zmp = jnp.full((self.k * self.C,), self.step)
+        if not self.stability:
+            return zmp
+        return jnp.concatenate([zmp, jnp.full((self.k,), self.step * self.rho_eq_scale)])
+
+    # eigen-diagonal of K and the Sherman–Morrison terms; O(kC), recomputed from ρ
+    def _diag(self) -> Array:
+        h = self.c * (self.cost0[:, None] + self.cost1[:, None] * self.lam[None, :])
+        return 1.0 / (h + self.sigma + self.step * self.lam[None, :])
 
     def _split(self, y: Array) -> tuple[Array, Array]:
         k, C = self.k, self.C
@@ -107,43 +126,34 @@ class ZmpOperator:
 
     def pmatvec(self, x: Array) -> Array:
         U = x.reshape(self.k, self.C)
-        if self.identity_cost:
-            return (self.c * U).reshape(-1)
-        return jnp.einsum("kij,kj->ki", self.H, U).reshape(-1)
-
-    def _apply(self, R: Array) -> Array:
-        X = jnp.einsum("kij,kj->ki", self.M, R)
-        if self.stability:  # Sherman–Morrison for the stability row of each coordinate
-            X = X - (self.gamma * jnp.sum(self.MW * R, axis=-1))[:, None] * self.MW
-        return X
-
-    def _kkt_matvec(self, X: Array) -> Array:
-        """K X per coordinate; the rotations cancel, so ĀᵀRĀ = ρ LᵀL + ρ_eq ā āᵀ."""
-        rho_zmp = self.rho[0]
-        out = self.pmatvec(X.reshape(-1)).reshape(X.shape) + self.sigma * X + rho_zmp * _rcumsum(_cumsum(X))
-        if self.stability:
-            rho_eq = self.rho[-1]
-            out = out + rho_eq * jnp.sum(self.weights * X, axis=-1, keepdims=True) * self.weights
-        return out
+        out = self.cost0[:, None] * U
+        out = out + self.cost1[:, None] * _rcumsum(_cumsum(U))
+        return (self.c * out).reshape(-1)
 
     def kkt_solve(self, rhs: Array) -> Array:
         R = rhs.reshape(self.k, self.C)
-        X = self._apply(R)
-        # the inverse is explicit: refinement restores a backward-stable solve in float32
-        for _ in range(self.refinement_steps):
-            X = X + self._apply(R - self._kkt_matvec(X))
-        return X.reshape(-1)
+        d = self._diag()
+        S = R @ self.V  # rows: Vᵀ r_c
+        T = d * S
+        if self.stability:  # Sherman–Morrison for the stability row of each coordinate
+            rho_eq = self.step * self.rho_eq_scale
+            dv = d * self.weights_v
+            gamma = rho_eq / (1.0 + rho_eq * jnp.sum(dv * self.weights_v, axis=-1))
+            T = T - (gamma * jnp.sum(dv * S, axis=-1))[:, None] * dv
+        return (T @ self.V.T).reshape(-1)
+
+    def with_rho(self, rho: Array) -> "ZmpOperator":
+        """New per-row ρ: the ZMP-row value is taken (rows keep their ρ_eq/ρ ratio); O(kC)."""
+        return replace(self, step=jnp.asarray(rho)[0])
 
     def dense(self) -> tuple[Array, Array]:
         """Unscaled dense (P (n, n), A (m, n)), for implicit differentiation and tests."""
         k, C = self.k, self.C
         n = k * C
-        L = jnp.tril(jnp.ones((C, C), self.cos.dtype))
-        blocks = []
-        for c in range(k):
-            row = [jnp.zeros((C, C), L.dtype)] * k
-            blocks.append(row)
-        # rotated pair
+        dtype = self.cos.dtype
+        L = jnp.tril(jnp.ones((C, C), dtype))
+        zero = jnp.zeros((C, C), dtype)
+        blocks = [[zero] * k for _ in range(k)]
         blocks[0][0] = self.cos[:, None] * L
         blocks[0][1] = self.sin[:, None] * L
         blocks[1][0] = -self.sin[:, None] * L
@@ -152,18 +162,21 @@ class ZmpOperator:
             blocks[c][c] = L
         A = jnp.block(blocks)
         if self.stability:
-            stab = jnp.zeros((k, n), L.dtype)
+            stab = jnp.zeros((k, n), dtype)
             for c in range(k):
                 stab = stab.at[c, c * C:(c + 1) * C].set(self.weights[c])
             A = jnp.concatenate([A, stab], axis=0)
         A = A / self.E[:, None]
-        H = jnp.broadcast_to(jnp.eye(C, dtype=L.dtype) * self.c, (k, C, C)) if self.identity_cost else self.H
-        P = jax.scipy.linalg.block_diag(*[H[c] for c in range(k)]) / self.c
+        LtL = L.T @ L
+        P = jnp.zeros((n, n), dtype)
+        for c in range(k):
+            P = P.at[c * C:(c + 1) * C, c * C:(c + 1) * C].set(self.cost0[c] * jnp.eye(C, dtype=dtype) + self.cost1[c] * LtL)
         return P, A
 
 
 def zmp_operator(angles: Array, delta: float, weights: Array | None, settings: Solver | None = None,
-                 cost: Array | None = None, coordinates: int = 2) -> ZmpOperator:
+                 cost0: Array | float = 1.0, cost1: Array | float = 0.0, coordinates: int = 2,
+                 rho: Array | float | None = None) -> ZmpOperator:
     """Build the structured operator.
 
     Args:
@@ -171,8 +184,10 @@ def zmp_operator(angles: Array, delta: float, weights: Array | None, settings: S
         delta: sampling time δ [s] (static).
         weights: (k, C) or (C,) unscaled stability-row coefficients a_c (e.g. e^{−iηδ}); None: no stability rows.
         settings: ρ, σ, ρ_eq scale.
-        cost: (k, C, C) or (C, C) cost blocks H_c; None: identity (½‖u‖²).
+        cost0, cost1: H_c = cost0_c I + cost1_c δ² LᵀL, scalars or (k,).
         coordinates: k, 2 (planar) or 3 (with the vertical ZMP).
+        rho: initial ρ on the ZMP rows (scaled space); default ``settings.rho``. May be traced
+            (e.g. carried over from the previous MPC step).
     """
     s = settings or Solver()
     angles = jnp.asarray(angles)
@@ -180,6 +195,8 @@ def zmp_operator(angles: Array, delta: float, weights: Array | None, settings: S
     C, k = angles.shape[-1], coordinates
     if k not in (2, 3):
         raise ValueError(f"coordinates = {k}: must be 2 or 3")
+    lam_np, V_np = cumsum_eigenbasis(C)
+    V, lam = jnp.asarray(V_np, dtype), jnp.asarray(lam_np, dtype)
     stability = weights is not None
     if stability:
         w = jnp.broadcast_to(jnp.asarray(weights, dtype), (k, C))
@@ -188,33 +205,14 @@ def zmp_operator(angles: Array, delta: float, weights: Array | None, settings: S
     else:
         row_scale = jnp.zeros((0,), dtype)
         wbar = jnp.zeros((k, C), dtype)
-    if cost is None:
-        c = jnp.asarray(1.0, dtype)
-        M = jnp.broadcast_to(jnp.asarray(constant_inverse(C, 1.0, s.rho, s.sigma), dtype), (k, C, C))
-        H = jnp.zeros((k, 0, 0), dtype)
-    else:
-        Hc = jnp.broadcast_to(jnp.asarray(cost, dtype), (k, C, C))
-        col = jnp.max(jnp.abs(Hc), axis=-2)
-        mean = jnp.mean(col)
-        c = 1.0 / jnp.where(mean < 1e-4, 1.0, jnp.minimum(mean, 1e4))
-        H = c * Hc
-        L = jnp.tril(jnp.ones((C, C), dtype))
-        K0 = H + s.sigma * jnp.eye(C, dtype=dtype) + s.rho * (L.T @ L)
-        chol = jnp.linalg.cholesky(K0)
-        M = jax.vmap(lambda Lc: jax.scipy.linalg.cho_solve((Lc, True), jnp.eye(C, dtype=dtype)))(chol)
-    rho_eq = s.rho * s.rho_eq_scale
-    MW = jnp.einsum("kij,kj->ki", M, wbar)
-    gamma = rho_eq / (1.0 + rho_eq * jnp.sum(wbar * MW, axis=-1)) if stability else jnp.zeros((k,), dtype)
+    h0 = jnp.broadcast_to(jnp.asarray(cost0, dtype), (k,))
+    h1 = jnp.broadcast_to(jnp.asarray(cost1, dtype), (k,)) * delta**2
+    # cost scaling: the mean column ∞-norm of H, as OSQP's (here H's largest entries sit on the diagonal)
+    col = h0 + h1 * C
+    mean = jnp.mean(col)
+    c = 1.0 / jnp.where(mean < 1e-4, 1.0, jnp.minimum(mean, 1e4))
     m_zmp = k * C
     E = jnp.concatenate([jnp.full((m_zmp,), 1.0 / delta, dtype), row_scale.astype(dtype)])
-    rho = jnp.concatenate([jnp.full((m_zmp,), s.rho, dtype), jnp.full((k if stability else 0,), rho_eq, dtype)])
-    return ZmpOperator(jnp.cos(angles), jnp.sin(angles), wbar, H, M, MW, gamma, jnp.ones(k * C, dtype), E, c, rho,
-                       sigma=s.sigma, identity_cost=cost is None, stability=stability,
-                       refinement_steps=resolve_refinement(s, dtype, explicit_inverse=True))
-
-
-def resolve_refinement(settings: Solver, dtype, explicit_inverse: bool) -> int:
-    """Refinement passes: the setting, or (when -1) one pass for a float32 explicit inverse, else none."""
-    if settings.refinement_steps >= 0:
-        return settings.refinement_steps
-    return 1 if explicit_inverse and jnp.dtype(dtype) == jnp.float32 else 0
+    step = jnp.asarray(s.rho if rho is None else rho, dtype)
+    return ZmpOperator(jnp.cos(angles), jnp.sin(angles), wbar, V, lam, h0, h1, wbar @ V, step,
+                       jnp.ones(k * C, dtype), E, c, sigma=s.sigma, rho_eq_scale=s.rho_eq_scale, stability=stability)
