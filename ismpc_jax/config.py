@@ -45,6 +45,7 @@ __all__ = [
     "to_toml",
     "override",
     "stack",
+    "cast",
 ]
 
 
@@ -261,6 +262,8 @@ class Gait(_Section):
     max_step_rotation: float = _traced(math.pi / 8, half_turn, "θ_max, largest rotation between consecutive footsteps [rad]")
     step_height: float = _traced(0.05, nonnegative, "swing-foot apex height [m]")
     first_support: str = _static("right", choice("left", "right"), "foot that supports the first step")
+    footstep_solver: str = _static("closed_form", choice("closed_form", "qp"),
+                                   "the Sect. 5.1.2 QPs separate by footstep: solve them in closed form, or with our QP solver")
 
     def _check(self) -> None:
         v, t, length = (_concrete(x) for x in (self.cruise_velocity, self.cruise_step_duration, self.cruise_step_length))
@@ -283,7 +286,8 @@ class Mpc(_Section):
     sampling_time: float = _static(0.01, positive, "MPC sampling time δ [s]")
     control_horizon: float = _static(1.6, positive, "control horizon T_c [s], a multiple of δ")
     preview_horizon: float = _static(3.2, positive, "preview horizon T_p [s], a multiple of δ, ≥ T_c")
-    tail: str = _static("anticipative", choice("truncated", "periodic", "anticipative"), "tail of the stability constraint")
+    tail: str = _static("anticipative", choice("truncated", "periodic", "anticipative", "anticipative_velocity"),
+                        "tail of the stability constraint; 'anticipative' is the position form (5.29) of Props. 4-5")
     residual_tail: str = _static("truncated", choice("truncated", "periodic"), "tail after T_p for the anticipative tail")
     max_footsteps: int = _static(8, positive_int, "largest number of footsteps in the preview horizon")
     resolve_period: float = _static(0.0, nonnegative, "re-solve period [s]; 0: every δ")
@@ -327,7 +331,7 @@ class Solver(_Section):
     sigma: float = _static(1e-6, positive, "proximal weight σ on x")
     alpha: float = _static(1.6, alpha_range, "over-relaxation α")
     max_iter: int = _static(4000, positive_int, "iteration cap")
-    check_every: int = _static(10, positive_int, "termination checked every k iterations")
+    check_every: int = _static(5, positive_int, "termination checked every k iterations")
     eps_abs: float = _static(1e-4, positive, "absolute tolerance (∞-norm)")
     eps_rel: float = _static(1e-4, nonnegative, "relative tolerance (∞-norm)")
     eps_primal_infeasible: float = _static(1e-5, positive, "primal infeasibility tolerance")
@@ -732,6 +736,15 @@ def stack(configs: list[Config]) -> Config:
         if jax.tree_util.tree_structure(c) != structure:
             raise ConfigError(f"stack: config {i} differs from config 0 in a static field; batch only traced fields")
     return jax.tree.map(lambda *xs: np.stack([np.asarray(x, dtype=float) for x in xs]), *configs)
+
+
+def cast(cfg: Config, dtype=None) -> Config:
+    """Traced leaves as JAX arrays of one floating dtype (default: float64 with x64 enabled, else float32)."""
+    import jax
+    import jax.numpy as jnp
+
+    dtype = jnp.zeros(()).dtype if dtype is None else jnp.dtype(dtype)
+    return jax.tree.map(lambda v: jnp.asarray(v, dtype=dtype), cfg)
 
 
 def describe(cls: type) -> list[tuple[str, str, bool]]:

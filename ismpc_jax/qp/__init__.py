@@ -77,20 +77,41 @@ def _warm(warm: WarmStart | None, n: int, m: int, dtype) -> tuple[Array, Array, 
 
 
 def solve_operator(op, q: Array, l: Array, u: Array, settings: Solver, warm_start: WarmStart | None = None,
-                   status0: Array | None = None) -> Solution:
-    """Run ADMM on any operator (see ``operators.py``); unscaled in, unscaled out. Not differentiable."""
+                   status0: Array | None = None, return_operator: bool = False, shift: Array | None = None):
+    """Run ADMM on any operator (see ``operators.py``); unscaled in, unscaled out. Not differentiable.
+
+    Args:
+        shift: a reference point x_ref (n,). ADMM then runs on x' = x − x_ref (q' = q + P x_ref,
+            bounds minus A x_ref). The iterates are the same in exact arithmetic; in float32 the
+            shifted quantities are small, which removes the cancellation that limits accuracy when
+            the constraint values are large (IS-MPC: ZMP displacements over the horizon).
+        return_operator: also return the operator after ρ adaptation, so that a receding-horizon
+            loop can start its next solve from the adapted ρ.
+    """
     n = op.D.shape[0]
     m = op.E.shape[0]
     dtype = q.dtype
     l, u = _clean_bounds(l, u)
     x0, z0, y0 = _warm(warm_start, n, m, dtype)
+    if warm_start is not None and warm_start.x is not None and warm_start.z is None:
+        z0 = op.matvec(x0 / op.D) / op.E  # as OSQP: a warm x alone starts z at Ax
+    if shift is not None:
+        # unscaled A x_ref and P x_ref through the scaled operator: A = E⁻¹ Ā D⁻¹, P = c⁻¹ D⁻¹ P̄ D⁻¹
+        a_ref = op.matvec(shift / op.D) / op.E
+        p_ref = op.pmatvec(shift / op.D) / (op.c * op.D)
+        q = q + p_ref
+        l, u = l - a_ref, u - a_ref
+        x0, z0 = x0 - shift, z0 - a_ref
     qs, ls, us = op.c * op.D * q, op.E * l, op.E * u
-    it, _ = admm.run(op, qs, ls, us, settings, x0 / op.D, op.E * z0, op.c * y0 / op.E, status0)
+    it, op_final = admm.run(op, qs, ls, us, settings, x0 / op.D, op.E * z0, op.c * y0 / op.E, status0)
     x = op.D * it.x
     z = it.z / op.E
     y = op.E * it.y / op.c
+    if shift is not None:
+        x, z = x + shift, z + a_ref
     finite = lambda v: jnp.where(jnp.isfinite(v), v, 0.0)  # noqa: E731
-    return Solution(finite(x), finite(y), finite(z), it.status, it.iterations, it.primal_residual, it.dual_residual)
+    sol = Solution(finite(x), finite(y), finite(z), it.status, it.iterations, it.primal_residual, it.dual_residual)
+    return (sol, op_final) if return_operator else sol
 
 
 # ----------------------------------------------------------------------------------------

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import functools
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
@@ -36,7 +37,7 @@ from jax import Array
 from ismpc_jax._pytree import pytree_dataclass, replace, static_field
 from ismpc_jax.config import Solver
 
-__all__ = ["ZmpOperator", "zmp_operator", "cumsum_eigenbasis"]
+__all__ = ["ZmpOperator", "DenseCostZmpOperator", "zmp_operator", "dense_cost_zmp_operator", "cumsum_eigenbasis"]
 
 
 @functools.lru_cache(maxsize=64)
@@ -55,25 +56,8 @@ def _rcumsum(G: Array) -> Array:
     return jnp.flip(jnp.cumsum(jnp.flip(G, -1), axis=-1), -1)
 
 
-@pytree_dataclass
-class ZmpOperator:
-    """Scaled IS-MPC QP operator; see the module docstring for the layout."""
-
-    cos: Array  # (C,) rotation of ZMP sample i = 1..C
-    sin: Array  # (C,)
-    weights: Array  # (k, C) scaled stability rows ā_c = a_c / ‖a_c‖∞
-    V: Array  # (C, C) eigenvectors of LᵀL (shared constant)
-    lam: Array  # (C,) eigenvalues of LᵀL
-    cost0: Array  # (k,) h0_c
-    cost1: Array  # (k,) h1_c δ² (coefficient of LᵀL in H_c)
-    weights_v: Array  # (k, C) Vᵀ ā_c
-    step: Array  # () ρ on the ZMP rows (scaled space); ρ_eq = rho_eq_scale · ρ
-    D: Array  # (n,) column scaling (ones)
-    E: Array  # (m,) row scaling
-    c: Array  # () cost scaling
-    sigma: float = static_field(1e-6)
-    rho_eq_scale: float = static_field(1e3)
-    stability: bool = static_field(True)
+class _ZmpRows:
+    """Row operations shared by the structured operators (fields cos, sin, weights, stability)."""
 
     @property
     def k(self) -> int:
@@ -90,11 +74,6 @@ class ZmpOperator:
         if not self.stability:
             return zmp
         return jnp.concatenate([zmp, jnp.full((self.k,), self.step * self.rho_eq_scale)])
-
-    # eigen-diagonal of K and the Sherman–Morrison terms; O(kC), recomputed from ρ
-    def _diag(self) -> Array:
-        h = self.c * (self.cost0[:, None] + self.cost1[:, None] * self.lam[None, :])
-        return 1.0 / (h + self.sigma + self.step * self.lam[None, :])
 
     def _split(self, y: Array) -> tuple[Array, Array]:
         k, C = self.k, self.C
@@ -124,6 +103,54 @@ class ZmpOperator:
             g = g + self.weights * s[:, None]
         return g.reshape(-1)
 
+    def _dense_rows(self) -> Array:
+        """Unscaled dense A (m, n)."""
+        k, C = self.k, self.C
+        n = k * C
+        dtype = self.cos.dtype
+        L = jnp.tril(jnp.ones((C, C), dtype))
+        zero = jnp.zeros((C, C), dtype)
+        blocks = [[zero] * k for _ in range(k)]
+        blocks[0][0] = self.cos[:, None] * L
+        blocks[0][1] = self.sin[:, None] * L
+        blocks[1][0] = -self.sin[:, None] * L
+        blocks[1][1] = self.cos[:, None] * L
+        for c in range(2, k):
+            blocks[c][c] = L
+        A = jnp.block(blocks)
+        if self.stability:
+            stab = jnp.zeros((k, n), dtype)
+            for c in range(k):
+                stab = stab.at[c, c * C:(c + 1) * C].set(self.weights[c])
+            A = jnp.concatenate([A, stab], axis=0)
+        return A / self.E[:, None]
+
+
+@pytree_dataclass
+class ZmpOperator(_ZmpRows):
+    """Scaled IS-MPC QP operator; see the module docstring for the layout."""
+
+    cos: Array  # (C,) rotation of ZMP sample i = 1..C
+    sin: Array  # (C,)
+    weights: Array  # (k, C) scaled stability rows ā_c = a_c / ‖a_c‖∞
+    V: Array  # (C, C) eigenvectors of LᵀL (shared constant)
+    lam: Array  # (C,) eigenvalues of LᵀL
+    cost0: Array  # (k,) h0_c
+    cost1: Array  # (k,) h1_c δ² (coefficient of LᵀL in H_c)
+    weights_v: Array  # (k, C) Vᵀ ā_c
+    step: Array  # () ρ on the ZMP rows (scaled space); ρ_eq = rho_eq_scale · ρ
+    D: Array  # (n,) column scaling (ones)
+    E: Array  # (m,) row scaling
+    c: Array  # () cost scaling
+    sigma: float = static_field(1e-6)
+    rho_eq_scale: float = static_field(1e3)
+    stability: bool = static_field(True)
+
+    # eigen-diagonal of K; O(kC), recomputed from ρ
+    def _diag(self) -> Array:
+        h = self.c * (self.cost0[:, None] + self.cost1[:, None] * self.lam[None, :])
+        return 1.0 / (h + self.sigma + self.step * self.lam[None, :])
+
     def pmatvec(self, x: Array) -> Array:
         U = x.reshape(self.k, self.C)
         out = self.cost0[:, None] * U
@@ -152,26 +179,88 @@ class ZmpOperator:
         n = k * C
         dtype = self.cos.dtype
         L = jnp.tril(jnp.ones((C, C), dtype))
-        zero = jnp.zeros((C, C), dtype)
-        blocks = [[zero] * k for _ in range(k)]
-        blocks[0][0] = self.cos[:, None] * L
-        blocks[0][1] = self.sin[:, None] * L
-        blocks[1][0] = -self.sin[:, None] * L
-        blocks[1][1] = self.cos[:, None] * L
-        for c in range(2, k):
-            blocks[c][c] = L
-        A = jnp.block(blocks)
-        if self.stability:
-            stab = jnp.zeros((k, n), dtype)
-            for c in range(k):
-                stab = stab.at[c, c * C:(c + 1) * C].set(self.weights[c])
-            A = jnp.concatenate([A, stab], axis=0)
-        A = A / self.E[:, None]
         LtL = L.T @ L
         P = jnp.zeros((n, n), dtype)
         for c in range(k):
             P = P.at[c * C:(c + 1) * C, c * C:(c + 1) * C].set(self.cost0[c] * jnp.eye(C, dtype=dtype) + self.cost1[c] * LtL)
-        return P, A
+        return P, self._dense_rows()
+
+
+@pytree_dataclass
+class DenseCostZmpOperator(_ZmpRows):
+    """The same rows with a dense cost block H shared by the coordinates (the standard-MPC baseline).
+
+    K_c = H̄ + σI + ρLᵀL (+ ρ_eq ā āᵀ) is factored once (Cholesky) for a fixed ρ, typically
+    outside the closed loop: H depends on η and δ only. No ρ adaptation.
+    """
+
+    cos: Array
+    sin: Array
+    weights: Array  # (k, C) scaled stability rows (zeros when stability is False)
+    H: Array  # (C, C) scaled cost block c·H
+    chol: Array  # (C, C) lower Cholesky factor of cH + σI + ρLᵀL
+    MW: Array  # (k, C) K0⁻¹ ā_c
+    gamma: Array  # (k,)
+    step: Array  # () ρ
+    D: Array
+    E: Array
+    c: Array
+    sigma: float = static_field(1e-6)
+    rho_eq_scale: float = static_field(1e3)
+    stability: bool = static_field(False)
+
+    def pmatvec(self, x: Array) -> Array:
+        U = x.reshape(self.k, self.C)
+        return (U @ self.H.T).reshape(-1)
+
+    def kkt_solve(self, rhs: Array) -> Array:
+        R = rhs.reshape(self.k, self.C)
+        X = jax.scipy.linalg.cho_solve((self.chol, True), R.T).T
+        if self.stability:
+            X = X - (self.gamma * jnp.sum(self.MW * R, axis=-1))[:, None] * self.MW
+        return X.reshape(-1)
+
+    def dense(self) -> tuple[Array, Array]:
+        k = self.k
+        P = jax.scipy.linalg.block_diag(*([self.H / self.c] * k))
+        return P, self._dense_rows()
+
+    def with_angles(self, angles: Array) -> "DenseCostZmpOperator":
+        """The same factor for new footstep orientations (the factor does not depend on them)."""
+        return replace(self, cos=jnp.cos(angles), sin=jnp.sin(angles))
+
+
+def dense_cost_zmp_operator(H: Array, delta: float, weights: Array | None, settings: Solver | None = None,
+                            coordinates: int = 2, angles: Array | None = None) -> DenseCostZmpOperator:
+    """Factor the structured rows with a dense cost block H (C, C), the same for every coordinate."""
+    s = settings or Solver()
+    H = jnp.asarray(H)
+    dtype = jnp.result_type(H, jnp.float32)
+    C, k = H.shape[-1], coordinates
+    angles = jnp.zeros(C, dtype) if angles is None else jnp.asarray(angles, dtype)
+    col = jnp.max(jnp.abs(H), axis=0)
+    mean = jnp.mean(col)
+    c = 1.0 / jnp.where(mean < 1e-4, 1.0, jnp.minimum(mean, 1e4))
+    Hs = c * H
+    L = jnp.tril(jnp.ones((C, C), dtype))
+    K0 = Hs + s.sigma * jnp.eye(C, dtype=dtype) + s.rho * (L.T @ L)
+    chol = jnp.linalg.cholesky((K0 + K0.T) / 2)
+    stability = weights is not None
+    if stability:
+        w = jnp.broadcast_to(jnp.asarray(weights, dtype), (k, C))
+        row_scale = 1.0 / jnp.max(jnp.abs(w), axis=-1)
+        wbar = w * row_scale[:, None]
+        MW = jax.scipy.linalg.cho_solve((chol, True), wbar.T).T
+        rho_eq = s.rho * s.rho_eq_scale
+        gamma = rho_eq / (1.0 + rho_eq * jnp.sum(wbar * MW, axis=-1))
+    else:
+        row_scale = jnp.zeros((0,), dtype)
+        wbar = jnp.zeros((k, C), dtype)
+        MW = jnp.zeros((k, C), dtype)
+        gamma = jnp.zeros((k,), dtype)
+    E = jnp.concatenate([jnp.full((k * C,), 1.0 / delta, dtype), row_scale.astype(dtype)])
+    return DenseCostZmpOperator(jnp.cos(angles), jnp.sin(angles), wbar, Hs, chol, MW, gamma, jnp.asarray(s.rho, dtype),
+                                jnp.ones(k * C, dtype), E, c, sigma=s.sigma, rho_eq_scale=s.rho_eq_scale, stability=stability)
 
 
 def zmp_operator(angles: Array, delta: float, weights: Array | None, settings: Solver | None = None,

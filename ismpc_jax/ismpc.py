@@ -1,0 +1,293 @@
+"""One IS-MPC step and the closed loop as a ``lax.scan`` (Sect. 5.5).
+
+An MPC step at t_k: plan the footsteps over T_p (Sect. 5.1), lay out the constraint geometry
+over the horizons, build the condensed QP in the ZMP velocities (ZMP rows (5.10)/(5.12),
+stability constraint (5.19) with the configured tail), solve it warm-started from the shifted
+previous solution, apply the first input and integrate the exact model (5.7) over the re-solve
+period. The standard MPC of Sect. 5.6.4 (no stability constraint, ‖CoM jerk‖² cost) runs in
+the same loop with ``mpc.scheme = "standard"``.
+
+Everything acts on one instance; vmap over configs (``config.stack``) for batches. An instance
+whose QP fails carries ``failed`` and the step it failed at, and stops evolving: its state
+stays finite and frozen for the rest of the run.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from ismpc_jax import constraints, footsteps, lip, qp
+from ismpc_jax._pytree import pytree_dataclass
+from ismpc_jax.config import Config
+from ismpc_jax.config import cast as config_cast
+from ismpc_jax.footsteps import GaitState, Plan
+from ismpc_jax.qp import structured
+from ismpc_jax.qp.problem import Status
+from ismpc_jax.swing import swing_foot
+from ismpc_jax.timeline import Timeline, timeline
+
+__all__ = ["MpcState", "StepOutput", "Trajectory", "Model", "prepare", "initial_state", "build_qp", "mpc_step",
+           "simulate", "run", "validate", "steps_in"]
+
+
+@pytree_dataclass
+class Model:
+    """Time-invariant data of a run (depends on traced parameters, so built inside the trace)."""
+
+    eta: Array  # () η [1/s]
+    weights: Array  # (C,) e^{−iηδ}
+    velocity_map: Array  # (C, 3) e2ᵀA^i: CoM velocity at sample i from the state (standard MPC)
+    baseline: object  # DenseCostZmpOperator for the standard MPC, or None
+    jerk_map: Array  # (C, C) J with jerk = J u + η² Φ s (standard MPC)
+    given: Array  # (N, 3) given footsteps, or (0, 3)
+
+
+@pytree_dataclass
+class MpcState:
+    """Closed-loop state of one instance."""
+
+    lip: Array  # (2, 3) rows (x_c, ẋ_c, x_z) for x and y
+    gait: GaitState
+    time: Array  # () [s]
+    warm_x: Array  # (2C,) last solution (for the warm start)
+    warm_y: Array  # (m,)
+    rho: Array  # () last adapted ρ
+    failed: Array  # () bool
+    failed_step: Array  # () int32, −1 while feasible
+    step: Array  # () int32
+
+
+@pytree_dataclass
+class StepOutput:
+    """What one MPC step reports (stacked over the run in a Trajectory)."""
+
+    time: Array
+    com: Array  # (3,) p_c* = (x_c, y_c, z̄_c)
+    com_velocity: Array  # (2,)
+    zmp: Array  # (2,)
+    zmp_velocity: Array  # (2,) the applied input
+    unstable: Array  # (2,) x_u
+    status: Array  # int32 qp.Status
+    iterations: Array  # int32
+    primal_residual: Array
+    support: Array  # (3,) current support point p_0
+    support_side: Array
+    next_footstep: Array  # (3,) p_1
+    swing: Array  # (4,) swing foot (x, y, z, θ)
+    box_center: Array  # (2,) ZMP box at t_k
+    box_angle: Array
+    box_half: Array  # (2,)
+    failed: Array  # bool, after this step
+
+
+@pytree_dataclass
+class Trajectory:
+    """A closed-loop run: per-step outputs (leading axis K) and the final state."""
+
+    steps: StepOutput
+    final: MpcState
+
+
+def steps_in(cfg: Config) -> int:
+    """Number of MPC steps K in the run (duration / re-solve period)."""
+    return int(round(cfg.simulation.duration / cfg.mpc.period))
+
+
+def _velocity_map(eta: Array, delta: float, C: int) -> Array:
+    a, _ = lip.discrete_model(eta, delta)
+
+    def body(M, _):
+        return M @ a, M[1]
+
+    _, rows = jax.lax.scan(body, jnp.eye(3, dtype=a.dtype), None, length=C)
+    return rows  # row i = e2ᵀ A^i
+
+
+def _jerk_map(eta: Array, delta: float, C: int) -> Array:
+    """J (C, C): jerk_i = η² (ẋ_c^{k+i} − ẋ_z^{k+i}) = (J u)_i + η² e2ᵀA^i s."""
+    a, b = lip.discrete_model(eta, delta)
+
+    def body(v, _):
+        return a @ v, v[1]
+
+    _, g = jax.lax.scan(body, b, None, length=C)  # g[n] = e2ᵀ A^n B
+    i = jnp.arange(C)
+    lag = i[:, None] - 1 - i[None, :]
+    G = jnp.where(lag >= 0, g[jnp.clip(lag, 0, C - 1)], 0.0)
+    return eta**2 * (G - jnp.eye(C, dtype=g.dtype))
+
+
+def prepare(cfg: Config) -> Model:
+    """Time-invariant data: η, stability weights, and the standard MPC's factor."""
+    C, delta = cfg.mpc.control_samples, cfg.mpc.sampling_time
+    eta = lip.eta(cfg.robot.com_height, cfg.robot.gravity)
+    weights = constraints.stability_weights(eta, delta, C, cfg.mpc.tail)
+    given = jnp.asarray(footsteps.given_sequence(cfg)) if cfg.footsteps.mode == "given" else jnp.zeros((0, 3))
+    if cfg.mpc.scheme == "standard":
+        J = _jerk_map(eta, delta, C)
+        H = 2 * cfg.mpc.jerk_weight * J.T @ J
+        baseline = structured.dense_cost_zmp_operator(H, delta, None, cfg.solver)
+        vmap_ = _velocity_map(eta, delta, C)
+    else:
+        J = jnp.zeros((0, 0))
+        baseline = None
+        vmap_ = jnp.zeros((0, 3))
+    return Model(eta, weights, vmap_, baseline, J, given)
+
+
+def _given(cfg: Config, model: Model) -> Array | None:
+    return model.given if cfg.footsteps.mode == "given" else None
+
+
+def initial_state(cfg: Config) -> MpcState:
+    """Standing at rest: CoM and ZMP from the config, p_0 the midpoint of the feet."""
+    sim = cfg.simulation
+    com, vel, zmp = (jnp.asarray(v) for v in (sim.initial_com, sim.initial_com_velocity, sim.initial_zmp))
+    state = jnp.stack([com, vel, zmp], axis=-1)  # (2, 3)
+    C = cfg.mpc.control_samples
+    m = 2 * C + (2 if cfg.mpc.scheme == "ismpc" else 0)
+    dtype = state.dtype
+    return MpcState(state, footsteps.initial_gait_state(cfg), jnp.asarray(0.0, dtype), jnp.zeros(2 * C, dtype),
+                    jnp.zeros(m, dtype), jnp.asarray(cfg.solver.rho, dtype), jnp.asarray(False),
+                    jnp.asarray(-1, jnp.int32), jnp.asarray(0, jnp.int32))
+
+
+def reference_velocities(tl: Timeline, zmp: Array, delta: float, C: int) -> Array:
+    """ZMP velocities (2C,) that move the ZMP from x_z^k along the box midpoints: the solver's reference point."""
+    path = jnp.concatenate([zmp[None], tl.center[1:C + 1]], axis=0)  # (C+1, 2)
+    return (jnp.diff(path, axis=0) / delta).T.reshape(-1)
+
+
+def build_qp(cfg: Config, model: Model, state: MpcState, tl: Timeline, known_disturbance: Array | None = None):
+    """The condensed QP at t_k: (operator, q, l, u). Layout: qp.structured."""
+    C, P, delta = cfg.mpc.control_samples, cfg.mpc.preview_samples, cfg.mpc.sampling_time
+    eta = model.eta
+    x = state.lip
+    zmp = x[:, 2]
+    shrink = None
+    if cfg.robust.restriction != "none":
+        rel_t = tl.time[1:C + 1] - tl.time[0]
+        shrink = constraints.restriction(rel_t, cfg.robust.restriction_slope, tl.half_size[1:C + 1],
+                                         cfg.robust.restriction, cfg.robust.restriction_margin)
+    l_z, u_z, angles = constraints.zmp_bounds(tl, zmp, C, shrink)
+    dtype = x.dtype
+    if cfg.mpc.scheme == "standard":
+        op = model.baseline.with_angles(angles)
+        j0 = eta**2 * (x @ model.velocity_map.T)  # (2, C): η² e2ᵀA^i s per axis
+        q = (2 * cfg.mpc.jerk_weight * j0 @ model.jerk_map).reshape(-1)
+        return op, q.astype(dtype), l_z, u_z
+    unstable = lip.unstable_component(x, eta)
+    b = constraints.stability_rhs(unstable, zmp, tl, eta, delta, C, P, cfg.mpc.tail, cfg.mpc.residual_tail,
+                                  known_disturbance)
+    op = structured.zmp_operator(angles, delta, model.weights, cfg.solver, rho=state.rho)
+    return op, jnp.zeros(2 * C, dtype), jnp.concatenate([l_z, b]), jnp.concatenate([u_z, b])
+
+
+def _shift(v: Array, C: int, k: int) -> Array:
+    """Shift a per-coordinate horizon vector (k·C,) by one sample, repeating the last."""
+    V = v.reshape(k, C)
+    return jnp.concatenate([V[:, 1:], V[:, -1:]], axis=1).reshape(-1)
+
+
+def _warm_start(cfg: Config, state: MpcState) -> qp.WarmStart:
+    C = cfg.mpc.control_samples
+    if abs(cfg.mpc.period - cfg.mpc.sampling_time) > 1e-12:
+        return qp.WarmStart(state.warm_x, None, state.warm_y)  # the grid moved by a fraction of δ
+    y = state.warm_y
+    y_zmp = _shift(y[: 2 * C], C, 2)
+    return qp.WarmStart(_shift(state.warm_x, C, 2), None, jnp.concatenate([y_zmp, y[2 * C:]]))
+
+
+def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array | None = None,
+             known_disturbance: Array | None = None) -> tuple[MpcState, StepOutput, Plan, qp.Solution]:
+    """One IS-MPC iteration at t_k = state.time; integrates the plant over one re-solve period.
+
+    Args:
+        true_disturbance: w (2,) [m/s²] acting on the plant over this period (3.13); None: 0.
+        known_disturbance: w the controller compensates in (7.3)/(7.4); None: none.
+    """
+    C, P, delta = cfg.mpc.control_samples, cfg.mpc.preview_samples, cfg.mpc.sampling_time
+    period = cfg.mpc.period
+    t = state.time
+    plan = footsteps.plan(cfg, state.gait, t, given=_given(cfg, model))
+    tl = timeline(plan, t, delta, P)
+    op, q, l, u = build_qp(cfg, model, state, tl, known_disturbance)
+    ref = reference_velocities(tl, state.lip[:, 2], delta, C)
+    sol, op_final = qp.solve_operator(op, q, l, u, cfg.solver, _warm_start(cfg, state), return_operator=True, shift=ref)
+    ok = sol.status == Status.SOLVED
+    u0 = jnp.stack([sol.x[0], sol.x[C]])
+    w = jnp.zeros(2, state.lip.dtype) if true_disturbance is None else true_disturbance
+    eta = model.eta
+    new_lip = jax.vmap(lambda s, v, wi: lip.step(s, v, eta, period, wi))(state.lip, u0, w)
+    new_gait = footsteps.advance(state.gait, plan, t + period)
+    failed = state.failed | ~ok
+    newly = failed & ~state.failed
+    keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(failed, b, a), new, old)  # noqa: E731
+    rho = op_final.step if hasattr(op_final, "step") else state.rho
+    nxt = MpcState(
+        keep(new_lip, state.lip), keep(new_gait, state.gait), keep(t + period, t),
+        keep(sol.x, state.warm_x), keep(sol.y, state.warm_y), keep(jnp.asarray(rho, state.rho.dtype), state.rho),
+        failed, jnp.where(newly, state.step, state.failed_step).astype(jnp.int32), state.step + 1,
+    )
+    com = state.lip[:, 0]
+    swing, _ = swing_foot(state.gait, plan, t, cfg.gait.step_height)
+    applied = jnp.where(ok & ~state.failed, u0, 0.0)
+    out = StepOutput(
+        t, jnp.concatenate([com, jnp.asarray(cfg.robot.com_height, com.dtype)[None]]), state.lip[:, 1], state.lip[:, 2],
+        applied, lip.unstable_component(state.lip, eta), sol.status, sol.iterations, sol.primal_residual,
+        plan.pose[0], plan.side[0], plan.pose[1], swing, tl.center[0], tl.angle[0], tl.half_size[0], failed,
+    )
+    return nxt, out, plan, sol
+
+
+DisturbanceFn = Callable[[Array, MpcState], tuple[Array, Array]]
+
+
+def simulate(cfg: Config, disturbance: DisturbanceFn | None = None, steps: int | None = None, dtype=None) -> Trajectory:
+    """Run the closed loop for one instance (traceable: jit and vmap it).
+
+    Args:
+        disturbance: optional ``f(t, state) -> (true w (2,), known w (2,))``.
+        steps: number of MPC steps; default duration / period.
+        dtype: floating dtype of the run; default float64 with x64 enabled, else float32.
+    """
+    cfg = config_cast(cfg, dtype)
+    model = prepare(cfg)
+    state0 = initial_state(cfg)
+    K = steps_in(cfg) if steps is None else steps
+
+    def body(state, _):
+        if disturbance is None:
+            w_true, w_known = None, None
+        else:
+            w_true, w_known = disturbance(state.time, state)
+        nxt, out, _, _ = mpc_step(cfg, model, state, w_true, w_known)
+        return nxt, out
+
+    final, outs = jax.lax.scan(body, state0, None, length=K)
+    return Trajectory(outs, final)
+
+
+def validate(cfg: Config) -> None:
+    """Eager checks of a config before tracing (raises ConfigError)."""
+    footsteps.check_inputs(cfg)
+
+
+def run(cfg: Config, disturbance: DisturbanceFn | None = None) -> Trajectory:
+    """Validate, compile and run one instance."""
+    validate(cfg)
+    return jax.jit(lambda c: simulate(c, disturbance))(cfg)
+
+
+def to_numpy(traj: Trajectory) -> dict[str, np.ndarray]:
+    """Flat dict of NumPy arrays (for .npz files)."""
+    out = {}
+    for name in traj.steps.__dataclass_fields__:
+        out[name] = np.asarray(getattr(traj.steps, name))
+    out["failed_step"] = np.asarray(traj.final.failed_step)
+    return out

@@ -1,0 +1,48 @@
+"""Swing-foot trajectories from the footstep plan: quintic in the plane, a smooth bump in height."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+from jax import Array
+
+from ismpc_jax.footsteps import GaitState, Plan
+from ismpc_jax.timeline import wrap_angle
+
+__all__ = ["quintic", "swing_pose", "swing_foot"]
+
+
+def quintic(tau: Array) -> tuple[Array, Array]:
+    """s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ and ds/dτ on τ ∈ [0, 1]: zero velocity and acceleration at both ends."""
+    tau = jnp.clip(tau, 0.0, 1.0)
+    return tau**3 * (10 - 15 * tau + 6 * tau**2), 30 * tau**2 * (1 - tau) ** 2
+
+
+def swing_pose(origin: Array, target: Array, t0: Array, t1: Array, t: Array, height: Array) -> tuple[Array, Array]:
+    """Swing foot (x, y, z, θ) and its velocity (4,) at t, moving from origin to target (poses (3,)) over [t0, t1].
+
+    The height is h·64 τ³(1−τ)³: apex h at mid-swing, zero vertical velocity at lift-off and touchdown.
+    """
+    duration = jnp.maximum(t1 - t0, 1e-9)
+    tau = jnp.clip((t - t0) / duration, 0.0, 1.0)
+    s, ds = quintic(tau)
+    dtheta = wrap_angle(target[2] - origin[2])
+    xy = origin[:2] + s * (target[:2] - origin[:2])
+    theta = origin[2] + s * dtheta
+    z = height * 64 * tau**3 * (1 - tau) ** 3
+    dz = height * 64 * 3 * tau**2 * (1 - tau) ** 2 * (1 - 2 * tau)
+    pos = jnp.concatenate([xy, z[None], theta[None]])
+    vel = jnp.concatenate([(target[:2] - origin[:2]) * ds, dz[None], (dtheta * ds)[None]]) / duration
+    return pos, vel
+
+
+def swing_foot(state: GaitState, plan: Plan, t: Array, height: Array) -> tuple[Array, Array]:
+    """Pose (x, y, z, θ) and velocity of the swing foot at t: from its origin to p_1 during single support.
+
+    Before the swing and in double support it rests; while p_0 is the initial midpoint nothing swings.
+    """
+    pos, vel = swing_pose(state.swing_origin, plan.pose[1], state.step_start, plan.ds_start[0], t, height)
+    resting = state.support_side == 0
+    still = jnp.concatenate([state.swing_origin[:2], jnp.zeros(1), state.swing_origin[2:]])
+    pos = jnp.where(resting, still, pos)
+    vel = jnp.where(resting, jnp.zeros(4), vel)
+    return pos, vel
