@@ -1,0 +1,246 @@
+"""MJCF generator for the flat-footed bipeds shipped in ``sim/assets`` (the only source of those files).
+
+Both robots share one kinematic layout, chosen so that closed-form leg IK is exact:
+
+    pelvis (freejoint) ── per leg: hip yaw (z) → hip roll (x) → hip pitch (y)   [axes meet at the hip point]
+                                   → knee pitch (y), a thigh length below
+                                   → ankle pitch (y) → ankle roll (x)        [axes meet at the ankle point]
+                                   → box foot, sole an ankle height below the ankle
+
+In the zero posture the legs hang straight down, x points forward, y to the left, z up. Sizes taken
+from the presets (``ismpc_jax.config.preset``): sole length × width, hip spacing = coronal distance ℓ,
+total mass. Leg lengths, link masses and servo gains are per-robot choices, set in :data:`SPECS`.
+
+Regenerate the shipped files with ``python -m ismpc_jax.sim.mjcf``; a test checks they are current.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+from ismpc_jax.config import preset
+
+__all__ = ["LEG_LINKS", "LEG_JOINTS", "SIDES", "BipedSpec", "SPECS", "spec", "mjcf", "asset_path", "write_assets"]
+
+SIDES = ("left", "right")
+# bodies of one leg, root to tip, and the joint that moves each (same order: joint i moves link i)
+LEG_LINKS = ("hip_yaw_link", "hip_roll_link", "thigh", "shank", "ankle_link", "foot")
+LEG_JOINTS = ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")
+_AXES = {"hip_yaw": "0 0 1", "hip_roll": "1 0 0", "hip_pitch": "0 1 0", "knee": "0 1 0", "ankle_pitch": "0 1 0", "ankle_roll": "1 0 0"}
+
+ASSETS = Path(__file__).parent / "assets"
+
+
+@dataclasses.dataclass(frozen=True)
+class BipedSpec:
+    """Everything the generator needs for one robot; lengths [m], masses [kg], gains SI."""
+
+    name: str
+    thigh_length: float
+    shank_length: float
+    ankle_height: float  # ankle point above the sole
+    foot_thickness: float
+    # masses of hip_yaw_link, hip_roll_link, thigh, shank, ankle_link, foot; the torso gets the rest
+    link_masses: tuple[float, float, float, float, float, float]
+    com_above_hip: float  # whole-body CoM above the hip axis with straight legs; sets the torso CoM
+    torso_size: tuple[float, float, float]  # box of the lumped trunk, arms and head (inertia and visual)
+    link_radius: float  # thigh/shank capsules (inertia and visual)
+    kp: float  # position servo stiffness [N m/rad]
+    kv: float  # position servo damping [N m s/rad]
+    # reflected rotor inertia [kg m²]. With eulerdamp disabled the servo is explicit: stable while
+    # kv dt / armature < 2 and kp dt² / armature ≪ 1; both robots use kv dt / armature = 0.8.
+    armature: float
+    max_torque: float  # actuator force limit [N m]
+    knee_range: tuple[float, float]  # servo target range of the knee [rad]; the IK clips to it
+    friction: float = 1.0  # sliding friction of the sole–floor pairs
+
+
+SPECS: dict[str, BipedSpec] = {
+    # NAO-like: legs a little longer than NAO's 0.10/0.10, so that the CoM can go from 0.33 m
+    # (knees at 0.6 rad) down to 0.23 m (knees at 2.1 rad, a deep crouch); link masses close to NAO's.
+    "nao": BipedSpec(
+        name="nao",
+        thigh_length=0.14,
+        shank_length=0.14,
+        ankle_height=0.04,
+        foot_thickness=0.015,
+        link_masses=(0.07, 0.14, 0.39, 0.29, 0.13, 0.17),
+        com_above_hip=0.02,
+        torso_size=(0.10, 0.16, 0.30),
+        link_radius=0.025,
+        kp=300.0,
+        kv=4.0,
+        armature=0.01,
+        max_torque=20.0,
+        knee_range=(0.0, 2.5),
+    ),
+    # HRP-4-like: 0.30/0.30 legs, CoM 0.78 m with the knees at 0.73 rad (HRP-4 walks with bent
+    # knees); 0.70 m at 1.37 rad, 0.813 m with straight legs.
+    "hrp4": BipedSpec(
+        name="hrp4",
+        thigh_length=0.30,
+        shank_length=0.30,
+        ankle_height=0.093,
+        foot_thickness=0.025,
+        link_masses=(0.4, 0.8, 2.4, 1.6, 0.4, 0.9),
+        com_above_hip=0.12,
+        torso_size=(0.20, 0.30, 0.60),
+        link_radius=0.05,
+        kp=5000.0,
+        kv=200.0,
+        armature=0.5,
+        max_torque=200.0,
+        knee_range=(0.0, 2.3),
+    ),
+}
+
+
+def spec(name: str) -> BipedSpec:
+    """The spec of a shipped robot by name; the error lists the valid names."""
+    if name not in SPECS:
+        raise ValueError(f"unknown robot {name!r}; valid: {', '.join(SPECS)}")
+    return SPECS[name]
+
+
+def _box_inertia(mass: float, size: tuple[float, float, float]) -> str:
+    """Diagonal inertia [kg m²] of a solid box of full size (a, b, c) [m], as an MJCF string."""
+    a, b, c = size
+    return _vec((mass / 12 * (b * b + c * c), mass / 12 * (a * a + c * c), mass / 12 * (a * a + b * b)))
+
+
+def _vec(values) -> str:
+    return " ".join(f"{v:.6g}" for v in values)
+
+
+def _inertial(mass: float, pos: tuple[float, float, float], size: tuple[float, float, float]) -> str:
+    return f'<inertial pos="{_vec(pos)}" mass="{mass:.6g}" diaginertia="{_box_inertia(mass, size)}"/>'
+
+
+def _link_depths(s: BipedSpec) -> tuple[float, ...]:
+    """Depth [m] of each leg link's CoM below the hip point with straight legs (order of LEG_LINKS)."""
+    a, b, h = s.thigh_length, s.shank_length, s.ankle_height
+    return (0.0, 0.0, a / 2, a + b / 2, a + b, a + b + h - s.foot_thickness)
+
+
+def _leg(s: BipedSpec, side: str, hip_y: float, foot_length: float, foot_width: float) -> list[str]:
+    a, b, h, t, r = s.thigh_length, s.shank_length, s.ankle_height, s.foot_thickness, s.link_radius
+    m = dict(zip(LEG_LINKS, s.link_masses))
+    small = (2 * r, 2 * r, 2 * r)  # hip and ankle links: compact motor blocks at the joint
+    body = {
+        "hip_yaw_link": (f'pos="0 {hip_y:.6g} 0"', _inertial(m["hip_yaw_link"], (0, 0, 0), small), []),
+        "hip_roll_link": ('pos="0 0 0"', _inertial(m["hip_roll_link"], (0, 0, 0), small), []),
+        "thigh": (
+            'pos="0 0 0"',
+            _inertial(m["thigh"], (0, 0, -a / 2), (2 * r, 2 * r, a)),
+            [f'<geom type="capsule" fromto="0 0 0 0 0 {-a:.6g}" size="{r:.6g}"/>'],
+        ),
+        "shank": (
+            f'pos="0 0 {-a:.6g}"',
+            _inertial(m["shank"], (0, 0, -b / 2), (2 * r, 2 * r, b)),
+            [f'<geom type="capsule" fromto="0 0 0 0 0 {-b:.6g}" size="{0.8 * r:.6g}"/>'],
+        ),
+        "ankle_link": (f'pos="0 0 {-b:.6g}"', _inertial(m["ankle_link"], (0, 0, 0), small), []),
+        "foot": (
+            'pos="0 0 0"',
+            _inertial(m["foot"], (0, 0, -h + t), (foot_length, foot_width, 2 * t)),
+            [
+                # the only colliding geoms of the robot, through the explicit <pair>s below
+                f'<geom name="{side}_foot" type="box" pos="0 0 {-h + t / 2:.6g}" size="{_vec((foot_length / 2, foot_width / 2, t / 2))}"/>',
+                f'<site name="{side}_sole" pos="0 0 {-h:.6g}"/>',
+            ],
+        ),
+    }
+    lines, depth = [], 3
+    for link, joint in zip(LEG_LINKS, LEG_JOINTS):
+        pos, inertial, extra = body[link]
+        pad = "  " * depth
+        lines.append(f'{pad}<body name="{side}_{link}" {pos}>')
+        lines.append(f'{pad}  <joint name="{side}_{joint}" axis="{_AXES[joint]}"/>')
+        lines.append(f"{pad}  {inertial}")
+        lines += [f"{pad}  {e}" for e in extra]
+        depth += 1
+    for d in range(depth - 1, 2, -1):
+        lines.append("  " * d + "</body>")
+    return lines
+
+
+def mjcf(name: str) -> str:
+    """MJCF text of the robot ``name`` ("nao" or "hrp4"); sizes from the preset of the same name."""
+    s = spec(name)
+    robot, gait = preset(name).robot, preset(name).gait
+    mass, foot_length, foot_width = float(robot.mass), float(robot.foot_length), float(robot.foot_width)
+    hip_y = float(gait.coronal_distance) / 2
+    legs_mass = 2 * sum(s.link_masses)
+    torso_mass = mass - legs_mass
+    if torso_mass <= 0:
+        raise ValueError(f"{name}: leg masses {legs_mass} kg exceed the preset mass {mass} kg")
+    # torso CoM height that puts the whole-body CoM com_above_hip over the hip axis (straight legs)
+    leg_moment = 2 * sum(mi * di for mi, di in zip(s.link_masses, _link_depths(s)))
+    torso_com = (s.com_above_hip * mass + leg_moment) / torso_mass
+    standing = s.thigh_length + s.shank_length + s.ankle_height
+    lo, hi = s.knee_range
+    joint_range = {"hip_yaw": (-1.0, 1.0), "hip_roll": (-0.8, 0.8), "hip_pitch": (-2.0, 1.0),
+                   "knee": (lo, hi), "ankle_pitch": (-1.4, 1.4), "ankle_roll": (-0.8, 0.8)}
+    out = [
+        f'<mujoco model="{name}">',
+        "  <!-- generated by ismpc_jax/sim/mjcf.py; do not edit by hand -->",
+        '  <compiler angle="radian" autolimits="true"/>',
+        # MJX guidance for legged robots: Newton with few iterations, explicit Euler without implicit damping
+        '  <option timestep="0.002" integrator="Euler" solver="Newton" iterations="3" ls_iterations="5">',
+        '    <flag eulerdamp="disable"/>',
+        "  </option>",
+        "  <default>",
+        # nothing collides unless listed in <contact>: only the sole-floor pairs reach the solver
+        '    <geom contype="0" conaffinity="0" rgba="0.7 0.7 0.75 1"/>',
+        # no joint limits (they would add constraint rows); the servo ctrlrange bounds the targets
+        f'    <joint type="hinge" armature="{s.armature:.6g}" damping="0"/>',
+        f'    <position kp="{s.kp:.6g}" kv="{s.kv:.6g}" forcerange="{-s.max_torque:.6g} {s.max_torque:.6g}"/>',
+        "  </default>",
+        "  <worldbody>",
+        '    <geom name="floor" type="plane" size="0 0 0.05" rgba="0.85 0.85 0.85 1"/>',
+        '    <light pos="0 0 3" dir="0 0 -1" directional="true"/>',
+        f'    <body name="pelvis" pos="0 0 {standing:.6g}">',
+        '      <freejoint name="root"/>',
+        f"      {_inertial(torso_mass, (0, 0, torso_com), s.torso_size)}",
+        f'      <geom type="box" pos="0 0 {torso_com:.6g}" size="{_vec(x / 2 for x in s.torso_size)}"/>',
+        f'      <geom type="box" size="{_vec((s.link_radius, hip_y + s.link_radius, s.link_radius))}"/>',
+    ]
+    for side, sign in zip(SIDES, (1.0, -1.0)):
+        out += _leg(s, side, sign * hip_y, foot_length, foot_width)
+    out += ["    </body>", "  </worldbody>", "  <contact>"]
+    for side in SIDES:
+        out.append(f'    <pair geom1="{side}_foot" geom2="floor" condim="3" friction="{s.friction:.6g} {s.friction:.6g} 0.005 0.0001 0.0001"/>')
+    out += ["  </contact>", "  <actuator>"]
+    for side in SIDES:
+        for joint in LEG_JOINTS:
+            jlo, jhi = joint_range[joint]
+            out.append(f'    <position name="{side}_{joint}" joint="{side}_{joint}" ctrlrange="{jlo:.6g} {jhi:.6g}"/>')
+    out += ["  </actuator>", "  <sensor>", '    <subtreecom name="com" body="pelvis"/>']
+    for side in SIDES:
+        # up to 4 sole corners; "found" masks empty slots, force[0] is the normal force, pos is world
+        out.append(f'    <contact name="{side}_sole_contact" geom1="{side}_foot" geom2="floor" data="found force pos" reduce="mindist" num="4"/>')
+    out += ["  </sensor>", "</mujoco>", ""]
+    return "\n".join(out)
+
+
+def asset_path(name: str) -> Path:
+    """Path of the shipped MJCF file of robot ``name``."""
+    spec(name)
+    return ASSETS / f"{name}.xml"
+
+
+def write_assets() -> list[Path]:
+    """(Re)write every shipped MJCF file from :func:`mjcf`; returns the paths."""
+    ASSETS.mkdir(exist_ok=True)
+    paths = []
+    for name in SPECS:
+        path = asset_path(name)
+        path.write_text(mjcf(name))
+        paths.append(path)
+    return paths
+
+
+if __name__ == "__main__":
+    for p in write_assets():
+        print(p)
