@@ -65,7 +65,8 @@ def apply(model: mjx.Model, variation: Variation) -> mjx.Model:
         "body_mass": model.body_mass * v.mass_scale,
         "body_inertia": model.body_inertia * v.mass_scale,
         # contact softness is scaled by the bodies' inverse weights; without this a heavier robot would
-        # sink deeper than the same robot compiled heavier (exact but for the unscaled armature)
+        # sink deeper than the same robot compiled heavier (close to mj_setConst's values, not exact:
+        # the armature does not scale)
         "body_invweight0": model.body_invweight0 / v.mass_scale,
         "geom_friction": model.geom_friction * v.friction_scale,
         "pair_friction": model.pair_friction * v.friction_scale,
