@@ -22,7 +22,7 @@ def mj_model(robot):
 
 
 def test_shipped_assets_equal_the_generator(robot):
-    assert mjcf.asset_path(robot).read_text() == mjcf.mjcf(robot), "run python -m ismpc_jax.sim.mjcf"
+    assert mjcf.asset_path(robot).read_text() == mjcf.mjcf(robot), "regenerate with ismpc_jax.sim.mjcf.write_assets()"
 
 
 def test_options_follow_the_mjx_guidance(mj_model):

@@ -5,7 +5,6 @@ sensor readout means the same on both backends. Tolerances are stated where they
 """
 
 import jax
-import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest

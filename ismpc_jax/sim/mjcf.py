@@ -11,7 +11,8 @@ In the zero posture the legs hang straight down, x points forward, y to the left
 from the presets (``ismpc_jax.config.preset``): sole length × width, hip spacing = coronal distance ℓ,
 total mass. Leg lengths, link masses and servo gains are per-robot choices, set in :data:`SPECS`.
 
-Regenerate the shipped files with ``python -m ismpc_jax.sim.mjcf``; a test checks they are current.
+Regenerate the shipped files with ``python -c "from ismpc_jax.sim import mjcf; mjcf.write_assets()"``;
+a test checks they are current. Nothing is written at import.
 """
 
 from __future__ import annotations
@@ -21,13 +22,13 @@ from pathlib import Path
 
 from ismpc_jax.config import preset
 
-__all__ = ["LEG_LINKS", "LEG_JOINTS", "SIDES", "BipedSpec", "SPECS", "spec", "mjcf", "asset_path", "write_assets"]
+__all__ = ["LEG_LINKS", "LEG_JOINTS", "JOINT_AXES", "SIDES", "BipedSpec", "SPECS", "spec", "mjcf", "asset_path", "write_assets"]
 
 SIDES = ("left", "right")
 # bodies of one leg, root to tip, and the joint that moves each (same order: joint i moves link i)
 LEG_LINKS = ("hip_yaw_link", "hip_roll_link", "thigh", "shank", "ankle_link", "foot")
 LEG_JOINTS = ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")
-_AXES = {"hip_yaw": "0 0 1", "hip_roll": "1 0 0", "hip_pitch": "0 1 0", "knee": "0 1 0", "ankle_pitch": "0 1 0", "ankle_roll": "1 0 0"}
+JOINT_AXES = {"hip_yaw": (0, 0, 1), "hip_roll": (1, 0, 0), "hip_pitch": (0, 1, 0), "knee": (0, 1, 0), "ankle_pitch": (0, 1, 0), "ankle_roll": (1, 0, 0)}
 
 ASSETS = Path(__file__).parent / "assets"
 
@@ -156,7 +157,7 @@ def _leg(s: BipedSpec, side: str, hip_y: float, foot_length: float, foot_width: 
         pos, inertial, extra = body[link]
         pad = "  " * depth
         lines.append(f'{pad}<body name="{side}_{link}" {pos}>')
-        lines.append(f'{pad}  <joint name="{side}_{joint}" axis="{_AXES[joint]}"/>')
+        lines.append(f'{pad}  <joint name="{side}_{joint}" axis="{_vec(JOINT_AXES[joint])}"/>')
         lines.append(f"{pad}  {inertial}")
         lines += [f"{pad}  {e}" for e in extra]
         depth += 1
@@ -239,8 +240,3 @@ def write_assets() -> list[Path]:
         path.write_text(mjcf(name))
         paths.append(path)
     return paths
-
-
-if __name__ == "__main__":
-    for p in write_assets():
-        print(p)

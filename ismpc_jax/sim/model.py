@@ -17,7 +17,7 @@ from mujoco import mjx
 
 from ismpc_jax._pytree import field, pytree_dataclass
 from ismpc_jax.sim import mjcf
-from ismpc_jax.sim.mjcf import LEG_JOINTS, LEG_LINKS, SIDES
+from ismpc_jax.sim.mjcf import JOINT_AXES, LEG_JOINTS, LEG_LINKS, SIDES
 
 __all__ = [
     "ROBOTS",
@@ -34,7 +34,6 @@ __all__ = [
 ROBOTS = tuple(mjcf.SPECS)
 # actuator, joint and qpos order after the 7 free-joint coordinates: left leg, then right leg
 JOINT_NAMES = tuple(f"{side}_{joint}" for side in SIDES for joint in LEG_JOINTS)
-_AXES = {"hip_yaw": (0, 0, 1), "hip_roll": (1, 0, 0), "hip_pitch": (0, 1, 0), "knee": (0, 1, 0), "ankle_pitch": (0, 1, 0), "ankle_roll": (1, 0, 0)}
 
 
 def load_mj_model(name: str) -> mujoco.MjModel:
@@ -98,7 +97,7 @@ def _check_layout(m: mujoco.MjModel) -> None:
         j = _name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
         if m.jnt_qposadr[j] != 7 + k or m.actuator_trnid[k, 0] != j:
             raise ValueError(f"joint {name!r} must be qpos {7 + k} and actuator {k}")
-        if not np.allclose(m.jnt_axis[j], _AXES[name.split("_", 1)[1]]) or np.any(m.jnt_pos[j]):
+        if not np.allclose(m.jnt_axis[j], JOINT_AXES[name.split("_", 1)[1]]) or np.any(m.jnt_pos[j]):
             raise ValueError(f"joint {name!r}: axis {m.jnt_axis[j]} / pos {m.jnt_pos[j]} break the IK's layout")
     for side in SIDES:
         parent = pelvis
