@@ -84,13 +84,13 @@
     <position name="left_hip_roll" joint="left_hip_roll" ctrlrange="-0.8 0.8"/>
     <position name="left_hip_pitch" joint="left_hip_pitch" ctrlrange="-2 1"/>
     <position name="left_knee" joint="left_knee" ctrlrange="0 2.3"/>
-    <position name="left_ankle_pitch" joint="left_ankle_pitch" ctrlrange="-1.4 1.4"/>
+    <position name="left_ankle_pitch" joint="left_ankle_pitch" ctrlrange="-1.7 1"/>
     <position name="left_ankle_roll" joint="left_ankle_roll" ctrlrange="-0.8 0.8"/>
     <position name="right_hip_yaw" joint="right_hip_yaw" ctrlrange="-1 1"/>
     <position name="right_hip_roll" joint="right_hip_roll" ctrlrange="-0.8 0.8"/>
     <position name="right_hip_pitch" joint="right_hip_pitch" ctrlrange="-2 1"/>
     <position name="right_knee" joint="right_knee" ctrlrange="0 2.3"/>
-    <position name="right_ankle_pitch" joint="right_ankle_pitch" ctrlrange="-1.4 1.4"/>
+    <position name="right_ankle_pitch" joint="right_ankle_pitch" ctrlrange="-1.7 1"/>
     <position name="right_ankle_roll" joint="right_ankle_roll" ctrlrange="-0.8 0.8"/>
   </actuator>
   <sensor>
