@@ -337,7 +337,7 @@ class Solver(_Section):
     eps_primal_infeasible: float = _static(1e-5, positive, "primal infeasibility tolerance")
     eps_dual_infeasible: float = _static(1e-5, positive, "dual infeasibility tolerance")
     scaling_iterations: int = _static(10, nonnegative_int, "Ruiz equilibration passes; 0 disables")
-    adaptive_rho: bool = _static(False, boolean, "OSQP-style ρ adaptation (refactors; off for shared factors)")
+    adaptive_rho: bool = _static(True, boolean, "OSQP-style ρ adaptation (dense: refactors, and off in solve_factored)")
     adaptive_rho_tolerance: float = _static(5.0, at_least_one, "adapt only when ρ changes by more than this factor")
     adaptive_rho_interval: int = _static(50, positive_int, "iterations between ρ updates (rounded up to a multiple of check_every)")
     warm_start: bool = _static(True, boolean, "warm-start each MPC step from the shifted previous solution")

@@ -268,12 +268,12 @@ def _timing(cfg: Config, state: GaitState, count: int) -> tuple[Array, Array, Ar
     return ds_start, ds_end, starts
 
 
-def given_sequence(cfg: Config) -> np.ndarray:
+def given_sequence(cfg: Config) -> Array:
     """The given footsteps (N, 3): entry 0 the foot that swings first, entry 1 the first support foot."""
     fs = cfg.footsteps
-    x, y = np.asarray(fs.x, float), np.asarray(fs.y, float)
-    th = np.asarray(fs.theta, float) if np.size(fs.theta) else np.zeros_like(x)
-    return np.stack([x, y, th], axis=-1)
+    x, y = jnp.asarray(fs.x), jnp.asarray(fs.y)
+    th = jnp.asarray(fs.theta) if np.shape(fs.theta)[-1] else jnp.zeros_like(x)
+    return jnp.stack([x, y, th], axis=-1)
 
 
 def initial_gait_state(cfg: Config) -> GaitState:
@@ -386,7 +386,7 @@ def check_inputs(cfg: Config) -> None:
         raise ConfigError(f"the shortest step lasts {shortest:.4g} s < mpc.sampling_time = {cfg.mpc.sampling_time}: "
                           "a step must span at least one sample")
     if cfg.footsteps.mode == "given":
-        seq = given_sequence(cfg)
+        seq = np.asarray(given_sequence(cfg))
         if seq.shape[0] < 2:
             raise ConfigError(f"footsteps.x = {np.asarray(cfg.footsteps.x).tolist()}: a given sequence needs at least "
                               "the two initial feet (entry 0 swings first, entry 1 supports first)")

@@ -218,7 +218,10 @@ def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array
     tl = timeline(plan, t, delta, P)
     op, q, l, u = build_qp(cfg, model, state, tl, known_disturbance)
     ref = reference_velocities(tl, state.lip[:, 2], delta, C)
-    sol, op_final = qp.solve_operator(op, q, l, u, cfg.solver, _warm_start(cfg, state), return_operator=True, shift=ref)
+    # an instance that failed earlier is frozen: skip its QP so that a batch does not wait on it
+    skip = jnp.where(state.failed, Status.SKIPPED, Status.UNSOLVED).astype(jnp.int32)
+    sol, op_final = qp.solve_operator(op, q, l, u, cfg.solver, _warm_start(cfg, state), status0=skip,
+                                      return_operator=True, shift=ref)
     ok = sol.status == Status.SOLVED
     u0 = jnp.stack([sol.x[0], sol.x[C]])
     w = jnp.zeros(2, state.lip.dtype) if true_disturbance is None else true_disturbance

@@ -28,6 +28,7 @@ class Status(enum.IntEnum):
     DUAL_INFEASIBLE = 4
     NON_FINITE = 5
     INVALID_INPUT = 6
+    SKIPPED = 7  # not attempted: the caller marked the instance as already failed
 
 
 @pytree_dataclass

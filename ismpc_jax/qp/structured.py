@@ -190,8 +190,8 @@ class ZmpOperator(_ZmpRows):
 class DenseCostZmpOperator(_ZmpRows):
     """The same rows with a dense cost block H shared by the coordinates (the standard-MPC baseline).
 
-    K_c = H̄ + σI + ρLᵀL (+ ρ_eq ā āᵀ) is factored once (Cholesky) for a fixed ρ, typically
-    outside the closed loop: H depends on η and δ only. No ρ adaptation.
+    K_c = H̄ + σI + ρLᵀL (+ ρ_eq ā āᵀ) is factored once (Cholesky), typically outside the closed
+    loop: H depends on η and δ only. Adapting ρ refactors (O(C³)).
     """
 
     cos: Array
@@ -229,6 +229,27 @@ class DenseCostZmpOperator(_ZmpRows):
         """The same factor for new footstep orientations (the factor does not depend on them)."""
         return replace(self, cos=jnp.cos(angles), sin=jnp.sin(angles))
 
+    def with_rho(self, rho: Array) -> "DenseCostZmpOperator":
+        """Refactor for a new ρ (its ZMP-row value; equality rows keep their ratio): O(C³)."""
+        step = jnp.asarray(rho)[0]
+        chol, MW, gamma = _dense_cost_factor(self.H, step, self.sigma, self.rho_eq_scale, self.weights, self.stability)
+        return replace(self, chol=chol, MW=MW, gamma=gamma, step=step)
+
+
+def _dense_cost_factor(Hs: Array, rho: Array, sigma: float, rho_eq_scale: float, wbar: Array, stability: bool):
+    """Cholesky factor of cH + σI + ρLᵀL and the Sherman–Morrison terms of the stability rows."""
+    C = Hs.shape[-1]
+    dtype = Hs.dtype
+    L = jnp.tril(jnp.ones((C, C), dtype))
+    K0 = Hs + sigma * jnp.eye(C, dtype=dtype) + rho * (L.T @ L)
+    chol = jnp.linalg.cholesky((K0 + K0.T) / 2)
+    if not stability:
+        return chol, jnp.zeros_like(wbar), jnp.zeros((wbar.shape[0],), dtype)
+    MW = jax.scipy.linalg.cho_solve((chol, True), wbar.T).T
+    rho_eq = rho * rho_eq_scale
+    gamma = rho_eq / (1.0 + rho_eq * jnp.sum(wbar * MW, axis=-1))
+    return chol, MW, gamma
+
 
 def dense_cost_zmp_operator(H: Array, delta: float, weights: Array | None, settings: Solver | None = None,
                             coordinates: int = 2, angles: Array | None = None) -> DenseCostZmpOperator:
@@ -242,22 +263,15 @@ def dense_cost_zmp_operator(H: Array, delta: float, weights: Array | None, setti
     mean = jnp.mean(col)
     c = 1.0 / jnp.where(mean < 1e-4, 1.0, jnp.minimum(mean, 1e4))
     Hs = c * H
-    L = jnp.tril(jnp.ones((C, C), dtype))
-    K0 = Hs + s.sigma * jnp.eye(C, dtype=dtype) + s.rho * (L.T @ L)
-    chol = jnp.linalg.cholesky((K0 + K0.T) / 2)
     stability = weights is not None
     if stability:
         w = jnp.broadcast_to(jnp.asarray(weights, dtype), (k, C))
         row_scale = 1.0 / jnp.max(jnp.abs(w), axis=-1)
         wbar = w * row_scale[:, None]
-        MW = jax.scipy.linalg.cho_solve((chol, True), wbar.T).T
-        rho_eq = s.rho * s.rho_eq_scale
-        gamma = rho_eq / (1.0 + rho_eq * jnp.sum(wbar * MW, axis=-1))
     else:
         row_scale = jnp.zeros((0,), dtype)
         wbar = jnp.zeros((k, C), dtype)
-        MW = jnp.zeros((k, C), dtype)
-        gamma = jnp.zeros((k,), dtype)
+    chol, MW, gamma = _dense_cost_factor(Hs, jnp.asarray(s.rho, dtype), s.sigma, s.rho_eq_scale, wbar, stability)
     E = jnp.concatenate([jnp.full((k * C,), 1.0 / delta, dtype), row_scale.astype(dtype)])
     return DenseCostZmpOperator(jnp.cos(angles), jnp.sin(angles), wbar, Hs, chol, MW, gamma, jnp.asarray(s.rho, dtype),
                                 jnp.ones(k * C, dtype), E, c, sigma=s.sigma, rho_eq_scale=s.rho_eq_scale, stability=stability)
