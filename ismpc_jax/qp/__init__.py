@@ -23,6 +23,7 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
+from ismpc_jax._pytree import replace as _replace
 from ismpc_jax.config import Solver
 from ismpc_jax.qp import admm, diff
 from ismpc_jax.qp.operators import DenseOperator, factor, ruiz_equilibration, row_steps
@@ -183,6 +184,9 @@ def solve(P: Array, q: Array, A: Array, l: Array, u: Array, settings: Solver | N
 # factored solve, differentiable in (q, l, u)
 # ----------------------------------------------------------------------------------------
 def _solve_factored(op, q, l, u, settings, warm):
+    if isinstance(op, DenseOperator) and settings.adaptive_rho:
+        # a factor is fixed by construction: adapting ρ would refactor (and unshare it under vmap)
+        settings = _replace(settings, adaptive_rho=False)
     dtype = op.D.dtype
     q, l, u = (jnp.asarray(v, dtype) for v in (q, l, u))
     bad = ~jnp.all(jnp.isfinite(q)) | jnp.any(jnp.isnan(l)) | jnp.any(jnp.isnan(u)) | jnp.any(l > u)
