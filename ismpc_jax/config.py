@@ -83,7 +83,7 @@ def _numeric(pred: Callable[[np.ndarray], np.ndarray], text: str, violation: Any
         if arr is None:
             return None
         if not np.all(np.isfinite(arr)):
-            return f"must be finite and {text}"
+            return "must be finite" if text == "finite" else f"must be finite and {text}"
         return None if np.all(pred(arr)) else f"must be {text}"
 
     return _example(rule, violation)

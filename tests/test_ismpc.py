@@ -1,0 +1,151 @@
+"""The closed loop: the Ch. 5 outcomes as assertions, batching, freezing on failure, bad input."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from ismpc_jax import config, ismpc, lip, swing
+from ismpc_jax.config import ConfigError
+from ismpc_jax.qp.problem import Status
+
+SIMULATE = jax.jit(ismpc.simulate, static_argnames=("steps",))
+
+
+def _run(path, **changes):
+    cfg = config.load(path)
+    if changes:
+        cfg = config.override(cfg, changes)
+    ismpc.validate(cfg)
+    return cfg, SIMULATE(cfg)
+
+
+def _offset(traj):
+    """|x_c − x_z| and |y_c − y_z| per step (K, 2)."""
+    return np.abs(np.asarray(traj.steps.com)[:, :2] - np.asarray(traj.steps.zmp))
+
+
+def test_sim2_standard_mpc_diverges_while_ismpc_stays_within_5_53():
+    """Sect. 5.6.4, Sim 2 (T_c = 1 s): the CoM of the standard MPC diverges from the ZMP; IS-MPC's obeys (5.53)."""
+    cfg, ism = _run("configs/sim2_stability.toml", **{"simulation.duration": 8.0})
+    _, std = _run("configs/sim2_stability.toml", **{"simulation.duration": 8.0, "mpc.scheme": "standard"})
+    assert int(ism.final.failed_step) == -1
+    eta = float(lip.eta(cfg.robot.com_height))
+    D = float(np.max(np.abs(np.asarray(ism.steps.zmp_velocity))))  # bound on the ZMP velocity over the run
+    assert np.all(_offset(ism) <= D / eta + 1e-6), (_offset(ism).max(0), D / eta)
+    # the standard MPC keeps its ZMP feasible but the CoM runs away: the offset grows without bound
+    off = _offset(std)[:, 1]
+    K = off.shape[0]
+    halves = [np.nanmax(off[: K // 2]), np.nanmax(off[K // 2:])]
+    assert halves[1] > 10 * D / eta and halves[1] > 5 * halves[0], halves
+
+
+def test_sim1_both_schemes_bounded():
+    """Sim 1 (T_c = 1.5 s): both gaits are stable."""
+    cfg, ism = _run("configs/sim1_stability.toml", **{"simulation.duration": 5.0})
+    _, std = _run("configs/sim1_stability.toml", **{"simulation.duration": 5.0, "mpc.scheme": "standard"})
+    assert int(ism.final.failed_step) == -1 and int(std.final.failed_step) == -1
+    assert _offset(std).max() < 0.2 and _offset(ism).max() < 0.2
+
+
+@pytest.mark.parametrize("path,fails,survives", [
+    ("configs/sim3_tails.toml", "truncated", "periodic"),  # Sim 3, Fig. 5.11
+    ("configs/sim4_tails.toml", "periodic", "anticipative"),  # Sim 4, Fig. 5.12
+])
+def test_tails_sim3_and_sim4(path, fails, survives):
+    _, bad = _run(path, **{"mpc.tail": fails, "simulation.duration": 4.0})
+    _, good = _run(path, **{"mpc.tail": survives, "simulation.duration": 4.0})
+    assert int(bad.final.failed_step) >= 0, f"{fails} should lose feasibility"
+    assert int(good.final.failed_step) == -1, f"{survives} should stay feasible"
+    # after the failure the instance is frozen and finite, and its QPs are skipped
+    k = int(bad.final.failed_step)
+    com = np.asarray(bad.steps.com)
+    assert np.all(np.isfinite(com))
+    np.testing.assert_array_equal(com[k + 1:], np.broadcast_to(com[k + 1], com[k + 1:].shape))
+    assert np.all(np.asarray(bad.steps.status)[k + 1:] == Status.SKIPPED)
+    assert np.all(np.asarray(bad.steps.failed)[k:])
+
+
+def test_zmp_stays_in_its_box_and_outputs_are_consistent():
+    cfg, traj = _run("configs/sim3_tails.toml", **{"mpc.tail": "anticipative", "simulation.duration": 3.0})
+    s = ismpc.to_numpy(traj)
+    rel = s["zmp"] - s["box_center"]
+    c, sn = np.cos(s["box_angle"]), np.sin(s["box_angle"])
+    local = np.stack([c * rel[:, 0] + sn * rel[:, 1], -sn * rel[:, 0] + c * rel[:, 1]], -1)
+    assert np.all(np.abs(local) <= s["box_half"] + 2e-4)  # to the solver's tolerance (eps 1e-4)
+    # the LIP state follows the exact model (5.7) with the applied inputs
+    eta = float(lip.eta(cfg.robot.com_height))
+    state = np.stack([s["com"][10, :2], s["com_velocity"][10], s["zmp"][10]], -1)
+    nxt = [np.asarray(lip.step(state[a], s["zmp_velocity"][10, a], eta, cfg.mpc.period)) for a in range(2)]
+    np.testing.assert_allclose([n[0] for n in nxt], s["com"][11, :2], atol=1e-9)
+    assert np.all(s["com"][:, 2] == pytest.approx(cfg.robot.com_height))
+    assert np.all(s["status"] == Status.SOLVED)
+
+
+def test_vmap_over_instances_equals_separate_runs_and_does_not_recompile():
+    base = config.override(config.preset("nao"), {"simulation.duration": 1.5, "reference.times": [0.0, 1.0],
+                                                   "reference.vx": [0.1, 0.1], "reference.vy": [0.0, 0.0],
+                                                   "reference.omega": [0.0, 0.0]})
+    variants = [
+        {},
+        {"reference.vx": [0.05, 0.15], "reference.omega": [0.0, 0.2]},
+        {"robot.com_height": 0.26, "reference.vy": [0.03, 0.0]},
+        {"simulation.initial_com": [0.005, -0.004], "gait.single_support_fraction": 0.7},
+    ]
+    cfgs = [config.override(base, v) for v in variants]
+    batch = config.stack(cfgs)
+    trajs = jax.jit(jax.vmap(ismpc.simulate))(batch)
+    for i, c in enumerate(cfgs):
+        one = SIMULATE(c)
+        np.testing.assert_allclose(trajs.steps.com[i], one.steps.com, atol=2e-5)
+        np.testing.assert_allclose(trajs.steps.zmp[i], one.steps.zmp, atol=2e-5)
+        assert int(trajs.final.failed_step[i]) == int(one.final.failed_step) == -1
+    before = SIMULATE._cache_size()
+    SIMULATE(config.override(base, {"robot.com_height": 0.3}))
+    assert SIMULATE._cache_size() == before
+
+
+@pytest.mark.parametrize("text,match", [
+    ('extends = "nao"\n[reference]\ntimes = []\nvx = []\nvy = []\nomega = []', r"reference.times = \[\]: must have at least 1 entry"),
+    ('extends = "nao"\n[gait]\ntiming = "fixed"\nstep_duration = 0.005', r"gait.step_duration = 0.005: must be >= mpc.sampling_time"),
+    ('extends = "nao"\n[mpc]\nmax_footsteps = 4', r"mpc.max_footsteps = 4: too small"),
+    ('extends = "nao"\n[simulation]\ninitial_com = [nan, 0.0]', r"simulation.initial_com = \[nan, +0.\]: entries must be finite$"),
+])
+def test_bad_input_is_rejected_before_tracing(text, match):
+    with pytest.raises(ConfigError, match=match):
+        ismpc.validate(config.loads(text))
+
+
+def test_given_sequence_needs_the_two_initial_feet():
+    cfg = config.loads('extends = "nao"\n[footsteps]\nmode = "given"\nx = [0.0]\ny = [0.05]')
+    with pytest.raises(ConfigError, match="needs at least the two initial feet"):
+        ismpc.validate(cfg)
+
+
+def test_standard_mpc_jerk_map_matches_the_model():
+    """jerk_i = η²(ẋ_c^{k+i} − ẋ_z^{k+i}) computed by stepping (5.7) equals J u + η² e2ᵀAⁱ s."""
+    eta, delta, C = lip.eta(0.78), 0.01, 30
+    rng = np.random.default_rng(0)
+    u = rng.normal(size=C) * 0.2
+    s0 = jnp.array([0.01, 0.05, -0.02])
+    J = ismpc._jerk_map(eta, delta, C)
+    Phi = ismpc._velocity_map(eta, delta, C)
+    state, jerk = s0, []
+    for i in range(C):
+        jerk.append(eta**2 * (state[1] - u[i]))
+        state = lip.step(state, u[i], eta, delta)
+    np.testing.assert_allclose(J @ u + eta**2 * Phi @ s0, np.array(jerk), atol=1e-9)
+
+
+def test_swing_foot_lifts_off_and_lands():
+    origin, target = jnp.array([0.0, 0.1, 0.0]), jnp.array([0.3, 0.12, 0.2])
+    for t, expect in ((0.0, origin), (0.6, target)):
+        pos, vel = swing.swing_pose(origin, target, 0.0, 0.6, t, 0.05)
+        np.testing.assert_allclose(np.asarray(pos)[[0, 1, 3]], expect, atol=1e-12)
+        assert float(pos[2]) == pytest.approx(0.0) and np.allclose(vel, 0.0, atol=1e-12)
+    mid, _ = swing.swing_pose(origin, target, 0.0, 0.6, 0.3, 0.05)
+    assert float(mid[2]) == pytest.approx(0.05)
+    # velocity is the derivative of the position
+    f = lambda t: swing.swing_pose(origin, target, 0.0, 0.6, t, 0.05)[0]  # noqa: E731
+    _, vel = swing.swing_pose(origin, target, 0.0, 0.6, 0.2, 0.05)
+    np.testing.assert_allclose(vel, jax.jacfwd(f)(0.2), atol=1e-9)
