@@ -415,6 +415,8 @@ class FootstepPlacement(_Section):
     orientations: bool = _static(False, boolean, "orientations are decision variables too (Sect. 6.3)")
     objective: str = _static("candidates", choice("candidates", "goal"), "track candidate footsteps, or walk to a goal")
     weight: float = _traced(1e4, positive, "β, weight of footstep deviation (or goal distance) in the cost")
+    orientation_weight: float = _traced(1e2, nonnegative, "weight of orientation deviation when orientations are variables [1/rad²]")
+    max_moving: int = _static(3, positive_int, "footstep slots that are decision variables (those landing within T_c)")
     goal: np.ndarray = _traced([0.0, 0.0, 0.0], vector(3), "goal pose (x, y, θ) for objective = 'goal'")
     goal_tolerance: float = _traced(0.05, positive, "radius of the goal region [m]")
     goal_time: float = _traced(0.0, nonnegative, "time by which the goal must be reached [s]; 0: no deadline")

@@ -153,17 +153,18 @@ def plan_orientations(theta0: Array, increments: Array, theta_max: Array, fixed:
 
         _, out = jax.lax.scan(body, theta0, (increments, fixed, fixed_theta))
         return out
-    Dm = jnp.eye(n) - jnp.eye(n, k=-1)  # θ^j − θ^{j−1}, with θ^0 moved to the right-hand side
-    e0 = jnp.zeros(n).at[0].set(1.0)
+    dtype = increments.dtype
+    Dm = jnp.eye(n, dtype=dtype) - jnp.eye(n, k=-1, dtype=dtype)  # θ^j − θ^{j−1}, with θ^0 moved to the right-hand side
+    e0 = jnp.zeros(n, dtype).at[0].set(1.0)
     target = increments + e0 * theta0
     P = Dm.T @ Dm
     q = -Dm.T @ target
-    A = jnp.concatenate([Dm, jnp.eye(n)], axis=0)
-    big = jnp.full(n, jnp.inf)
+    A = jnp.concatenate([Dm, jnp.eye(n, dtype=dtype)], axis=0)
+    big = jnp.full(n, jnp.inf, dtype)
     # the first row reads θ^1 with θ^0 moved to the bounds
     lo = jnp.concatenate([-theta_max + e0 * theta0, jnp.where(fixed, fixed_theta, -big)])
     hi = jnp.concatenate([theta_max + e0 * theta0, jnp.where(fixed, fixed_theta, big)])
-    sol = qp.solve(P + 1e-9 * jnp.eye(n), q, A, lo, hi, FOOTSTEP_SOLVER)
+    sol = qp.solve(P + 1e-9 * jnp.eye(n, dtype=dtype), q, A, lo, hi, FOOTSTEP_SOLVER)
     return sol.x
 
 
@@ -203,12 +204,13 @@ def plan_positions(p0: Array, theta_prev: Array, increments: Array, sides: Array
         _, out = jax.lax.scan(body, p0, (R, increments, lo_box, hi_box, fixed, fixed_xy, active))
         return out
     # variables (x^1..x^{n}, y^1..y^{n}); increments d = Dm p − e0 p0
-    Dm = jnp.eye(n) - jnp.eye(n, k=-1)
-    e0 = jnp.zeros(n).at[0].set(1.0)
-    D2 = jnp.kron(jnp.eye(2), Dm)
+    dtype = increments.dtype
+    Dm = jnp.eye(n, dtype=dtype) - jnp.eye(n, k=-1, dtype=dtype)
+    e0 = jnp.zeros(n, dtype).at[0].set(1.0)
+    D2 = jnp.kron(jnp.eye(2, dtype=dtype), Dm)
     offset = jnp.concatenate([e0 * p0[0], e0 * p0[1]])
     target = jnp.concatenate([increments[:, 0], increments[:, 1]]) + offset
-    P = D2.T @ D2 + 1e-9 * jnp.eye(2 * n)
+    P = D2.T @ D2 + 1e-9 * jnp.eye(2 * n, dtype=dtype)
     q = -D2.T @ target
     # kinematic rows: R_{j-1}ᵀ d_j, rows (local x of each step, local y of each step)
     c, s = R[:, 0, 0], R[:, 1, 0]
@@ -216,11 +218,11 @@ def plan_positions(p0: Array, theta_prev: Array, increments: Array, sides: Array
     rows_y = jnp.concatenate([-s[:, None] * Dm, c[:, None] * Dm], axis=1)
     shift_x = c * e0 * p0[0] + s * e0 * p0[1]  # the p0 part moved to the bounds
     shift_y = -s * e0 * p0[0] + c * e0 * p0[1]
-    inf = jnp.full(n, jnp.inf)
+    inf = jnp.full(n, jnp.inf, dtype)
     active = jnp.ones(n, bool).at[0].set(free_first)
     lo_k = jnp.concatenate([jnp.where(active, lo_box[:, 0] + shift_x, -inf), jnp.where(active, lo_box[:, 1] + shift_y, -inf)])
     hi_k = jnp.concatenate([jnp.where(active, hi_box[:, 0] + shift_x, inf), jnp.where(active, hi_box[:, 1] + shift_y, inf)])
-    A = jnp.concatenate([rows_x, rows_y, jnp.eye(2 * n)], axis=0)
+    A = jnp.concatenate([rows_x, rows_y, jnp.eye(2 * n, dtype=dtype)], axis=0)
     fx2 = jnp.concatenate([fixed, fixed])
     fv = jnp.concatenate([fixed_xy[:, 0], fixed_xy[:, 1]])
     lo = jnp.concatenate([lo_k, jnp.where(fx2, fv, -jnp.inf)])
@@ -286,11 +288,13 @@ def initial_gait_state(cfg: Config) -> GaitState:
     else:
         com = jnp.asarray(cfg.simulation.initial_com)
         ell = jnp.asarray(g.coronal_distance)
-        support = jnp.stack([com[0], com[1] + first * ell / 2, 0.0])
-        swing = jnp.stack([com[0], com[1] - first * ell / 2, 0.0])
+        zero = jnp.zeros((), com.dtype)
+        support = jnp.stack([com[0], com[1] + first * ell / 2, zero])
+        swing = jnp.stack([com[0], com[1] - first * ell / 2, zero])
     mid = (support + swing) / 2
-    return GaitState(mid, jnp.asarray(0.0), swing, jnp.asarray(0.0), jnp.asarray(0, jnp.int32),
-                     jnp.asarray(first), support)
+    dtype = mid.dtype
+    return GaitState(mid, jnp.asarray(0.0, dtype), swing, jnp.asarray(0.0, dtype), jnp.asarray(0, jnp.int32),
+                     jnp.asarray(first, dtype), support)
 
 
 def plan(cfg: Config, state: GaitState, t: Array, method: str | None = None, given: Array | None = None) -> Plan:
@@ -328,7 +332,7 @@ def plan(cfg: Config, state: GaitState, t: Array, method: str | None = None, giv
         foot_side = jnp.where(virtual, state.first_side, state.support_side)
         start_time = jnp.where(virtual, ds_end[0], state.step_start)
         R0 = _rot(support_foot[2])
-        centre = support_foot[:2] - foot_side * (R0 @ jnp.array([0.0, 1.0])) * ell / 2
+        centre = support_foot[:2] - foot_side * R0[:, 1] * ell / 2
         # footstep j ≥ 1 takes the template pose at ds_end[j−1], when it becomes the support
         pose_t = integrate_template(jnp.concatenate([centre, support_foot[2:]]), start_time, ref.times, ref.vx, ref.vy,
                                     ref.omega, ds_end)  # (F−1, 3)

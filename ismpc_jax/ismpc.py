@@ -21,8 +21,9 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from ismpc_jax import constraints, footsteps, lip, qp
+from ismpc_jax import constraints, footsteps, lip, placement, qp
 from ismpc_jax._pytree import pytree_dataclass
+from ismpc_jax._pytree import replace as _replace
 from ismpc_jax.config import Config
 from ismpc_jax.config import cast as config_cast
 from ismpc_jax.footsteps import GaitState, Plan
@@ -60,6 +61,7 @@ class MpcState:
     failed: Array  # () bool
     failed_step: Array  # () int32, −1 while feasible
     step: Array  # () int32
+    footsteps: Array  # (M, 3) footsteps chosen by automatic placement at the last step (Ch. 6)
 
 
 @pytree_dataclass
@@ -127,16 +129,17 @@ def prepare(cfg: Config) -> Model:
     C, delta = cfg.mpc.control_samples, cfg.mpc.sampling_time
     eta = lip.eta(cfg.robot.com_height, cfg.robot.gravity)
     weights = constraints.stability_weights(eta, delta, C, cfg.mpc.tail)
-    given = jnp.asarray(footsteps.given_sequence(cfg)) if cfg.footsteps.mode == "given" else jnp.zeros((0, 3))
+    dtype = jnp.asarray(eta).dtype
+    given = jnp.asarray(footsteps.given_sequence(cfg)) if cfg.footsteps.mode == "given" else jnp.zeros((0, 3), dtype)
     if cfg.mpc.scheme == "standard":
         J = _jerk_map(eta, delta, C)
         H = 2 * cfg.mpc.jerk_weight * J.T @ J
         baseline = structured.dense_cost_zmp_operator(H, delta, None, cfg.solver)
         vmap_ = _velocity_map(eta, delta, C)
     else:
-        J = jnp.zeros((0, 0))
+        J = jnp.zeros((0, 0), dtype)
         baseline = None
-        vmap_ = jnp.zeros((0, 3))
+        vmap_ = jnp.zeros((0, 3), dtype)
     return Model(eta, weights, vmap_, baseline, J, given)
 
 
@@ -149,12 +152,22 @@ def initial_state(cfg: Config) -> MpcState:
     sim = cfg.simulation
     com, vel, zmp = (jnp.asarray(v) for v in (sim.initial_com, sim.initial_com_velocity, sim.initial_zmp))
     state = jnp.stack([com, vel, zmp], axis=-1)  # (2, 3)
-    C = cfg.mpc.control_samples
-    m = 2 * C + (2 if cfg.mpc.scheme == "ismpc" else 0)
+    n, m = qp_size(cfg)
     dtype = state.dtype
-    return MpcState(state, footsteps.initial_gait_state(cfg), jnp.asarray(0.0, dtype), jnp.zeros(2 * C, dtype),
+    M = cfg.footstep_placement.max_moving
+    return MpcState(state, footsteps.initial_gait_state(cfg), jnp.asarray(0.0, dtype), jnp.zeros(n, dtype),
                     jnp.zeros(m, dtype), jnp.asarray(cfg.solver.rho, dtype), jnp.asarray(False),
-                    jnp.asarray(-1, jnp.int32), jnp.asarray(0, jnp.int32))
+                    jnp.asarray(-1, jnp.int32), jnp.asarray(0, jnp.int32), jnp.zeros((M, 3), dtype))
+
+
+def qp_size(cfg: Config) -> tuple[int, int]:
+    """(n, m) of the MPC's QP for this config."""
+    C = cfg.mpc.control_samples
+    n, m = 2 * C, 2 * C + (2 if cfg.mpc.scheme == "ismpc" else 0)
+    if cfg.footstep_placement.automatic:
+        n_v, m_e = placement.sizes(cfg)
+        n, m = n + n_v, m + m_e
+    return n, m
 
 
 def reference_velocities(tl: Timeline, zmp: Array, delta: float, C: int) -> Array:
@@ -188,6 +201,25 @@ def build_qp(cfg: Config, model: Model, state: MpcState, tl: Timeline, known_dis
     return op, jnp.zeros(2 * C, dtype), jnp.concatenate([l_z, b]), jnp.concatenate([u_z, b])
 
 
+def build_placement_qp(cfg: Config, model: Model, state: MpcState, plan: Plan, tl: Timeline,
+                       known_disturbance: Array | None = None) -> placement.PlacementQP:
+    """The automatic-placement QP (Ch. 6) at t_k; see ``placement.build``."""
+    C, P, delta = cfg.mpc.control_samples, cfg.mpc.preview_samples, cfg.mpc.sampling_time
+    eta, x = model.eta, state.lip
+    zmp = x[:, 2]
+    b = constraints.stability_rhs(lip.unstable_component(x, eta), zmp, tl, eta, delta, C, P, cfg.mpc.tail,
+                                  cfg.mpc.residual_tail, known_disturbance)
+    shrink = None
+    if cfg.robust.restriction != "none":
+        rel_t = tl.time[1:C + 1] - tl.time[0]
+        shrink = constraints.restriction(rel_t, cfg.robust.restriction_slope, tl.half_size[1:C + 1],
+                                         cfg.robust.restriction, cfg.robust.restriction_margin)
+    heading = None
+    if cfg.footstep_placement.objective == "goal":
+        heading = placement.goal_heading(cfg, plan.pose[0], cfg.footstep_placement.max_moving)
+    return placement.build(cfg, plan, tl, zmp, model.weights, b, state.rho, state.time, state.footsteps, heading, shrink)
+
+
 def _shift(v: Array, C: int, k: int) -> Array:
     """Shift a per-coordinate horizon vector (k·C,) by one sample, repeating the last."""
     V = v.reshape(k, C)
@@ -198,9 +230,10 @@ def _warm_start(cfg: Config, state: MpcState) -> qp.WarmStart:
     C = cfg.mpc.control_samples
     if abs(cfg.mpc.period - cfg.mpc.sampling_time) > 1e-12:
         return qp.WarmStart(state.warm_x, None, state.warm_y)  # the grid moved by a fraction of δ
-    y = state.warm_y
+    x, y = state.warm_x, state.warm_y
+    x_u = _shift(x[: 2 * C], C, 2)
     y_zmp = _shift(y[: 2 * C], C, 2)
-    return qp.WarmStart(_shift(state.warm_x, C, 2), None, jnp.concatenate([y_zmp, y[2 * C:]]))
+    return qp.WarmStart(jnp.concatenate([x_u, x[2 * C:]]), None, jnp.concatenate([y_zmp, y[2 * C:]]))
 
 
 def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array | None = None,
@@ -216,26 +249,52 @@ def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array
     t = state.time
     plan = footsteps.plan(cfg, state.gait, t, given=_given(cfg, model))
     tl = timeline(plan, t, delta, P)
-    op, q, l, u = build_qp(cfg, model, state, tl, known_disturbance)
     ref = reference_velocities(tl, state.lip[:, 2], delta, C)
+    automatic = cfg.footstep_placement.automatic
+    if automatic:
+        built = build_placement_qp(cfg, model, state, plan, tl, known_disturbance)
+        op, q, l, u = built.op, built.q, built.l, built.u
+        ref = jnp.concatenate([ref, built.reference])
+    else:
+        op, q, l, u = build_qp(cfg, model, state, tl, known_disturbance)
+    warm = _warm_start(cfg, state)
+    if automatic:
+        # footstep part: the footsteps chosen last time (already moved down a slot if the support changed)
+        fs = state.footsteps
+        last = jnp.concatenate([fs[:, 0], fs[:, 1]] + ([fs[:, 2]] if cfg.footstep_placement.orientations else []))
+        v0 = jnp.where(state.step > 0, last, built.reference)
+        warm = qp.WarmStart(jnp.concatenate([warm.x[: 2 * C], v0]), None, warm.y)
     # an instance that failed earlier is frozen: skip its QP so that a batch does not wait on it
     skip = jnp.where(state.failed, Status.SKIPPED, Status.UNSOLVED).astype(jnp.int32)
-    sol, op_final = qp.solve_operator(op, q, l, u, cfg.solver, _warm_start(cfg, state), status0=skip,
+    sol, op_final = qp.solve_operator(op, q, l, u, cfg.solver, warm, status0=skip,
                                       return_operator=True, shift=ref)
     ok = sol.status == Status.SOLVED
+    chosen = state.footsteps
+    if automatic:
+        # the MPC's footsteps replace the candidates: the swing foot and the next support follow them
+        M = cfg.footstep_placement.max_moving
+        chosen = placement.chosen_footsteps(cfg, plan, sol.x)
+        chosen = jnp.where(ok, chosen, plan.pose[1:M + 1])
+        plan = _replace(plan, pose=plan.pose.at[1:M + 1].set(chosen))
     u0 = jnp.stack([sol.x[0], sol.x[C]])
     w = jnp.zeros(2, state.lip.dtype) if true_disturbance is None else true_disturbance
     eta = model.eta
     new_lip = jax.vmap(lambda s, v, wi: lip.step(s, v, eta, period, wi))(state.lip, u0, w)
     new_gait = footsteps.advance(state.gait, plan, t + period)
+    switched = new_gait.step_count != state.gait.step_count
+    # slots move down by one when the next support takes over
+    next_chosen = jnp.where(switched, jnp.concatenate([chosen[1:], plan.pose[cfg.footstep_placement.max_moving + 1:
+                                                                             cfg.footstep_placement.max_moving + 2]]),
+                            chosen)
     failed = state.failed | ~ok
     newly = failed & ~state.failed
     keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(failed, b, a), new, old)  # noqa: E731
     rho = op_final.step if hasattr(op_final, "step") else state.rho
     nxt = MpcState(
-        keep(new_lip, state.lip), keep(new_gait, state.gait), keep(t + period, t),
+        keep(new_lip, state.lip), keep(new_gait, state.gait), t + period,  # time runs on; the rest freezes
         keep(sol.x, state.warm_x), keep(sol.y, state.warm_y), keep(jnp.asarray(rho, state.rho.dtype), state.rho),
         failed, jnp.where(newly, state.step, state.failed_step).astype(jnp.int32), state.step + 1,
+        keep(next_chosen, state.footsteps),
     )
     com = state.lip[:, 0]
     swing, _ = swing_foot(state.gait, plan, t, cfg.gait.step_height)

@@ -42,7 +42,8 @@ def swing_foot(state: GaitState, plan: Plan, t: Array, height: Array) -> tuple[A
     """
     pos, vel = swing_pose(state.swing_origin, plan.pose[1], state.step_start, plan.ds_start[0], t, height)
     resting = state.support_side == 0
-    still = jnp.concatenate([state.swing_origin[:2], jnp.zeros(1), state.swing_origin[2:]])
+    dtype = state.swing_origin.dtype
+    still = jnp.concatenate([state.swing_origin[:2], jnp.zeros(1, dtype), state.swing_origin[2:]])
     pos = jnp.where(resting, still, pos)
-    vel = jnp.where(resting, jnp.zeros(4), vel)
+    vel = jnp.where(resting, jnp.zeros(4, dtype), vel)
     return pos, vel

@@ -48,11 +48,35 @@ def cumsum_eigenbasis(C: int) -> tuple[np.ndarray, np.ndarray]:
     return lam, V
 
 
+@functools.lru_cache(maxsize=64)
+def _ones_lower(C: int) -> np.ndarray:
+    return np.tril(np.ones((C, C)))
+
+
+def _by_product(C: int) -> bool:
+    """Cumulative sums as products with L on accelerators and for short horizons, else ``jnp.cumsum``.
+
+    Measured on the 2-core CPU (float32): for C = 100 the product is as fast for one instance
+    and 2.5× faster in batches of 64; for C = 320 ``jnp.cumsum`` is 5× faster for one instance
+    (XLA lowers it to a reduce-window as wide as the horizon, which loses in batches). GPUs run
+    the product on their matrix units.
+    """
+    return jax.default_backend() != "cpu" or C <= 128
+
+
 def _cumsum(U: Array) -> Array:
+    """Cumulative sum along the last axis: L U per row, L the lower-triangular ones matrix."""
+    C = U.shape[-1]
+    if _by_product(C):
+        return U @ jnp.asarray(_ones_lower(C), U.dtype).T
     return jnp.cumsum(U, axis=-1)
 
 
 def _rcumsum(G: Array) -> Array:
+    """Reversed cumulative sum (Lᵀ G per row) along the last axis."""
+    C = G.shape[-1]
+    if _by_product(C):
+        return G @ jnp.asarray(_ones_lower(C), G.dtype)
     return jnp.flip(jnp.cumsum(jnp.flip(G, -1), axis=-1), -1)
 
 
@@ -145,6 +169,7 @@ class ZmpOperator(_ZmpRows):
     sigma: float = static_field(1e-6)
     rho_eq_scale: float = static_field(1e3)
     stability: bool = static_field(True)
+    height_cost: bool = static_field(False)  # H_c has a LᵀL term (the vertical ZMP cost of Ch. 8)
 
     # eigen-diagonal of K; O(kC), recomputed from ρ
     def _diag(self) -> Array:
@@ -154,7 +179,8 @@ class ZmpOperator(_ZmpRows):
     def pmatvec(self, x: Array) -> Array:
         U = x.reshape(self.k, self.C)
         out = self.cost0[:, None] * U
-        out = out + self.cost1[:, None] * _rcumsum(_cumsum(U))
+        if self.height_cost:
+            out = out + self.cost1[:, None] * _rcumsum(_cumsum(U))
         return (self.c * out).reshape(-1)
 
     def kkt_solve(self, rhs: Array) -> Array:
@@ -317,5 +343,7 @@ def zmp_operator(angles: Array, delta: float, weights: Array | None, settings: S
     m_zmp = k * C
     E = jnp.concatenate([jnp.full((m_zmp,), 1.0 / delta, dtype), row_scale.astype(dtype)])
     step = jnp.asarray(s.rho if rho is None else rho, dtype)
+    height_cost = not (isinstance(cost1, (int, float)) and cost1 == 0)
     return ZmpOperator(jnp.cos(angles), jnp.sin(angles), wbar, V, lam, h0, h1, wbar @ V, step,
-                       jnp.ones(k * C, dtype), E, c, sigma=s.sigma, rho_eq_scale=s.rho_eq_scale, stability=stability)
+                       jnp.ones(k * C, dtype), E, c, sigma=s.sigma, rho_eq_scale=s.rho_eq_scale, stability=stability,
+                       height_cost=height_cost)

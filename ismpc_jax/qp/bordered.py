@@ -1,0 +1,185 @@
+"""IS-MPC QP with a few extra decision variables (automatic footstep placement, Ch. 6).
+
+Variables x = (u, v): u the ZMP velocities handled by a ``ZmpOperator`` (shared eigenbasis
+factor), v a handful of footstep variables (positions, optionally orientations). Rows:
+
+  * ZMP rows: those of the base operator minus the footstep part, R_iᵀ(L_i U − W_i V_f) in scaled
+    units, where W (C, M) holds the weights of the footsteps in the box centre of sample i
+    ((5.12): (1 − s) on the current support point, s on the next). The same W serves x and y;
+  * the base operator's stability rows (on u only);
+  * extra rows on v alone (kinematic constraint (5.3) or its linearization (6.3), |Δθ| ≤ θ_max,
+    fixed footsteps as equalities), dense and small.
+
+The rotations cancel again in AᵀRA (the same R_i multiplies u and v in each pair), so
+K_uu is the base operator's matrix and K_uv = −ρ Lᵀ W per axis. The KKT solve eliminates v by
+its Schur complement S = K_vv − K_vu K_uu⁻¹ K_uv (n_v × n_v), built once per QP from n_v base
+solves; each iteration then costs one base solve, two products with W and a small solve.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from jax import Array
+
+from ismpc_jax._pytree import pytree_dataclass, replace, static_field
+from ismpc_jax.qp.structured import ZmpOperator, _cumsum, _rcumsum
+
+__all__ = ["BorderedZmpOperator", "bordered_operator"]
+
+
+@pytree_dataclass
+class BorderedZmpOperator:
+    """Scaled operator for x = (u (kC,), v (n_v,)); see the module docstring."""
+
+    base: ZmpOperator
+    W: Array  # (C, M) scaled footstep weights in the ZMP box centres
+    extra: Array  # (m_e, n_v) scaled rows on v
+    cost_v: Array  # (n_v,) diagonal of the scaled cost on v
+    Z: Array  # (C, M) K_uu⁻¹ K_uv for one axis's footstep columns (the same for x and y)
+    S_inv: Array  # (n_v, n_v) inverse of the Schur complement (small and well conditioned: a mat-vec per solve)
+    D_v: Array  # (n_v,) column scaling of v
+    E_extra: Array  # (m_e,) row scaling of the extra rows
+    rho_extra: Array  # (m_e,) ρ of the extra rows relative to the base ρ (1, or rho_eq_scale on equalities)
+    M: int = static_field(0)  # footstep positions per axis (the first 2M entries of v are f_x, f_y)
+
+    @property
+    def n_u(self) -> int:
+        return self.base.k * self.base.C
+
+    @property
+    def m_base(self) -> int:
+        return self.base.E.shape[0]
+
+    @property
+    def sigma(self) -> float:
+        return self.base.sigma
+
+    @property
+    def step(self) -> Array:
+        return self.base.step
+
+    @property
+    def D(self) -> Array:
+        return jnp.concatenate([self.base.D, self.D_v])
+
+    @property
+    def E(self) -> Array:
+        return jnp.concatenate([self.base.E, self.E_extra])
+
+    @property
+    def c(self) -> Array:
+        return self.base.c
+
+    @property
+    def rho(self) -> Array:
+        return jnp.concatenate([self.base.rho, self.base.step * self.rho_extra])
+
+    def _footsteps(self, v: Array) -> Array:
+        """(2, M) scaled footstep positions (x, y)."""
+        return v[: 2 * self.M].reshape(2, self.M)
+
+    def _zmp_shift(self, v: Array) -> Array:
+        """R_iᵀ(W V_f) per pair, (2, C), in the rotated layout of the base rows."""
+        centre = self._footsteps(v) @ self.W.T  # (2, C)
+        return self.base._rotate(centre)[:2]
+
+    def matvec(self, x: Array) -> Array:
+        u, v = x[: self.n_u], x[self.n_u:]
+        rows = self.base.matvec(u)
+        k, C = self.base.k, self.base.C
+        shift = self._zmp_shift(v).reshape(-1)
+        rows = rows.at[: 2 * C].add(-shift)
+        return jnp.concatenate([rows, self.extra @ v])
+
+    def rmatvec(self, y: Array) -> Array:
+        y_base, y_extra = y[: self.m_base], y[self.m_base:]
+        C = self.base.C
+        g_u = self.base.rmatvec(y_base)
+        G = y_base[: 2 * C].reshape(2, C)
+        back = self.base._rotate_back(jnp.concatenate([G, jnp.zeros((self.base.k - 2, C), G.dtype)]))[:2]
+        g_f = -(back @ self.W).reshape(-1)  # (2M,)
+        g_v = self.extra.T @ y_extra
+        g_v = g_v.at[: 2 * self.M].add(g_f)
+        return jnp.concatenate([g_u, g_v])
+
+    def pmatvec(self, x: Array) -> Array:
+        u, v = x[: self.n_u], x[self.n_u:]
+        return jnp.concatenate([self.base.pmatvec(u), self.cost_v * v])
+
+    def _kuv_apply(self, v: Array) -> Array:
+        """K_uv v = −ρ Lᵀ (W V_f) per axis, (kC,)."""
+        centre = self._footsteps(v) @ self.W.T  # (2, C)
+        out = -self.base.step * _rcumsum(centre)
+        pad = jnp.zeros((self.base.k - 2, self.base.C), out.dtype)
+        return jnp.concatenate([out, pad]).reshape(-1)
+
+    def _kvu_apply(self, u: Array) -> Array:
+        """K_vu u = −ρ Wᵀ L U per axis, (n_v,)."""
+        U = u.reshape(self.base.k, self.base.C)[:2]
+        f = -self.base.step * (_cumsum(U) @ self.W)  # (2, M)
+        return jnp.zeros(self.extra.shape[1], u.dtype).at[: 2 * self.M].set(f.reshape(-1))
+
+    def kkt_solve(self, rhs: Array) -> Array:
+        r_u, r_v = rhs[: self.n_u], rhs[self.n_u:]
+        x_u0 = self.base.kkt_solve(r_u)
+        x_v = self.S_inv @ (r_v - self._kvu_apply(x_u0))
+        corr = self._footsteps(x_v) @ self.Z.T  # (2, C): Z x_v per axis
+        pad = jnp.zeros((self.base.k - 2, self.base.C), corr.dtype)
+        return jnp.concatenate([x_u0 - jnp.concatenate([corr, pad]).reshape(-1), x_v])
+
+    def with_rho(self, rho: Array) -> "BorderedZmpOperator":
+        base = self.base.with_rho(rho[: self.m_base])
+        return _factor(replace(self, base=base))
+
+    def dense(self) -> tuple[Array, Array]:
+        """Unscaled dense (P, A)."""
+        P_u, A_u = self.base.dense()
+        n_u, n_v = self.n_u, self.extra.shape[1]
+        C = self.base.C
+        D_v = self.D_v
+        # ZMP rows on f: unscaled the footsteps enter as −R_iᵀ W_i f (scaled: E = 1/δ and D_f = δ cancel)
+        cos, sin = self.base.cos, self.base.sin
+        Wd = self.W
+        A_f = jnp.zeros((self.m_base, n_v), A_u.dtype)
+        A_f = A_f.at[:C, : self.M].set(-cos[:, None] * Wd).at[:C, self.M:2 * self.M].set(-sin[:, None] * Wd)
+        A_f = A_f.at[C:2 * C, : self.M].set(sin[:, None] * Wd).at[C:2 * C, self.M:2 * self.M].set(-cos[:, None] * Wd)
+        A_e = self.extra / (self.E_extra[:, None] * D_v[None, :])
+        A = jnp.block([[A_u, A_f], [jnp.zeros((A_e.shape[0], n_u), A_u.dtype), A_e]])
+        P = jax.scipy.linalg.block_diag(P_u, jnp.diag(self.cost_v / (self.c * D_v**2)))
+        return P, A
+
+
+def _factor(op: BorderedZmpOperator) -> BorderedZmpOperator:
+    """Z = K_uu⁻¹ K_uv and the Schur complement's inverse, for the current ρ.
+
+    K_uu is the same for x and y and K_uv = −ρ Lᵀ W on each axis, so one (C, M) block Z serves
+    both; it is applied in the base operator's eigenbasis, K_uu⁻¹ = V diag(d) Vᵀ minus the
+    stability row's rank-one term.
+    """
+    base, M = op.base, op.M
+    rho = base.step
+    K_uv1 = -rho * _rcumsum(op.W.T).T  # (C, M): −ρ Lᵀ W
+    d = base._diag()[0]  # (C,) identical rows for x and y
+    T = d[:, None] * (base.V.T @ K_uv1)
+    if base.stability:
+        rho_eq = rho * base.rho_eq_scale
+        dv = d * base.weights_v[0]
+        gamma = rho_eq / (1.0 + rho_eq * jnp.sum(dv * base.weights_v[0]))
+        T = T - gamma * dv[:, None] * (dv @ (base.V.T @ K_uv1))[None, :]
+    Z = base.V @ T  # (C, M)
+    K_vv = jnp.diag(op.cost_v + op.sigma) + rho * (op.extra.T * op.rho_extra[None, :]) @ op.extra
+    block = rho * (op.W.T @ op.W) - K_uv1.T @ Z  # the footstep block of K_vv − K_vu Z, per axis
+    S = K_vv.at[:M, :M].add(block).at[M:2 * M, M:2 * M].add(block)
+    S = (S + S.T) / 2
+    return replace(op, Z=Z, S_inv=jnp.linalg.inv(S))
+
+
+def bordered_operator(base: ZmpOperator, W: Array, extra: Array, cost_v: Array, M: int, D_v: Array, E_extra: Array,
+                      rho_extra: Array) -> BorderedZmpOperator:
+    """Assemble and factor (all arguments in scaled units; see the module docstring)."""
+    n_v = extra.shape[1]
+    dtype = W.dtype
+    op = BorderedZmpOperator(base, W, extra, cost_v, jnp.zeros((base.C, M), dtype),
+                             jnp.eye(n_v, dtype=dtype), D_v, E_extra, rho_extra, M=M)
+    return _factor(op)
