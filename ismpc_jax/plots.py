@@ -231,8 +231,11 @@ def mark_failure(ax, t_fail: float | None, label: bool = True) -> None:
         return
     ax.axvline(t_fail, color=COLORS["failure"], ls="-.", lw=1.2)
     if label:
-        ax.annotate(f"infeasible at t = {t_fail:.2f} s", xy=(t_fail, 1.0), xycoords=("data", "axes fraction"),
-                    xytext=(-3, -12), textcoords="offset points", fontsize=8, color=COLORS["failure"], ha="right")
+        lo, hi = ax.get_xlim()
+        right = t_fail > (lo + hi) / 2  # put the text on the side with room
+        ax.annotate(f"infeasible at t = {t_fail:.2f} s", xy=(t_fail, 0.0), xycoords=("data", "axes fraction"),
+                    xytext=(-4 if right else 4, 5), textcoords="offset points", fontsize=8, color=COLORS["failure"],
+                    ha="right" if right else "left")
 
 
 def _limits(points: np.ndarray, margin: float) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -246,21 +249,26 @@ def _limits(points: np.ndarray, margin: float) -> tuple[tuple[float, float], tup
 # figures
 # --------------------------------------------------------------------------------------
 def top_view(traj: Mapping[str, np.ndarray], cfg: Any, ax=None, *, boxes: bool = False, title: str | None = None,
-             legend: bool = True):
+             legend: bool = True, unique: bool = True):
     """Top view of a run: footsteps (rotated sole rectangles, magenta left / cyan right), ZMP black, CoM red.
 
     Args:
         traj: ``ismpc.to_numpy`` dict.
         boxes: also outline the ZMP admissible regions of single support and the initial double support
             (the "given footstep sequence" of Figs 5.8-5.12).
+        unique: draw a footprint stepped on several times (Sim. 4) once.
     The view is framed on the footsteps and the ZMP: a diverging CoM leaves the frame, and a note
-    says when.
+    says when. A failure is marked at the ZMP where it happened.
     Returns the axes.
     """
     if ax is None:
         _, axes = new_figure(size=(7.0, 4.0))
         ax = axes[0, 0]
     poses, sides = footstep_list(traj)
+    if unique and len(poses):
+        keys = np.round(np.column_stack([poses, sides]), 9)
+        _, first = np.unique(keys, axis=0, return_index=True)
+        poses, sides = poses[np.sort(first)], sides[np.sort(first)]
     length, width = _get(cfg, "robot", "foot_length"), _get(cfg, "robot", "foot_width")
     draw_footsteps(ax, poses, sides, length, width)
     pts = [poses[:, :2]] if len(poses) else []
@@ -274,6 +282,13 @@ def top_view(traj: Mapping[str, np.ndarray], cfg: Any, ax=None, *, boxes: bool =
     ok[:_valid_steps(traj)] = True  # up to and including the failing step; the frozen rest is not drawn
     ax.plot(zmp[ok, 0], zmp[ok, 1], color=COLORS["zmp"], lw=1.2, label="ZMP")
     ax.plot(com[ok, 0], com[ok, 1], color=COLORS["com"], lw=1.2, label="CoM")
+    t_fail = failure_time(traj)
+    if t_fail is not None:
+        k = _valid_steps(traj) - 1
+        ax.plot(zmp[k, 0], zmp[k, 1], marker="X", ms=9, color=COLORS["failure"], ls="none",
+                label=f"infeasible at t = {t_fail:.2f} s")
+        ax.annotate(f"infeasible at t = {t_fail:.2f} s", xy=(zmp[k, 0], zmp[k, 1]), xytext=(6, -14),
+                    textcoords="offset points", fontsize=8, color=COLORS["failure"])
     pts.append(zmp[ok])
     xlim, ylim = _limits(np.concatenate(pts), margin=max(length, width))
     ax.set_xlim(*xlim)
@@ -342,11 +357,11 @@ def time_series(traj: Mapping[str, np.ndarray], cfg: Any = None, axes=None, *, t
         ax.plot(t[:n], hi[:n, i], color=COLORS["bounds"], lw=1.0)
         ax.plot(t[:n], zmp[:n, i], color=COLORS["zmp"], lw=1.2, label="ZMP")
         ax.plot(t[:n], com[:n, i], color=COLORS["com"], lw=1.2, label="CoM")
-        mark_failure(ax, t_fail, label=(i == 0))
         if clip is not None and n:
             ax.set_ylim(float(np.min(lo[:n, i])) - clip, float(np.max(hi[:n, i])) + clip)
         ax.set_ylabel(f"{name} [m]")
         ax.set_xlim(*_time_span(t, n))
+        mark_failure(ax, t_fail, label=(i == 0))
     axes[-1].set_xlabel("t [s]")
     if title:
         axes[0].set_title(title, fontsize=10)
