@@ -1,46 +1,132 @@
-"""`ismpc` command line: thin, it parses arguments and calls the library."""
+"""`ismpc` command line: thin, it parses arguments and calls the library.
+
+* ``ismpc walk --config FILE [--duration S] [--out DIR] [--dtype float32|float64]`` runs the closed loop
+  of a config and writes DIR/walk.npz (``ismpc.to_numpy``), DIR/config.toml (the resolved config),
+  DIR/top_view.png and DIR/time_series.png, then prints a summary. DIR defaults to
+  results/<config file stem>.
+* ``ismpc demo [--duration S] [--out DIR] [--dtype ...]`` does the same on the embedded HRP-4 preset
+  (the Ch. 10 L-walk, 10 s); DIR defaults to results/demo.
+
+Only what the user passes is overridden (``--duration`` sets ``simulation.duration``). Exit status: 0
+when the gait stays feasible, 1 when its QP fails during the run, 2 for a bad config or bad
+arguments (one line ``ismpc: error: ...``).
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
 import time
+from pathlib import Path
 
-__all__ = ["main"]
+__all__ = ["main", "build_parser", "walk", "summary"]
+
+
+def summary(data, cfg, timing: dict[str, float], source: str) -> str:
+    """A short report of a run: feasibility, distance walked, CoM-ZMP deviation, solver iterations, speed."""
+    import numpy as np
+
+    from ismpc_jax.qp import Status
+
+    K = len(data["time"])
+    k_fail = int(data["failed_step"])
+    n = K if k_fail < 0 else k_fail + 1
+    com = np.asarray(data["com"])[:n, :2]
+    path = float(np.sum(np.linalg.norm(np.diff(com, axis=0), axis=1)))
+    net = com[-1] - com[0]
+    dev = np.max(np.abs(com - np.asarray(data["zmp"])[:n]), axis=0)
+    solved = np.asarray(data["iterations"])[: n if k_fail < 0 else k_fail]
+    m = cfg.mpc
+    lines = [
+        f"ismpc: {source}: robot {cfg.robot.name}, scheme {m.scheme}, tail {m.tail}, "
+        f"{cfg.simulation.duration:g} s = {K} MPC steps of {m.period * 1e3:g} ms (T_c {m.control_horizon:g} s, T_p {m.preview_horizon:g} s)",
+        ("  feasible throughout" if k_fail < 0 else
+         f"  FAILED at t = {float(data['time'][k_fail]):.3f} s (step {k_fail}, QP status "
+         f"{Status(int(data['status'][k_fail])).name}); the state is frozen from there"),
+        f"  distance walked: CoM path {path:.3f} m, net ({net[0]:+.3f}, {net[1]:+.3f}) m; "
+        f"max |x_c − x_z| {dev[0]:.4f} m, |y_c − y_z| {dev[1]:.4f} m",
+        (f"  solver iterations: mean {np.mean(solved):.1f}, max {int(np.max(solved))}" if solved.size else
+         "  solver iterations: none solved"),
+        f"  compile {timing['compile_s']:.1f} s, run {timing['run_s']:.2f} s = {K / max(timing['run_s'], 1e-9):.0f} MPC steps/s",
+    ]
+    return "\n".join(lines)
+
+
+def walk(cfg, out: Path, source: str, dtype: str | None = None) -> int:
+    """Run the closed loop of ``cfg``, write the results under ``out`` and print a summary. Returns the exit status."""
+    import jax
+    import numpy as np
+
+    from ismpc_jax import config, ismpc, plots
+
+    if dtype == "float64":
+        jax.config.update("jax_enable_x64", True)
+    ismpc.validate(cfg)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.toml").write_text(config.to_toml(cfg))
+    t0 = time.perf_counter()
+    compiled = jax.jit(lambda c: ismpc.simulate(c, dtype=dtype)).lower(cfg).compile()
+    t1 = time.perf_counter()
+    traj = compiled(cfg)
+    jax.block_until_ready(traj)
+    t2 = time.perf_counter()
+    data = ismpc.to_numpy(traj)
+    np.savez(out / "walk.npz", **data)
+    ax = plots.top_view(data, cfg, boxes=True, title=f"{source}: top view")
+    plots.save(ax.figure, out / "top_view.png")
+    plots.save(plots.time_series(data, cfg, title=f"{source}: ZMP and CoM against the ZMP constraint"), out / "time_series.png")
+    print(summary(data, cfg, {"compile_s": t1 - t0, "run_s": t2 - t1}, source))
+    print(f"  wrote {out}/{{walk.npz, config.toml, top_view.png, time_series.png}}")
+    return 0 if int(data["failed_step"]) < 0 else 1
+
+
+def _overrides(args: argparse.Namespace) -> dict:
+    changes = {}
+    if args.duration is not None:
+        changes["simulation.duration"] = args.duration
+    return changes
+
+
+def _walk(args: argparse.Namespace) -> int:
+    from ismpc_jax import config
+
+    cfg = config.load(args.config)
+    changes = _overrides(args)
+    if changes:
+        cfg = config.override(cfg, changes)
+    out = args.out if args.out is not None else Path("results") / Path(args.config).stem
+    return walk(cfg, out, str(args.config), args.dtype)
 
 
 def _demo(args: argparse.Namespace) -> int:
-    import jax
-    import jax.numpy as jnp
-    import numpy as np
-
-    from ismpc_jax import config, qp
-    from ismpc_jax.qp import families
+    from ismpc_jax import config
 
     cfg = config.preset("hrp4")
-    print(config.to_toml(cfg))
-    C = cfg.mpc.control_samples
-    rng = np.random.default_rng(cfg.simulation.seed)
-    prob = families.ismpc_shaped(rng, C, delta=cfg.mpc.sampling_time, com_height=float(cfg.robot.com_height),
-                                 box=float(cfg.robot.zmp_box_x) * 4, step_samples=int(0.8 / cfg.mpc.sampling_time),
-                                 ds_samples=int(0.32 / cfg.mpc.sampling_time))
-    solve = jax.jit(lambda *a: qp.solve(*a, cfg.solver))
-    args_ = [jnp.asarray(prob[k]) for k in "PqAlu"]
-    sol = solve(*args_)
-    sol.x.block_until_ready()
-    t = time.perf_counter()
-    sol = solve(*args_)
-    sol.x.block_until_ready()
-    dt = time.perf_counter() - t
-    print(f"IS-MPC-sized QP: n = {prob['A'].shape[1]}, m = {prob['A'].shape[0]}, status {qp.Status(int(sol.status)).name}, "
-          f"{int(sol.iterations)} iterations, {dt * 1e3:.1f} ms, primal residual {float(sol.primal_residual):.2e}")
-    return 0 if int(sol.status) == qp.Status.SOLVED else 1
+    changes = _overrides(args)
+    if changes:
+        cfg = config.override(cfg, changes)
+    out = args.out if args.out is not None else Path("results") / "demo"
+    return walk(cfg, out, "demo (preset hrp4)", args.dtype)
+
+
+def _common_options(p: argparse.ArgumentParser, default_out: str) -> None:
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="simulated time [s] (overrides simulation.duration)")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR", help=f"output directory (default {default_out})")
+    p.add_argument("--dtype", choices=("float32", "float64"), default=None,
+                   help="floating dtype of the run (default: JAX's, float32 unless x64 is enabled)")
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="ismpc", description="Intrinsically Stable MPC gait generation in JAX")
     sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="run the main job on the embedded default configuration")
+    walk_p = sub.add_parser("walk", help="run the closed loop of a config file and write trajectories, config and plots")
+    walk_p.add_argument("--config", required=True, metavar="FILE", help="TOML config (may extend a preset)")
+    _common_options(walk_p, "results/<config stem>")
+    walk_p.set_defaults(func=_walk)
+    demo = sub.add_parser("demo", help="run the main job on the embedded default configuration (HRP-4 L-walk)")
+    _common_options(demo, "results/demo")
     demo.set_defaults(func=_demo)
     return parser
 
