@@ -64,10 +64,10 @@ def replay(cfg):
             return footsteps.advance(gait, plan, t + m.period), out
 
         gait0 = footsteps.initial_gait_state(c)
-        final, (support, side, excess, turn, n_checked) = jax.lax.scan(body, gait0, jnp.arange(K))
+        _, (support, side, excess, turn, n_checked) = jax.lax.scan(body, gait0, jnp.arange(K))
         return dict(support=support, support_side=side, plan_excess=excess, plan_turn_excess=turn,
                     plan_checked=n_checked, first_foot=gait0.first_foot, first_side=gait0.first_side,
-                    swing_origin=gait0.swing_origin, final_plan_time=final.step_start)
+                    swing_origin=gait0.swing_origin)
 
     return jax.device_get(jax.jit(fn)(config.cast(cfg)))
 
