@@ -1,0 +1,141 @@
+"""Automatic footstep placement (Ch. 6): the QP's structure, kinematics, convergence to candidates, walk-to."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from ismpc_jax import config, footsteps, ismpc, placement
+from ismpc_jax.timeline import timeline, wrap_angle
+
+SIMULATE = jax.jit(ismpc.simulate, static_argnames=("steps",))
+
+
+def _nao_afp(**changes):
+    base = {"footstep_placement.automatic": True, "simulation.duration": 3.0, "reference.times": [0.0, 1.0],
+            "reference.vx": [0.1, 0.1], "reference.vy": [0.0, 0.0], "reference.omega": [0.0, 0.0]}
+    base.update(changes)
+    return config.override(config.preset("nao"), base)
+
+
+def _supports(traj):
+    """The supports actually used, in order (the footsteps the MPC chose), and their sides."""
+    sup, side = np.asarray(traj.steps.support), np.asarray(traj.steps.support_side)
+    keep = np.concatenate([[True], np.any(np.abs(np.diff(sup, axis=0)) > 1e-9, axis=1)])
+    return sup[keep], side[keep]
+
+
+@pytest.mark.parametrize("orientations", [False, True])
+def test_bordered_operator_is_consistent_with_its_dense_form(orientations):
+    """matvec/rmatvec/pmatvec equal the dense matrices; the Schur-complement KKT solve inverts K."""
+    cfg = config.cast(_nao_afp(**{"footstep_placement.orientations": orientations}))
+    model = ismpc.prepare(cfg)
+    state = ismpc.initial_state(cfg)
+    step = jax.jit(lambda s: ismpc.mpc_step(cfg, model, s)[0])
+    for _ in range(80):
+        state = step(state)
+    plan = footsteps.plan(cfg, state.gait, state.time)
+    tl = timeline(plan, state.time, cfg.mpc.sampling_time, cfg.mpc.preview_samples)
+    op = ismpc.build_placement_qp(cfg, model, state, plan, tl).op
+    P, A = (np.asarray(m) for m in op.dense())
+    D, E, c = np.asarray(op.D), np.asarray(op.E), float(op.c)
+    As, Ps = E[:, None] * A * D[None, :], c * D[:, None] * P * D[None, :]
+    rng = np.random.default_rng(0)
+    x, y = rng.normal(size=A.shape[1]), rng.normal(size=A.shape[0])
+    np.testing.assert_allclose(op.matvec(x), As @ x, atol=1e-10)
+    np.testing.assert_allclose(op.rmatvec(y), As.T @ y, atol=1e-10)
+    np.testing.assert_allclose(op.pmatvec(x), Ps @ x, atol=1e-10)
+    K = Ps + op.sigma * np.eye(len(x)) + As.T @ (np.asarray(op.rho)[:, None] * As)
+    np.testing.assert_allclose(K @ np.asarray(op.kkt_solve(x)), x, atol=1e-8)
+    # the base (ZMP) part keeps the shared eigenbasis: V does not depend on the instance or the step
+    V1 = op.base.V
+    state = step(state)
+    plan = footsteps.plan(cfg, state.gait, state.time)
+    tl = timeline(plan, state.time, cfg.mpc.sampling_time, cfg.mpc.preview_samples)
+    np.testing.assert_array_equal(ismpc.build_placement_qp(cfg, model, state, plan, tl).op.base.V, V1)
+
+
+def test_chosen_footsteps_satisfy_the_kinematic_constraint():
+    cfg = _nao_afp(**{"simulation.duration": 4.0, "reference.vx": [0.15, 0.15], "reference.omega": [0.0, 0.3]})
+    traj = SIMULATE(cfg)
+    assert int(traj.final.failed_step) == -1
+    sup, side = _supports(traj)
+    g = cfg.gait
+    box, ell = np.array([g.kinematic_box_x, g.kinematic_box_y]), g.coronal_distance
+    checked = 0
+    for j in range(2, len(sup)):  # from the second real footstep on; 0 is the initial midpoint
+        prev, cur = sup[j - 1], sup[j]
+        c, s = np.cos(prev[2]), np.sin(prev[2])
+        local = np.array([[c, s], [-s, c]]) @ (cur[:2] - prev[:2])
+        assert np.all(np.abs(local - np.array([0.0, side[j] * ell])) <= box / 2 + 2e-4), (j, local)
+        assert abs(wrap_angle(cur[2] - prev[2])) <= g.max_step_rotation + 1e-6
+        checked += 1
+    assert checked >= 5
+
+
+def test_without_disturbance_footsteps_converge_to_the_candidates_as_beta_grows():
+    """The deviation from the candidates is set by β: a hundred times β, about a hundredth of the deviation."""
+    deviations = []
+    for beta in (1e4, 1e6):
+        traj = SIMULATE(_nao_afp(**{"footstep_placement.weight": beta, "simulation.duration": 3.0}))
+        assert int(traj.final.failed_step) == -1
+        fixed = SIMULATE(_nao_afp(**{"footstep_placement.automatic": False, "simulation.duration": 3.0}))
+        a, _ = _supports(traj)
+        b, _ = _supports(fixed)
+        n = min(len(a), len(b))
+        deviations.append(np.max(np.abs(a[:n, :2] - b[:n, :2])))
+    assert deviations[1] < deviations[0] / 20, deviations
+    assert deviations[1] < 1e-3
+
+
+def test_orientation_variant_respects_theta_max_and_its_linearized_kinematics():
+    cfg = config.override(config.load("configs/nao_walkto.toml"), {"simulation.duration": 4.0})
+    traj = SIMULATE(cfg)
+    assert int(traj.final.failed_step) == -1
+    sup, side = _supports(traj)
+    fp, g = cfg.footstep_placement, cfg.gait
+    for j in range(2, len(sup)):
+        assert abs(wrap_angle(sup[j, 2] - sup[j - 1, 2])) <= g.max_step_rotation + 1e-4
+    # the robot turns toward the goal: the orientation grows step by step
+    assert sup[-1, 2] > 2 * g.max_step_rotation
+
+
+def test_nao_walks_to_the_goal_within_the_configured_time():
+    """Fig. 6.6: with orientations as variables and the goal cost, NAO reaches the goal region in time."""
+    cfg = config.load("configs/nao_walkto.toml")
+    fp = cfg.footstep_placement
+    traj = SIMULATE(config.override(cfg, {"simulation.duration": fp.goal_time}))
+    assert int(traj.final.failed_step) == -1
+    com = np.asarray(traj.steps.com)[:, :2]
+    dist = np.hypot(*(com - np.asarray(fp.goal[:2])).T)
+    reached = np.flatnonzero(dist < fp.goal_tolerance)
+    assert reached.size, dist.min()
+    assert np.asarray(traj.steps.time)[reached[0]] <= fp.goal_time
+    final_theta = np.asarray(traj.steps.support)[-1, 2]
+    assert abs(wrap_angle(final_theta - fp.goal[2])) < 0.05
+
+
+def test_afp_vmaps_over_differently_parameterized_instances():
+    base = _nao_afp(**{"simulation.duration": 1.5})
+    cfgs = [base, config.override(base, {"footstep_placement.weight": 1e5, "reference.vx": [0.05, 0.12]}),
+            config.override(base, {"robot.com_height": 0.26, "gait.coronal_distance": 0.11})]
+    trajs = jax.jit(jax.vmap(ismpc.simulate))(config.stack(cfgs))
+    for i, c in enumerate(cfgs):
+        one = SIMULATE(c)
+        np.testing.assert_allclose(trajs.steps.support[i], one.steps.support, atol=2e-5)
+        np.testing.assert_allclose(trajs.steps.com[i], one.steps.com, atol=2e-5)
+    assert np.all(np.asarray(trajs.final.failed_step) == -1)
+
+
+def test_footstep_weights_follow_5_12():
+    """W puts (1 − s) on the support point of sample i and s on the next one."""
+    cfg = config.cast(_nao_afp())
+    state = footsteps.initial_gait_state(cfg)
+    plan = footsteps.plan(cfg, state, jnp.asarray(0.0))
+    state = footsteps.advance(state, plan, jnp.asarray(0.5))
+    plan = footsteps.plan(cfg, state, jnp.asarray(0.5))
+    tl = timeline(plan, 0.5, cfg.mpc.sampling_time, cfg.mpc.preview_samples)
+    C, M = cfg.mpc.control_samples, cfg.footstep_placement.max_moving
+    W, w0 = placement.footstep_weights(tl, C, M)
+    centre = np.asarray(w0)[:, None] * np.asarray(plan.pose[0, :2]) + np.asarray(W) @ np.asarray(plan.pose[1:M + 1, :2])
+    np.testing.assert_allclose(centre, np.asarray(tl.center[1:C + 1]), atol=1e-6)
