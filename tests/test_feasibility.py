@@ -8,6 +8,7 @@ import pytest
 import scipy.sparse as sp
 
 from ismpc_jax import config, feasibility, footsteps, ismpc, lip, qp
+from ismpc_jax._pytree import replace
 from ismpc_jax.config import Solver
 from ismpc_jax.qp.problem import Status
 from ismpc_jax.timeline import timeline
@@ -42,8 +43,7 @@ def _setup(cfg, t):
     gait = state.gait
     for tt in np.arange(0.0, t, 0.05):
         gait = ADVANCE(gait, PLAN(cfg, gait, jnp.asarray(tt), given=model.given), jnp.asarray(tt + 0.05))
-    state = ismpc.MpcState(state.lip, gait, jnp.asarray(t), state.warm_x, state.warm_y, state.rho, state.failed,
-                           state.failed_step, state.step)
+    state = replace(state, gait=gait, time=jnp.asarray(t))
     plan = PLAN(cfg, gait, jnp.asarray(t), given=model.given)
     tl = timeline(plan, t, cfg.mpc.sampling_time, cfg.mpc.preview_samples)
     return model, state, tl
@@ -52,8 +52,7 @@ def _setup(cfg, t):
 def _solve_one(xu, com, zmp, cfg, model, state, tl):
     C, d = cfg.mpc.control_samples, cfg.mpc.sampling_time
     lip_state = jnp.stack([com, model.eta * (xu - com), zmp], axis=-1)
-    s = ismpc.MpcState(lip_state, state.gait, state.time, state.warm_x, state.warm_y, state.rho, state.failed,
-                       state.failed_step, state.step)
+    s = replace(state, lip=lip_state)
     op, q, l, u = ismpc.build_qp(cfg, model, s, tl)
     ref = ismpc.reference_velocities(tl, zmp, d, C)
     return qp.solve_operator(op, q, l, u, ACCURATE, shift=ref), (q, l, u)
