@@ -56,6 +56,7 @@ def machine_info(device: jax.Device, dtype: Any, extra: dict | None = None) -> d
         "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS", "unset"),
         "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "unset"),
         "XLA_FLAGS": os.environ.get("XLA_FLAGS", ""),
+        "load average at start (1, 5, 15 min)": ", ".join(f"{v:.2f}" for v in os.getloadavg()),
     }
     info.update(extra or {})
     return info

@@ -12,8 +12,9 @@ Sections (``--sections``):
   the median over instances. OSQP is timed as setup + solve (a new problem needs a new factorization;
   its setup share is reported), ProxQP as init + solve, quadprog as one call.
 * ``warm``: a receding horizon. A walk is planned, and at each control step the QP of the next C samples
-  is built at the current LIP state (exact discretization (5.7)); the state then moves by the reference
-  solution's first input, so the sequence is the one a closed loop would see. Each solve is warm-started
+  is built at the current LIP state (the family's rows; the stability row with an anticipative tail, which
+  keeps the loop feasible); the state then moves by the reference solution's first input through the exact
+  discretization (5.7), so the sequence is the one a closed loop would see. Each solve is warm-started
   from the previous solution shifted by one sample (x and the ZMP-row duals y: each coordinate block
   drops its first sample and repeats its last; the stability duals are kept; z = A x, as OSQP derives z
   from a warm x). OSQP gets the same warm start through ``update(q, l, u[, Ax])`` + ``warm_start(x, y)``.
@@ -125,57 +126,79 @@ def _footstep_plan(rng: np.random.Generator, count: int, turn: float, length: fl
     return steps
 
 
-def _horizon_qp(plan: np.ndarray, k: int, C: int, zmp0: np.ndarray, xu: np.ndarray, eta: float,
-                box: float = 0.04, step_samples: int = 50, ds_samples: int = 10) -> dict:
-    """IS-MPC QP at control step k: the rows of ``families.ismpc_shaped`` (truncated tail) for samples k+1…k+C.
-
-    Args:
-        plan: footsteps (F, 3); k: control step (samples since the walk began); zmp0, xu: (2,) current ZMP
-        and unstable component [m]; eta: LIP frequency η [1/s].
-    """
-    centers, angles = np.zeros((C, 2)), np.zeros(C)
+def _box_path(plan: np.ndarray, first: int, count: int, step_samples: int = 50,
+              ds_samples: int = 10) -> tuple[np.ndarray, np.ndarray]:
+    """Box centres (count, 2) [m] and orientations (count,) [rad] of samples first…first+count−1, as in the family:
+    the box stays on a footstep in single support and slides to the next one in double support (5.12)."""
+    centers, angles = np.zeros((count, 2)), np.zeros(count)
     single = step_samples - ds_samples
-    for i in range(C):
-        j, phase = divmod(k + 1 + i, step_samples)
+    for i in range(count):
+        j, phase = divmod(first + i, step_samples)
         if phase < single:
             centers[i], angles[i] = plan[j, :2], plan[j, 2]
-        else:  # double support: the box slides to the next footstep (5.12)
+        else:
             s = (phase - single + 1) / (ds_samples + 1)
             centers[i] = (1 - s) * plan[j, :2] + s * plan[j + 1, :2]
             angles[i] = (1 - s) * plan[j, 2] + s * plan[j + 1, 2]
+    return centers, angles
+
+
+TAIL_SAMPLES = 200  # anticipative tail length; e^{-ηδ·200} ≈ 1e-3 of the first weight
+
+
+def _tail_weights(eta: float, C: int) -> tuple[np.ndarray, np.ndarray]:
+    """e^{-iηδ} for the horizon (i < C) and for the tail (C ≤ i < C + TAIL_SAMPLES)."""
+    w = np.exp(-np.arange(C + TAIL_SAMPLES) * eta * DELTA)
+    return w[:C], w[C:]
+
+
+def _horizon_qp(plan: np.ndarray, k: int, C: int, zmp0: np.ndarray, xu: np.ndarray, eta: float,
+                box: float = 0.04) -> dict:
+    """IS-MPC QP at control step k over samples k+1…k+C, in the row layout of ``families.ismpc_shaped``.
+
+    The ZMP rows and A are the family's; the stability row uses an anticipative tail (beyond the horizon the
+    ZMP velocity is conjectured from the plan's box centres), so that the closed loop stays feasible where
+    the truncated tail of a 0.5 s horizon would not.
+
+    Args:
+        plan: footsteps (F, 3); k: control step (samples since the walk began); zmp0, xu: (2,) current ZMP
+            and unstable component [m]; eta: LIP frequency η [1/s].
+    """
+    centers, angles = _box_path(plan, k + 1, C)
+    tail_centers, _ = _box_path(plan, k + C, TAIL_SAMPLES + 1)
+    weights, tail_weights = _tail_weights(eta, C)
     cum = DELTA * np.tril(np.ones((C, C)))
     c, s = np.cos(angles), np.sin(angles)
     rel = centers - zmp0
-    weights = np.exp(-np.arange(C) * eta * DELTA)
     gain = eta / (1 - np.exp(-eta * DELTA))
     stab = np.zeros((2, 2 * C))
     stab[0, :C], stab[1, C:] = weights, weights
-    A = np.vstack([np.hstack([c[:, None] * cum, s[:, None] * cum]), np.hstack([-s[:, None] * cum, c[:, None] * cum]), stab])
+    A = np.vstack([np.hstack([c[:, None] * cum, s[:, None] * cum]), np.hstack([-s[:, None] * cum, c[:, None] * cum]),
+                   stab])
     r = np.concatenate([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]])
-    b = gain * (xu - zmp0)  # stability constraint (5.21)
+    # stability (5.19) with the tail: Σ_{i<C} e^{-iηδ} u_i = gain (x_u − x_z) − Σ_{i≥C} e^{-iηδ} ũ_i
+    b = gain * (xu - zmp0) - tail_weights @ (np.diff(tail_centers, axis=0) / DELTA)
     lo = np.concatenate([r - box / 2, b])
     hi = np.concatenate([r + box / 2, b])
-    return dict(P=np.eye(2 * C), q=np.zeros(2 * C), A=A, l=lo, u=hi, centers=centers,
+    return dict(P=np.eye(2 * C), q=np.zeros(2 * C), A=A, l=lo, u=hi,
                 structure=dict(angles=angles, weights=weights, delta=DELTA))
 
 
 def receding_horizon(C: int, steps: int, turn: float, seed: int) -> list[dict]:
     """Closed-loop sequence of IS-MPC QPs; each carries the reference solution ``x_ref`` that drives the loop.
 
-    The ZMP starts on the first footstep with the CoM at rest at a feasible x_u; after each QP the state moves by the reference's
-    first ZMP velocity through the exact discretization (5.7). Needs OSQP (the reference solver).
+    The ZMP starts on the first footstep and the CoM at rest at the x_u of a ZMP path through the box
+    centres (feasible, as the family draws it); after each QP the LIP state moves by the reference's first
+    ZMP velocities through the exact discretization (5.7). Needs OSQP (the reference solver).
     """
     rng = np.random.default_rng((seed, C, 7919))
     eta = float(np.sqrt(9.81 / COM_HEIGHT))
     a, b = (np.asarray(v, np.float64) for v in lip.discrete_model(eta, DELTA))
-    plan = _footstep_plan(rng, (steps + C) // 50 + 4, turn)
-    # initial state: ZMP on the first footstep, x_u that of a ZMP path through the box centres (as the
-    # family draws it), CoM at rest at x_u; per axis (x_c, ẋ_c, x_z)
-    zmp0 = plan[0, :2]
-    centers = _horizon_qp(plan, 0, C, zmp0, zmp0, eta)["centers"]
-    u_path = np.diff(np.vstack([zmp0, centers]), axis=0) / DELTA
-    xu = zmp0 + np.exp(-np.arange(C) * eta * DELTA) @ u_path * (1 - np.exp(-eta * DELTA)) / eta
-    state = np.stack([xu, np.zeros(2), zmp0], axis=1)
+    plan = _footstep_plan(rng, (steps + C + TAIL_SAMPLES) // 50 + 3, turn)
+    path, _ = _box_path(plan, 0, C + TAIL_SAMPLES + 1)
+    zmp0 = path[0]
+    xu = zmp0 + np.concatenate(_tail_weights(eta, C)) @ (np.diff(path, axis=0) / DELTA) * (1 - np.exp(-eta * DELTA)) / eta
+    state = np.stack([xu, np.zeros(2), zmp0], axis=1)  # per axis (x_c, ẋ_c, x_z)
     mask = zmp_mask(C, rotating=turn > 0)
     index = mask.T.nonzero()[::-1]  # A's entries in CSC order
     ref = None
@@ -193,8 +216,7 @@ def receding_horizon(C: int, steps: int, turn: float, seed: int) -> list[dict]:
             raise RuntimeError(f"reference failed at step {k} of the C={C} sequence: {res.info.status}")
         prob["x_ref"] = res.x.copy()
         seq.append(prob)
-        u0 = res.x[[0, C]]
-        state = state @ a.T + u0[:, None] * b[None, :]
+        state = state @ a.T + res.x[[0, C]][:, None] * b[None, :]
     return seq
 
 
@@ -248,7 +270,7 @@ class Variant:
     """One configuration of our solver: path ("structured", "dense", "factored"), ρ rule and settings."""
 
     path: str
-    rule: str  # "adaptive", "fixed" or "matched" (adaptive at the tighter --eps-matched)
+    rule: str  # "adaptive", "fixed" or "tight" (adaptive at the tighter --eps-tight)
     settings: Solver
 
     @property
@@ -270,9 +292,9 @@ def our_variants(args) -> list[Variant]:
         Variant("structured", "adaptive", Solver(**adaptive, **tol, **limits)),
         Variant("structured", "fixed", Solver(rho=args.rho_fixed, adaptive_rho=False, **tol, **limits)),
     ]
-    if args.eps_matched:
-        tight = dict(eps_abs=args.eps_matched, eps_rel=args.eps_matched)
-        variants.append(Variant("structured", "matched", Solver(**adaptive, **tight, **limits)))
+    if args.eps_tight:
+        tight = dict(eps_abs=args.eps_tight, eps_rel=args.eps_tight)
+        variants.append(Variant("structured", "tight", Solver(**adaptive, **tight, **limits)))
     variants += [
         Variant("dense", "adaptive", variants[0].settings),
         Variant("dense", "fixed", variants[1].settings),
@@ -819,9 +841,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     add("--C", type=int, nargs="+", default=None, help="control horizons (default 50 100 160; quick 50 100)")
     add("--batch-sizes", type=int, nargs="+", default=None, help="B values (default CPU 1…1024, GPU 1…32768)")
     add("--eps", type=float, default=1e-4, help="eps_abs = eps_rel for every solver (default 1e-4)")
-    add("--eps-matched", type=float, default=None,
-        help="also run the structured adaptive solver at this tighter eps, where its achieved accuracy matches "
-             "OSQP's at --eps (default 3e-5; 0: off; quick: off)")
+    add("--eps-tight", type=float, default=None,
+        help="also run the structured adaptive solver at this tighter eps, nearer OSQP's achieved accuracy at --eps "
+             "(default 3e-5; 0: off; quick: off)")
     add("--rho", type=float, default=0.1, help="initial ρ of the adaptive variants (default 0.1)")
     add("--rho-interval", type=int, default=20, help="iterations between ρ updates (default 20)")
     add("--rho-fixed", type=float, default=0.03, help="ρ of the fixed-ρ variants (default 0.03)")
@@ -833,7 +855,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     add("--turn", type=float, default=0.2, help="turning walk: footstep rotation range [rad] (default 0.2)")
     add("--osqp-loop-max", type=int, default=1024, help="batched: OSQP loop over at most this many instances")
     add("--batched-variants", default=None,
-        help="batched: comma list of adaptive,fixed,matched (default CPU all three, GPU adaptive,matched; quick adaptive)")
+        help="batched: comma list of adaptive,fixed,tight (default CPU all three, GPU adaptive,tight; quick adaptive)")
     add("--matmul-precision", default=None,
         help="batched: comma list of default,high,highest (default: default; GPU: highest,default)")
     add("--workers", type=int, default=os.cpu_count() or 1, help="processes that build batches of > 4096 instances")
@@ -853,9 +875,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     args.steps = args.steps or (25 if q else 150)
     args.passes = args.passes or (1 if q else 3)
     args.repeats = args.repeats or (2 if q else 5)
-    if args.eps_matched is None:
-        args.eps_matched = 0.0 if q else 3e-5
-    default_batched = "adaptive" if q else ("adaptive,matched" if args.gpu else "adaptive,fixed,matched")
+    if args.eps_tight is None:
+        args.eps_tight = 0.0 if q else 3e-5
+    default_batched = "adaptive" if q else ("adaptive,tight" if args.gpu else "adaptive,fixed,tight")
     args.batched_variants = (args.batched_variants or default_batched).split(",")
     args.matmul_precision = (args.matmul_precision or ("highest,default" if args.gpu else "default")).split(",")
     return args
@@ -873,10 +895,11 @@ def settings_notes(args, variants: list[Variant]) -> list[str]:
         "- Ours, dense path: Ruiz scaling and Cholesky; `qp.solve` scales and factors inside every call (adaptive ρ "
         "refactors); `solve_factored` reuses one factor built before the sequence (its build time is the setup).",
     ]
-    if args.eps_matched:
-        lines.append(f"- Accuracy-matched variant: the adaptive one at eps {args.eps_matched:g}. At {args.eps:g} our "
-                     "iterates stop nearer the tolerance than OSQP's, which checks only every 25 iterations, so the "
-                     "same eps gives a larger ‖x − x*‖ for us; this row shows the cost of OSQP's achieved accuracy.")
+    if args.eps_tight:
+        lines.append(f"- Tighter-tolerance variant: the adaptive one at eps {args.eps_tight:g}. At the same eps our "
+                     "solves may stop nearer the tolerance than OSQP's, which checks only every 25 iterations, so "
+                     "‖x − x*‖ can differ at equal eps; this row shows what more accuracy costs us (compare the "
+                     "accuracy columns).")
     lines += [
         f"- OSQP: eps_abs = eps_rel = {args.eps:g}, **polishing off**, its default adaptive ρ (ρ₀ = 0.1, interval 50), "
         "termination every 25 iterations, QDLDL, at most 4000 iterations.",
@@ -938,6 +961,7 @@ def main(argv=None) -> None:
             rows += measure_batched(C, chosen, args, dtype, batch_device, args.matmul_precision)
             save()
     info["wall time of the run"] = f"{time.perf_counter() - started:.0f} s"
+    info["load average at end (1, 5, 15 min)"] = ", ".join(f"{v:.2f}" for v in os.getloadavg())
     text, md, js = save()
     print(text)
     print(f"\nwrote {md} and {js}")
