@@ -790,18 +790,22 @@ def targets(rows: list[dict], gpu: bool) -> list[str]:
                      f"**{verdict}**: {DEFAULT} {ftime(r['seconds'])} per step vs OSQP "
                      f"{ftime(r['seconds'] * r['speedup'])}, {ratio(r['speedup'])}. Other variants: {others}.")
     for C in sorted({r["C"] for r in rows if r["section"] == "batched"}):
-        best = {}
-        for r in pick("batched", C, lambda r: r.get("speedup") is not None):
-            if r["solver"] not in best or r["speedup"] > best[r["solver"]]["speedup"]:
-                best[r["solver"]] = r
-        if gpu or DEFAULT not in best:
+        sel = pick("batched", C, lambda r: r.get("speedup") is not None)
+        if gpu or not sel:
             continue
-        b = best.pop(DEFAULT)
-        verdict = "met" if b["speedup"] >= 10 else "missed"
-        others = "; ".join(f"{o['solver']} {ratio(o['speedup'])} at B = {o['B']}" for o in best.values())
-        lines.append(f"- Batched CPU throughput ≥ 10× OSQP in a loop, C = {C}: **{verdict}**: best {ratio(b['speedup'])} "
-                     f"at B = {b['B']} ({b['throughput']:.0f} vs {b['osqp_throughput']:.0f} QP/s, OSQP cold setup + "
-                     f"solve). Other variants: {others or '–'}.")
+        # judged at the largest B (the throughput regime); the best B is quoted, as small-B ratios are noisy
+        largest = max(r["B"] for r in sel)
+        at = {r["solver"]: r for r in sel if r["B"] == largest}
+        if DEFAULT not in at:
+            continue
+        r = at.pop(DEFAULT)
+        best = max((o for o in sel if o["solver"] == DEFAULT), key=lambda o: o["speedup"])
+        verdict = "met" if r["speedup"] >= 10 else "missed"
+        others = "; ".join(f"{o['solver']} {ratio(o['speedup'])}" for o in at.values())
+        lines.append(f"- Batched CPU throughput ≥ 10× OSQP in a loop, C = {C}: **{verdict}** at B = {largest}: "
+                     f"{ratio(r['speedup'])} ({r['throughput']:.0f} vs {r['osqp_throughput']:.0f} QP/s, OSQP cold setup + "
+                     f"solve; best B: {ratio(best['speedup'])} at B = {best['B']}). Other variants at B = {largest}: "
+                     f"{others or '–'}.")
     gpu_rows = pick("batched", 100)
     if gpu and gpu_rows:
         b = max(gpu_rows, key=lambda r: r["throughput"] * (r["solved"] >= 0.99))
@@ -914,6 +918,14 @@ def settings_notes(args, variants: list[Variant]) -> list[str]:
     return lines
 
 
+def contention_notes(start: tuple, end: tuple) -> list[str]:
+    """A warning when other work shared the CPU: this run itself keeps the 1-minute load near 1."""
+    if start[0] <= 0.5 and end[0] <= 1.5:
+        return []
+    return [f"Other processes shared the CPU: 1-minute load average {start[0]:.2f} at the start and {end[0]:.2f} at "
+            f"the end (this run alone accounts for about 1). Timings carry that noise; compare ratios within a run."]
+
+
 def main(argv=None) -> None:
     args = parse_args(argv)
     if args.x64:
@@ -944,6 +956,7 @@ def main(argv=None) -> None:
         raw = {"info": info, "args": {k: str(v) for k, v in vars(args).items()}, "rows": rows, "notes": notes}
         return (text, *common.write_report(args.out, text, raw))
 
+    load_start = os.getloadavg()
     started = time.perf_counter()
     for C in args.C:
         if "cold" in args.sections:
@@ -962,6 +975,7 @@ def main(argv=None) -> None:
             save()
     info["wall time of the run"] = f"{time.perf_counter() - started:.0f} s"
     info["load average at end (1, 5, 15 min)"] = ", ".join(f"{v:.2f}" for v in os.getloadavg())
+    notes += contention_notes(load_start, os.getloadavg())
     text, md, js = save()
     print(text)
     print(f"\nwrote {md} and {js}")
