@@ -58,6 +58,7 @@ import argparse  # noqa: E402
 import contextlib  # noqa: E402
 import dataclasses  # noqa: E402
 import importlib  # noqa: E402
+import importlib.metadata  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
@@ -366,7 +367,7 @@ def batched_function(v: Variant) -> Callable:
 @dataclasses.dataclass
 class PeerResult:
     seconds: float  # the whole call: setup + solve (cold), or update + warm start + solve
-    setup: float  # setup share (cold) / one-off setup of the sequence (warm)
+    setup: float | None  # setup share (cold) / one-off setup of the sequence (warm); None: no separate setup
     x: np.ndarray
     iterations: int
     solved: bool
@@ -392,7 +393,10 @@ class Peer:
 
     @classmethod
     def version(cls) -> str:
-        return getattr(_module(cls.module), "__version__", "installed")
+        try:
+            return importlib.metadata.version(cls.module)
+        except importlib.metadata.PackageNotFoundError:
+            return getattr(_module(cls.module), "__version__", "installed")
 
     def __init__(self, eps: float):
         self.eps = eps
@@ -540,7 +544,7 @@ class Quadprog(Peer):
     def cold(self, data: dict) -> PeerResult:
         start = time.perf_counter()
         x, _f, _xu, (iters, _), _lagr, _act = self.solve_qp(data["P"], data["a"], data["G"], data["h"], data["meq"])
-        return PeerResult(time.perf_counter() - start, 0.0, x, int(iters), True)
+        return PeerResult(time.perf_counter() - start, None, x, int(iters), True)
 
     def sequence(self, datas: list[dict], C: int, rotating: bool) -> list[PeerResult]:
         return [self.cold(d) for d in datas]
@@ -617,8 +621,8 @@ def measure_cold(C: int, variants: list[Variant], peers: list, args, dtype, devi
             data = peer.prepare(p)
             reps = sorted((peer.cold(data) for _ in range(args.repeats)), key=lambda r: r.seconds)
             results.append(reps[len(reps) // 2])  # the median call
-        rows.append(_summary("cold", C, peer.name, [r.seconds for r in results], probs, *_theirs(results),
-                             setup=float(np.median([r.setup for r in results]))))
+        setup = None if results[0].setup is None else float(np.median([r.setup for r in results]))
+        rows.append(_summary("cold", C, peer.name, [r.seconds for r in results], probs, *_theirs(results), setup=setup))
     return rows
 
 
