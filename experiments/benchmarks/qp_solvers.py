@@ -676,44 +676,50 @@ def osqp_loop_times(C: int, count: int, eps: float, seed: int, repeat_first: int
 
 
 def measure_batched(C: int, variants: list[Variant], args, dtype, device, precisions: list[str]) -> list[dict]:
-    """Throughput of B independent cold solves, vmapped, against OSQP in a Python loop over the same problems."""
+    """Throughput of B independent cold solves, vmapped, against OSQP in a Python loop over the same problems.
+
+    OSQP's loop over the first min(B, --osqp-loop-max) instances is timed right after our solves of that B, so
+    that both see the same load on a shared machine.
+    """
     sizes = args.batch_sizes
     arrays = batch_arrays(C, max(sizes), args.seed, args.workers)
     probs = [instance(C, args.seed, i) for i in range(min(ACCURACY_SAMPLE, max(sizes)))]
     add_references(probs)
-    osqp_total = osqp_solve = None
-    loop_count = min(max(sizes), args.osqp_loop_max)
-    if Osqp.available():
-        osqp_total, osqp_solve = osqp_loop_times(C, loop_count, args.eps, args.seed)
+    functions = {v.name: batched_function(v) for v in variants}
+    loops: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     rows = []
     for precision in precisions:
-        for v in variants:
-            fn = batched_function(v)
-            for B in sizes:
-                batch = tuple(jax.device_put(jnp.asarray(arrays[k][:B], dtype), device)
-                              for k in ("angles", "weights", "q", "l", "u"))
+        for B in sizes:
+            batch = tuple(jax.device_put(jnp.asarray(arrays[k][:B], dtype), device)
+                          for k in ("angles", "weights", "q", "l", "u"))
+            new = []
+            for v in variants:
                 with jax.default_matmul_precision(precision) if precision != "default" else contextlib.nullcontext():
-                    compiled, compile_s = common.compile_timed(fn, *batch)
+                    compiled, compile_s = common.compile_timed(functions[v.name], *batch)
                 first, _ = common.timed(compiled, *batch)
                 repeats = args.repeats if first < 1.0 else min(args.repeats, 3)  # long calls: fewer repeats
                 med, samples, sol = common.median_time(compiled, *batch, repeats=repeats, warmup=0)
-                its = np.asarray(sol.iterations)
-                status = np.asarray(sol.status)
+                its, status = np.asarray(sol.iterations), np.asarray(sol.status)
                 xs = np.asarray(sol.x[: len(probs)])
-                fields = dict(B=B, precision=precision, compile=compile_s, throughput=B / med, samples=samples,
-                              iters_mean=float(its.mean()), iters_max=int(its.max()),
-                              solved=float(np.mean(status == qp.Status.SOLVED)),
-                              iterations_histogram=np.bincount(its // 10).tolist(),
-                              **_accuracy_fields(probs[:B], list(xs[:B])))
-                if osqp_total is not None:
-                    n = min(B, loop_count)
-                    fields.update(osqp_throughput=n / osqp_total[:n].sum(), osqp_loop_count=n,
-                                  osqp_solve_throughput=n / osqp_solve[:n].sum())
-                    fields["speedup"] = fields["throughput"] / fields["osqp_throughput"]
-                rows.append(dict(section="batched", C=C, solver=v.name, seconds=med, **fields))
+                new.append(dict(section="batched", C=C, solver=v.name, seconds=med, B=B, precision=precision,
+                                compile=compile_s, throughput=B / med, samples=samples,
+                                iters_mean=float(its.mean()), iters_max=int(its.max()),
+                                solved=float(np.mean(status == qp.Status.SOLVED)),
+                                iterations_histogram=np.bincount(its // 10).tolist(),
+                                **_accuracy_fields(probs[:B], list(xs[:B]))))
                 print(f"  batched C={C} {v.name} [{precision}] B={B}: {med * 1e3:.2f} ms, {B / med:.0f} QP/s, "
                       f"iterations {its.mean():.0f}/{its.max()}, compile {compile_s:.1f} s", flush=True)
-    return rows
+            n = min(B, args.osqp_loop_max)
+            if Osqp.available():
+                if n not in loops:
+                    loops[n] = osqp_loop_times(C, n, args.eps, args.seed)
+                total, solve = loops[n]
+                for r in new:
+                    r.update(osqp_throughput=n / total.sum(), osqp_solve_throughput=n / solve.sum(), osqp_loop_count=n,
+                             speedup=r["throughput"] * total.sum() / n)
+            rows += new
+    order = {v.name: i for i, v in enumerate(variants)}
+    return sorted(rows, key=lambda r: (precisions.index(r["precision"]), order[r["solver"]], r["B"]))
 
 
 # ----------------------------------------------------------------------------------------
@@ -917,7 +923,8 @@ def settings_notes(args, variants: list[Variant]) -> list[str]:
         f"- Cold: {args.instances} instances × {args.repeats} calls. Warm: {args.steps} steps × {args.passes} passes; "
         f"the turning walk's footstep rotations are uniform in ±{args.turn} rad.",
         "- Batched: cold solves, OSQP loop cold too (independent problems; setup + solve), each instance timed once, "
-        f"the first 64 the median of 3. Matmul precision under jit: {', '.join(args.matmul_precision)} (CPU: no effect).",
+        "the first 64 the median of 3, right after our solves of the same B. Matmul precision under jit: "
+        f"{', '.join(args.matmul_precision)} (CPU: no effect).",
     ]
     return lines
 
