@@ -9,6 +9,14 @@ from ismpc_jax import config, footsteps, ismpc, placement
 from ismpc_jax.timeline import timeline, wrap_angle
 
 SIMULATE = jax.jit(ismpc.simulate, static_argnames=("steps",))
+STEP = jax.jit(lambda c, m, s: ismpc.mpc_step(c, m, s)[0])
+
+
+@jax.jit
+def _placement_qp(cfg, model, state):
+    plan = footsteps.plan(cfg, state.gait, state.time)
+    tl = timeline(plan, state.time, cfg.mpc.sampling_time, cfg.mpc.preview_samples)
+    return ismpc.build_placement_qp(cfg, model, state, plan, tl).op
 
 
 def _nao_afp(**changes):
@@ -31,12 +39,9 @@ def test_bordered_operator_is_consistent_with_its_dense_form(orientations):
     cfg = config.cast(_nao_afp(**{"footstep_placement.orientations": orientations}))
     model = ismpc.prepare(cfg)
     state = ismpc.initial_state(cfg)
-    step = jax.jit(lambda s: ismpc.mpc_step(cfg, model, s)[0])
     for _ in range(80):
-        state = step(state)
-    plan = footsteps.plan(cfg, state.gait, state.time)
-    tl = timeline(plan, state.time, cfg.mpc.sampling_time, cfg.mpc.preview_samples)
-    op = ismpc.build_placement_qp(cfg, model, state, plan, tl).op
+        state = STEP(cfg, model, state)
+    op = _placement_qp(cfg, model, state)
     P, A = (np.asarray(m) for m in op.dense())
     D, E, c = np.asarray(op.D), np.asarray(op.E), float(op.c)
     As, Ps = E[:, None] * A * D[None, :], c * D[:, None] * P * D[None, :]
@@ -49,10 +54,8 @@ def test_bordered_operator_is_consistent_with_its_dense_form(orientations):
     np.testing.assert_allclose(K @ np.asarray(op.kkt_solve(x)), x, atol=1e-8)
     # the base (ZMP) part keeps the shared eigenbasis: V does not depend on the instance or the step
     V1 = op.base.V
-    state = step(state)
-    plan = footsteps.plan(cfg, state.gait, state.time)
-    tl = timeline(plan, state.time, cfg.mpc.sampling_time, cfg.mpc.preview_samples)
-    np.testing.assert_array_equal(ismpc.build_placement_qp(cfg, model, state, plan, tl).op.base.V, V1)
+    state = STEP(cfg, model, state)
+    np.testing.assert_array_equal(_placement_qp(cfg, model, state).base.V, V1)
 
 
 def test_chosen_footsteps_satisfy_the_kinematic_constraint():

@@ -48,7 +48,14 @@ def _check_against_osqp(probs, sols):
         assert np.max(np.abs(x - x_ref)) <= X_TOL * (1 + np.max(np.abs(x_ref))), (i, np.max(np.abs(x - x_ref)))
 
 
-batched_solve = jax.jit(jax.vmap(lambda P, q, A, l, u: qp.solve(P, q, A, l, u, ACCURATE)))
+single_solve = jax.jit(lambda P, q, A, l, u: qp.solve(P, q, A, l, u, ACCURATE))
+
+
+def _solve_all(probs):
+    """One compiled solve per shape, called per problem (adaptive ρ refactors only where it is due)."""
+    sols = [single_solve(*(p[k] for k in "PqAlu")) for p in probs]
+    return qp.Solution(*(jnp.stack([getattr(s, f) for s in sols]) for f in
+                         ("x", "y", "z", "status", "iterations", "primal_residual", "dual_residual")))
 
 FAMILIES = [
     ("dense", families.dense, (12, 18), 40),
@@ -63,8 +70,7 @@ FAMILIES = [
 def test_random_families_match_osqp(name, make, shape, count):
     rng = np.random.default_rng(abs(hash(name)) % 2**32)
     probs = [make(rng, *shape) for _ in range(count)]
-    sols = batched_solve(*(_batch(probs)[k] for k in "PqAlu"))
-    _check_against_osqp(probs, sols)
+    _check_against_osqp(probs, _solve_all(probs))
 
 
 @pytest.mark.parametrize("C,count", [(50, 20), (100, 8), (160, 4)])
@@ -72,11 +78,7 @@ def test_ismpc_shaped_match_osqp(C, count):
     """Cumulative-sum ZMP rows and two exponential stability rows, periodic and truncated tails."""
     rng = np.random.default_rng(C)
     probs = [families.ismpc_shaped(rng, C, tail=("periodic" if i % 2 else "truncated")) for i in range(count)]
-    solve = jax.jit(lambda P, q, A, l, u: qp.solve(P, q, A, l, u, ACCURATE))
-    sols = [solve(*(p[k] for k in "PqAlu")) for p in probs]
-    stacked = qp.Solution(*(jnp.stack([getattr(s, f) for s in sols]) for f in
-                            ("x", "y", "z", "status", "iterations", "primal_residual", "dual_residual")))
-    _check_against_osqp(probs, stacked)
+    _check_against_osqp(probs, _solve_all(probs))
 
 
 def test_at_least_200_random_problems_are_covered():
