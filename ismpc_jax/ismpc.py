@@ -236,6 +236,7 @@ def _warm_start(cfg: Config, state: MpcState) -> qp.WarmStart:
     return qp.WarmStart(jnp.concatenate([x_u, x[2 * C:]]), None, jnp.concatenate([y_zmp, y[2 * C:]]))
 
 
+@qp.full_precision
 def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array | None = None,
              known_disturbance: Array | None = None) -> tuple[MpcState, StepOutput, Plan, qp.Solution]:
     """One IS-MPC iteration at t_k = state.time; integrates the plant over one re-solve period.

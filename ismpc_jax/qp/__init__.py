@@ -34,6 +34,7 @@ from ismpc_jax.qp.problem import (
     WarmStart,
     check_shapes,
     check_values,
+    full_precision,
     input_status,
     is_concrete,
 )
@@ -77,6 +78,7 @@ def _warm(warm: WarmStart | None, n: int, m: int, dtype) -> tuple[Array, Array, 
     return tuple(vals)
 
 
+@full_precision
 def solve_operator(op, q: Array, l: Array, u: Array, settings: Solver, warm_start: WarmStart | None = None,
                    status0: Array | None = None, return_operator: bool = False, shift: Array | None = None):
     """Run ADMM on any operator (see ``operators.py``); unscaled in, unscaled out. Not differentiable.
@@ -118,6 +120,7 @@ def solve_operator(op, q: Array, l: Array, u: Array, settings: Solver, warm_star
 # ----------------------------------------------------------------------------------------
 # dense solve, differentiable in (P, q, A, l, u)
 # ----------------------------------------------------------------------------------------
+@full_precision
 def _solve_dense(P, q, A, l, u, settings: Solver, warm: WarmStart | None) -> Solution:
     dtype = jnp.result_type(P, q, A, l, u, jnp.float32)
     P, q, A, l, u = (jnp.asarray(v, dtype) for v in (P, q, A, l, u))
@@ -150,6 +153,7 @@ def _fwd(P, q, A, l, u, settings, warm):
     return sol, (P, q, A, l, u, settings, warm, sol)
 
 
+@full_precision
 def _bwd(res, g: Solution):
     P, q, A, l, u, settings, warm, sol = res
     dtype = sol.x.dtype
@@ -183,6 +187,7 @@ def solve(P: Array, q: Array, A: Array, l: Array, u: Array, settings: Solver | N
 # ----------------------------------------------------------------------------------------
 # factored solve, differentiable in (q, l, u)
 # ----------------------------------------------------------------------------------------
+@full_precision
 def _solve_factored(op, q, l, u, settings, warm):
     if isinstance(op, DenseOperator) and settings.adaptive_rho:
         # a factor is fixed by construction: adapting ρ would refactor (and unshare it under vmap)
@@ -208,6 +213,7 @@ def _ffwd(op, q, l, u, settings, warm):
     return sol, (op, l, u, settings, warm, sol)
 
 
+@full_precision
 def _fbwd(res, g: Solution):
     op, l, u, settings, warm, sol = res
     P, A = op.dense()

@@ -23,6 +23,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from ismpc_jax._pytree import pytree_dataclass, replace, static_field
+from ismpc_jax.qp.problem import full_precision
 from ismpc_jax.qp.structured import ZmpOperator, _cumsum, _rcumsum
 
 __all__ = ["BorderedZmpOperator", "bordered_operator"]
@@ -175,6 +176,7 @@ def _factor(op: BorderedZmpOperator) -> BorderedZmpOperator:
     return replace(op, Z=Z, S_inv=jnp.linalg.inv(S))
 
 
+@full_precision
 def bordered_operator(base: ZmpOperator, W: Array, extra: Array, cost_v: Array, M: int, D_v: Array, E_extra: Array,
                       rho_extra: Array) -> BorderedZmpOperator:
     """Assemble and factor (all arguments in scaled units; see the module docstring)."""

@@ -16,7 +16,7 @@ from jax import Array
 
 from ismpc_jax._pytree import pytree_dataclass, replace, static_field
 from ismpc_jax.config import Solver
-from ismpc_jax.qp.problem import INFINITY
+from ismpc_jax.qp.problem import INFINITY, full_precision
 
 __all__ = ["DenseOperator", "factor", "row_steps", "ruiz_equilibration"]
 
@@ -134,6 +134,7 @@ def _factorize(P: Array, A: Array, rho: Array, sigma: float, linear_solver: str)
     return L
 
 
+@full_precision
 def factor(P: Array, A: Array, l: Array | None = None, u: Array | None = None, settings: Solver | None = None,
            *, equality: Array | None = None) -> DenseOperator:
     """Scale the data (Ruiz) and factor the ADMM matrix once; reuse it with ``solve_factored``.

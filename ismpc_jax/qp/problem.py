@@ -12,7 +12,24 @@ from jax import Array
 
 from ismpc_jax._pytree import pytree_dataclass
 
-__all__ = ["Status", "Solution", "WarmStart", "INFINITY", "check_shapes", "check_values", "input_status", "is_concrete"]
+__all__ = ["Status", "Solution", "WarmStart", "INFINITY", "check_shapes", "check_values", "input_status", "is_concrete",
+           "full_precision"]
+
+def full_precision(fn):
+    """Trace ``fn`` with full-precision matrix products.
+
+    GPUs default to TF32-class products for float32 (a 10-bit mantissa); measured on an H200, ADMM
+    on IS-MPC QPs then never reaches eps 1e-4 (0 % solved at C = 100), while "highest" solves all.
+    """
+    import functools
+
+    @functools.wraps(fn)
+    def wrapped(*args, **kwargs):
+        with jax.default_matmul_precision("highest"):
+            return fn(*args, **kwargs)
+
+    return wrapped
+
 
 # Bounds at or beyond this magnitude are infinite (as in OSQP).
 INFINITY = 1e20

@@ -36,6 +36,7 @@ from jax import Array
 
 from ismpc_jax._pytree import pytree_dataclass, replace, static_field
 from ismpc_jax.config import Solver
+from ismpc_jax.qp.problem import full_precision
 
 __all__ = ["ZmpOperator", "DenseCostZmpOperator", "zmp_operator", "dense_cost_zmp_operator", "cumsum_eigenbasis"]
 
@@ -277,6 +278,7 @@ def _dense_cost_factor(Hs: Array, rho: Array, sigma: float, rho_eq_scale: float,
     return chol, MW, gamma
 
 
+@full_precision
 def dense_cost_zmp_operator(H: Array, delta: float, weights: Array | None, settings: Solver | None = None,
                             coordinates: int = 2, angles: Array | None = None) -> DenseCostZmpOperator:
     """Factor the structured rows with a dense cost block H (C, C), the same for every coordinate."""
@@ -303,6 +305,7 @@ def dense_cost_zmp_operator(H: Array, delta: float, weights: Array | None, setti
                                 jnp.ones(k * C, dtype), E, c, sigma=s.sigma, rho_eq_scale=s.rho_eq_scale, stability=stability)
 
 
+@full_precision
 def zmp_operator(angles: Array, delta: float, weights: Array | None, settings: Solver | None = None,
                  cost0: Array | float = 1.0, cost1: Array | float = 0.0, coordinates: int = 2,
                  rho: Array | float | None = None) -> ZmpOperator:
