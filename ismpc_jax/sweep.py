@@ -1,0 +1,683 @@
+"""Sweeps: many closed-loop instances, chunked, sharded over every device, resumable.
+
+    spec = sweep.load_spec("configs/sweeps/nao_height_speed.toml")
+    results = sweep.run(spec, "results/nao_height_speed")     # or sweep.resume("results/...")
+    print(sweep.summarize(results))
+
+* **Declaration** (``sweep_spec``): a base config, axes over any config field or family
+  parameter (grid or random), a seed. Instances are numbered; a random value depends only on
+  (seed, axis, instance number).
+* **Groups**: static axes (T_c, T_p, tail, solver settings…) fix the program, so the instances
+  are grouped by static values, one compiled program per group, compiled ahead of time
+  (``jit(...).lower(...).compile()``) with its compile time reported apart.
+* **Chunks**: each group is cut into chunks of ``chunk_size`` instances (the last one padded
+  by repeating its last instance, the padding dropped on return). A chunk is one device call,
+  so memory is bounded by the chunk, whatever the sweep's size. The next chunk is prepared
+  and dispatched before the previous one is fetched and written (JAX's asynchronous dispatch),
+  so the host work overlaps the device's.
+* **Sharding**: a ``Mesh`` over the devices with one axis, ``batch``; every input leaf and
+  output is sharded along its leading (instance) axis with ``NamedSharding(mesh,
+  P("batch"))``. The same code runs on one CPU, one GPU or several: the chunk is padded to a
+  multiple of the device count. ``XLA_FLAGS=--xla_force_host_platform_device_count=2``
+  emulates two CPU devices.
+* **Storage and resume** (``sweep_store``): one ``.npz`` per chunk written atomically, a
+  manifest, the resolved spec and config, the versions and devices; an interrupted sweep
+  resumes from the chunk files, computing exactly the missing ones.
+
+Results are reproducible from the seed. Across chunk sizes and device counts they agree to
+floating-point round-off in the batched kernels (tests compare them).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import platform
+import socket
+import sys
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from ismpc_jax import config, stats
+from ismpc_jax.config import Config, ConfigError
+from ismpc_jax.qp.problem import Status
+from ismpc_jax.sweep_spec import (
+    FORMAT,
+    Axis,
+    Family,
+    FamilyBatch,
+    FamilyOutput,
+    Group,
+    SweepError,
+    SweepSpec,
+    Task,
+    families,
+    load_spec,
+    loads_spec,
+    materialize,
+    random_words,
+    register_family,
+    register_task,
+    spec_from_dict,
+    tasks,
+    uniforms,
+)
+from ismpc_jax.sweep_store import Store, atomic_write_text, chunk_name, read_chunk
+
+__all__ = [
+    "SweepError",
+    "SweepSpec",
+    "Axis",
+    "Family",
+    "FamilyBatch",
+    "FamilyOutput",
+    "Task",
+    "Group",
+    "Results",
+    "register_family",
+    "register_task",
+    "families",
+    "tasks",
+    "load_spec",
+    "loads_spec",
+    "spec_from_dict",
+    "random_words",
+    "uniforms",
+    "run",
+    "resume",
+    "load",
+    "summarize",
+    "device_description",
+    "make_program",
+]
+
+CHUNK_DELAY_ENV = "ISMPC_SWEEP_CHUNK_DELAY"  # seconds to sleep after each chunk (tests: a window to kill in)
+
+
+# --------------------------------------------------------------------------------------
+# devices and programs
+# --------------------------------------------------------------------------------------
+def _devices(devices: Any = None) -> list:
+    import jax
+
+    if devices is None or devices == "all":
+        return list(jax.devices())
+    if isinstance(devices, str):
+        try:
+            return list(jax.devices(devices))
+        except RuntimeError as exc:
+            raise SweepError(f"devices = {devices!r}: no such backend here ({exc})") from None
+    devs = list(devices)
+    if not devs:
+        raise SweepError("devices: the list is empty")
+    return devs
+
+
+def device_description(devices: Sequence) -> dict[str, Any]:
+    import jax
+
+    kinds = sorted({f"{d.platform}:{getattr(d, 'device_kind', '?')}" for d in devices})
+    return {"count": len(devices), "kinds": kinds, "backend": devices[0].platform, "jax": jax.__version__,
+            "host": socket.gethostname(), "python": platform.python_version()}
+
+
+def _check_dtype(spec: SweepSpec) -> None:
+    import jax
+
+    x64 = bool(jax.config.read("jax_enable_x64"))
+    if spec.dtype == "float64" and not x64:
+        raise SweepError("this sweep runs in float64 ([sweep] dtype): enable JAX's x64 mode before any JAX work "
+                         "(JAX_ENABLE_X64=1, or jax.config.update('jax_enable_x64', True); the CLI does it)")
+
+
+def make_program(spec: SweepSpec, group: Group, devices: Sequence, batch) -> tuple[Any, Any, float]:
+    """Compile the group's program for ``batch``'s shapes: (compiled, sharding, compile seconds).
+
+    The program is ``jit(vmap(instance))`` with every input and output sharded on the
+    instance axis over a one-axis mesh of ``devices``.
+    """
+    import jax
+    import jax.numpy as jnp
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    from ismpc_jax.sweep_tasks import compose_disturbances, task_inputs
+
+    task = tasks()[spec.task]
+    fams = [families()[n] for n in spec.active_families]
+    dtype = jnp.dtype(spec.dtype)
+
+    def instance(cfg: Config, inputs: dict):
+        cfg = config.cast(cfg, dtype)
+        makers = []
+        for fam in fams:
+            if fam.disturbance is not None:
+                makers.append(lambda fam=fam: fam.disturbance(cfg, task_inputs(inputs, fam.name)))
+        out = task.fn(cfg, inputs, compose_disturbances(makers))
+        return dict(out)
+
+    mesh = Mesh(np.asarray(devices), ("batch",))
+    sharding = NamedSharding(mesh, PartitionSpec("batch"))
+    fn = jax.jit(jax.vmap(instance), in_shardings=(sharding, sharding), out_shardings=sharding)
+    cfg_shape = jax.tree.map(lambda a: jax.ShapeDtypeStruct(a.shape, dtype), batch.cfg)
+    in_shape = {k: jax.ShapeDtypeStruct(v.shape, _input_dtype(v, dtype)) for k, v in batch.inputs.items()}
+    t0 = time.perf_counter()
+    try:
+        compiled = fn.lower(cfg_shape, in_shape).compile()
+    except TypeError as exc:
+        if spec.dtype == "float32" and bool(jax.config.read("jax_enable_x64")):
+            raise SweepError(f"float32 sweep with x64 on failed to trace ({exc}); the core loop mixes dtypes under "
+                             "x64: run float32 sweeps with x64 off, or set [sweep] dtype = 'float64'") from None
+        raise
+    return compiled, sharding, time.perf_counter() - t0
+
+
+def _input_dtype(value: np.ndarray, dtype) -> Any:
+    return dtype if np.issubdtype(value.dtype, np.floating) else value.dtype
+
+
+def _put(batch, sharding, dtype):
+    import jax
+
+    cfg = jax.tree.map(lambda a: np.asarray(a, dtype=dtype), batch.cfg)
+    inputs = {k: np.asarray(v, dtype=_input_dtype(v, dtype)) for k, v in batch.inputs.items()}
+    return jax.device_put(cfg, sharding), jax.device_put(inputs, sharding)
+
+
+# --------------------------------------------------------------------------------------
+# progress
+# --------------------------------------------------------------------------------------
+class Progress:
+    """A one-line progress bar: instances done, rate (instances/s, compile excluded) and ETA."""
+
+    def __init__(self, total: int, done: int, stream=None, enabled: bool = True, width: int = 28):
+        self.total, self.done, self.start_done = total, done, done
+        self.stream = stream if stream is not None else sys.stderr
+        self.enabled = enabled
+        self.width = width
+        self.busy = 0.0  # seconds of steady-state computing (compiles excluded)
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self._last_print = 0.0
+        self._last_len = 0
+
+    @property
+    def rate(self) -> float:
+        n = self.done - self.start_done
+        return n / self.busy if self.busy > 0 and n > 0 else float("nan")
+
+    def line(self) -> str:
+        frac = self.done / self.total if self.total else 1.0
+        filled = int(round(frac * self.width))
+        bar = "#" * filled + "-" * (self.width - filled)
+        rate = self.rate
+        left = self.total - self.done
+        eta = left / rate if rate == rate and rate > 0 else float("nan")
+        eta_s = "--:--" if eta != eta else _clock(eta)
+        rate_s = "  -- inst/s" if rate != rate else f"{rate:8.1f} inst/s"
+        return f"[{bar}] {self.done}/{self.total} {100 * frac:5.1f}% {rate_s} ETA {eta_s}"
+
+    def start_clock(self) -> None:
+        """Start timing steady-state work (after a compile)."""
+        self._mark = time.perf_counter()
+
+    def update(self, n: int) -> None:
+        """``n`` more instances are done; the time since the last update (or start_clock) counts as busy."""
+        now = time.perf_counter()
+        mark = getattr(self, "_mark", None)
+        if mark is not None:
+            self.busy += now - mark
+        self._mark = now
+        self.done += n
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if self.tty:
+            text = self.line()
+            pad = max(0, self._last_len - len(text))
+            self.stream.write("\r" + text + " " * pad)
+            self._last_len = len(text)
+            self.stream.flush()
+        elif now - self._last_print > 2.0 or self.done == self.total:
+            self.stream.write(self.line() + "\n")
+            self.stream.flush()
+            self._last_print = now
+
+    def note(self, text: str) -> None:
+        if not self.enabled:
+            return
+        if self.tty and self._last_len:
+            self.stream.write("\n")
+            self._last_len = 0
+        self.stream.write(text + "\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.enabled and self.tty and self._last_len:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _clock(seconds: float) -> str:
+    seconds = int(round(seconds))
+    h, rem = divmod(seconds, 3600)
+    m, s = divmod(rem, 60)
+    return f"{h}:{m:02d}:{s:02d}" if h else f"{m:02d}:{s:02d}"
+
+
+# --------------------------------------------------------------------------------------
+# creating / opening a results folder
+# --------------------------------------------------------------------------------------
+def _package_version() -> str:
+    import ismpc_jax
+
+    return getattr(ismpc_jax, "__version__", "?")
+
+
+def _new_manifest(spec: SweepSpec) -> dict[str, Any]:
+    import jax
+
+    groups = []
+    for g in spec.groups():
+        groups.append({"index": g.index, "static": {k: v for k, v in g.static.items()}, "start": g.start,
+                       "stop": g.stop, "chunks": g.chunks, "config": f"groups/g{g.index:04d}.toml"})
+    task = tasks()[spec.task]
+    return {
+        "format": FORMAT,
+        "hash": spec.hash,
+        "name": spec.name,
+        "description": spec.description,
+        "task": {"name": task.name, "version": task.version, "success": task.success, "margins": list(task.margins)},
+        "families": {n: families()[n].version for n in spec.active_families},
+        "seed": spec.seed,
+        "samples": spec.samples,
+        "chunk_size": spec.chunk_size,
+        "dtype": spec.dtype,
+        "instances": spec.n_instances,
+        "chunks": spec.n_chunks,
+        "axes": [{"name": a.name, "kind": a.kind, "static": a.static, "random": a.random,
+                  "values": list(a.values), "args": list(a.args), "label": a.label} for a in spec.axes],
+        "groups": groups,
+        "plots": spec.plots,
+        "spec": "sweep.toml",
+        "config": "config.toml",
+        "base_source": spec.base_source,
+        "created": _dt_now(),
+        "software": {"ismpc_jax": _package_version(), "jax": jax.__version__,
+                     "jaxlib": getattr(__import__("jaxlib"), "__version__", "?"), "numpy": np.__version__,
+                     "python": platform.python_version()},
+        "runs": [],
+        "done": [],
+        "complete": False,
+    }
+
+
+def _dt_now() -> str:
+    import datetime as dt
+
+    return dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def _create(store: Store, spec: SweepSpec) -> None:
+    store.root.mkdir(parents=True, exist_ok=True)
+    (store.root / "groups").mkdir(exist_ok=True)
+    store.chunks.mkdir(exist_ok=True)
+    atomic_write_text(store.root / "config.toml", config.to_toml(spec.base))
+    for g in spec.groups():
+        atomic_write_text(store.root / "groups" / f"g{g.index:04d}.toml", config.to_toml(g.cfg))
+    atomic_write_text(store.root / "sweep.toml", spec.to_toml("config.toml"))
+    store.manifest = _new_manifest(spec)
+    store.write_manifest()
+
+
+def _stored_spec(store: Store) -> SweepSpec:
+    path = store.root / "sweep.toml"
+    if not path.exists():
+        raise SweepError(f"{store.root}: sweep.toml is missing; the folder cannot be resumed")
+    return load_spec(path)
+
+
+def _open(out: Path, spec: SweepSpec | None) -> tuple[Store, SweepSpec]:
+    """Open ``out`` for writing: create it for ``spec``, or reopen it (checking the hash)."""
+    store = Store(out)
+    if store.exists():
+        manifest = store.read_manifest()
+        stored = _stored_spec(store)
+        if stored.hash != manifest["hash"]:
+            raise SweepError(f"{out}: sweep.toml (hash {stored.hash}) does not match the manifest (hash "
+                             f"{manifest['hash']}); the folder was edited, start a new one")
+        if spec is not None and spec.hash != manifest["hash"]:
+            raise SweepError(f"{out} holds another sweep (hash {manifest['hash']}, '{manifest.get('name')}'); "
+                             f"this config's hash is {spec.hash}. Choose a new --out, or delete the folder to start over")
+        return store, stored
+    if spec is None:
+        raise SweepError(f"{out}: not a sweep results folder (no manifest.json); start it with a sweep config")
+    if out.exists() and any(out.iterdir()):
+        raise SweepError(f"{out} exists and is not empty (and is not a sweep folder); choose a new --out")
+    _create(store, spec)
+    return store, spec
+
+
+# --------------------------------------------------------------------------------------
+# running
+# --------------------------------------------------------------------------------------
+def run(spec: SweepSpec | str | Path, out: str | Path, *, devices: Any = None, progress: bool = True,
+        stream=None, plots: bool = True, max_chunks: int | None = None) -> "Results":
+    """Run (or continue) a sweep into the folder ``out``; returns its results.
+
+    ``spec``: a SweepSpec or the path of a sweep TOML. An existing folder of the same sweep
+    (same hash) is resumed; a folder of another sweep is refused. ``max_chunks``: stop after
+    computing that many chunks (the folder can be resumed later). ``devices``: None or "all"
+    (every device of the default backend), a backend name ("cpu", "gpu"), or a list of devices.
+    """
+    if not isinstance(spec, SweepSpec):
+        spec = load_spec(spec)
+    store, spec = _open(Path(out), spec)
+    return _run(store, spec, devices=devices, progress=progress, stream=stream, plots=plots, max_chunks=max_chunks)
+
+
+def resume(out: str | Path, **kwargs) -> "Results":
+    """Continue the sweep stored in ``out`` (its own sweep.toml and config.toml); see ``run``."""
+    store, spec = _open(Path(out), None)
+    return _run(store, spec, **kwargs)
+
+
+def _run(store: Store, spec: SweepSpec, *, devices=None, progress=True, stream=None, plots=True,
+         max_chunks=None) -> "Results":
+    import jax
+
+    _check_dtype(spec)
+    devs = _devices(devices)
+    n_dev = len(devs)
+    B = -(-spec.chunk_size // n_dev) * n_dev  # chunk padded to a multiple of the device count
+    store.acquire()
+    try:
+        groups = spec.groups()
+        expected = {chunk_name(g.index, c) for g in groups for c in range(g.chunks)}
+        stray = store.stray_chunks(expected)
+        if stray:
+            raise SweepError(f"{store.root}: chunk files that this sweep does not define: "
+                             f"{', '.join(p.name for p in stray[:3])}{' …' if len(stray) > 3 else ''}")
+        done: set[str] = set()
+        for g in groups:
+            for c in range(g.chunks):
+                a, b = g.chunk_range(c)
+                if store.valid_chunk(g.index, c, np.arange(a, b, dtype=np.int64)):
+                    done.add(chunk_name(g.index, c))
+        listed = set(store.manifest.get("done", []))
+        lost = sorted(listed - done)
+        store.manifest["done"] = sorted(done)
+        run_info = {"started": _dt_now(), "pid": os.getpid(), "devices": device_description(devs),
+                    "ismpc_jax": _package_version(), "jax": jax.__version__, "chunks_computed": 0,
+                    "compile_s": {}, "finished": None}
+        store.manifest.setdefault("runs", []).append(run_info)
+        store.write_manifest()
+        total = spec.n_instances
+        done_instances = sum(g.chunk_range(c)[1] - g.chunk_range(c)[0] for g in groups for c in range(g.chunks)
+                             if chunk_name(g.index, c) in done)
+        bar = Progress(total, done_instances, stream=stream, enabled=progress)
+        dev = device_description(devs)
+        bar.note(f"sweep '{spec.name}' ({spec.hash}): {total} instances in {len(groups)} group(s), "
+                 f"{spec.n_chunks} chunk(s) of {spec.chunk_size}; {len(done)} done; "
+                 f"{n_dev} device(s) {', '.join(dev['kinds'])}; {spec.dtype}")
+        if lost:
+            bar.note(f"warning: {len(lost)} chunk(s) listed as done have no valid file and are recomputed: "
+                     f"{', '.join(lost[:4])}{' …' if len(lost) > 4 else ''}")
+        delay = float(os.environ.get(CHUNK_DELAY_ENV, "0") or 0)
+        computed = 0
+        dtype = np.dtype(spec.dtype)
+        for g in groups:
+            pending = [c for c in range(g.chunks) if chunk_name(g.index, c) not in done]
+            if max_chunks is not None:
+                pending = pending[: max(0, max_chunks - computed)]
+            if not pending:
+                continue
+            program = sharding = None
+            inflight = None
+            for c in pending:
+                a, b = g.chunk_range(c)
+                index = np.arange(a, b, dtype=np.int64)
+                padded = np.concatenate([index, np.full(B - index.size, index[-1], np.int64)])
+                batch = materialize(spec, g, padded)
+                if program is None:
+                    where = ", ".join(f"{k} = {v!r}" for k, v in g.static.items()) or "base"
+                    bar.note(f"group {g.index} ({where}): compiling for {B} instances on {n_dev} device(s)…")
+                    program, sharding, secs = make_program(spec, g, devs, batch)
+                    run_info["compile_s"][str(g.index)] = round(secs, 3)
+                    bar.note(f"group {g.index}: compiled in {secs:.1f} s")
+                    bar.start_clock()
+                args = _put(batch, sharding, dtype)
+                outputs = program(*args)  # asynchronous: the device starts while we write the previous chunk
+                if inflight is not None:
+                    _finish(store, spec, bar, run_info, *inflight, delay=delay)
+                inflight = (g, c, index, batch, outputs)
+                computed += 1
+            _finish(store, spec, bar, run_info, *inflight, delay=delay)
+        bar.close()
+        all_done = set(store.manifest["done"]) == expected
+        store.manifest["complete"] = all_done
+        run_info["finished"] = _dt_now()
+        store.write_manifest()
+    finally:
+        store.release()
+    results = load(store.root)
+    if results.complete:
+        atomic_write_text(store.root / "summary.md", summarize(results))
+        if plots:
+            try:
+                from ismpc_jax import sweep_plots
+
+                sweep_plots.default_plots(results, store.root)
+            except ImportError as exc:  # pragma: no cover - matplotlib missing
+                print(f"plots skipped: {exc}", file=sys.stderr)
+    return results
+
+
+def _finish(store: Store, spec: SweepSpec, bar: Progress, run_info: dict, g: Group, c: int, index: np.ndarray,
+            batch, outputs, delay: float = 0.0) -> None:
+    n = index.size
+    host = {k: np.asarray(v)[:n] for k, v in outputs.items()}
+    arrays: dict[str, np.ndarray] = {"index": index}
+    for k, v in batch.params.items():
+        arrays[f"param:{k}"] = v[:n]
+    for k, v in batch.derived.items():
+        arrays[f"derived:{k}"] = v[:n]
+    for k, v in host.items():
+        arrays[f"out:{k}"] = v
+    meta = {"hash": spec.hash, "group": g.index, "chunk": c, "run": len(store.manifest.get("runs", [])) - 1}
+    store.write_chunk(g.index, c, arrays, meta)
+    run_info["chunks_computed"] += 1
+    store.record_done([chunk_name(g.index, c)])
+    bar.update(n)
+    if delay > 0:
+        time.sleep(delay)
+
+
+# --------------------------------------------------------------------------------------
+# results
+# --------------------------------------------------------------------------------------
+@dataclasses.dataclass
+class Results:
+    """Everything stored in a results folder, one row per instance (sorted by instance number)."""
+
+    root: Path
+    manifest: dict[str, Any]
+    index: np.ndarray
+    group: np.ndarray
+    params: dict[str, np.ndarray]
+    derived: dict[str, np.ndarray]
+    outcome: dict[str, np.ndarray]
+    missing: list[str]
+
+    @property
+    def complete(self) -> bool:
+        return not self.missing
+
+    @property
+    def axes(self) -> list[dict[str, Any]]:
+        return self.manifest["axes"]
+
+    def axis(self, name: str) -> dict[str, Any]:
+        for a in self.axes:
+            if a["name"] == name:
+                return a
+        raise KeyError(f"no axis {name!r}; axes: {', '.join(a['name'] for a in self.axes)}")
+
+    @property
+    def success(self) -> str:
+        return self.manifest["task"]["success"]
+
+    def values(self, name: str) -> np.ndarray:
+        """A column by name: an axis, a derived value or an outcome."""
+        for table in (self.params, self.derived, self.outcome):
+            if name in table:
+                return table[name]
+        raise KeyError(f"no column {name!r}")
+
+    def rate(self, name: str | None = None, mask=None, confidence: float = 0.95, side: str = "two") -> stats.Rate:
+        """Rate of a boolean outcome (default: the task's success flag) with a Clopper–Pearson interval."""
+        col = np.asarray(self.values(name or self.success), dtype=bool)
+        if mask is not None:
+            col = col[np.asarray(mask, dtype=bool)]
+        return stats.rate(col, confidence=confidence, side=side)
+
+    def label(self, name: str, value: float) -> str:
+        """Display form of an axis value (static choice axes store the position in their values)."""
+        try:
+            a = self.axis(name)
+        except KeyError:
+            return f"{value:.4g}"
+        vals = a["values"]
+        if a["static"] and vals and any(isinstance(v, (str, bool)) for v in vals):
+            return str(vals[int(value)])
+        return f"{value:.4g}"
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        out = {"index": self.index, "group": self.group}
+        out.update(self.params)
+        out.update(self.derived)
+        out.update(self.outcome)
+        return out
+
+
+def load(out: str | Path) -> Results:
+    """Read a results folder (complete or not)."""
+    store = Store(out)
+    manifest = store.read_manifest()
+    parts: list[dict[str, np.ndarray]] = []
+    groups: list[np.ndarray] = []
+    missing = []
+    for g in manifest["groups"]:
+        for c in range(g["chunks"]):
+            path = store.chunk_path(g["index"], c)
+            if not path.exists():
+                missing.append(chunk_name(g["index"], c))
+                continue
+            data = read_chunk(path)
+            if data["meta"].get("hash") != manifest["hash"]:
+                raise SweepError(f"{path}: belongs to another sweep (hash {data['meta'].get('hash')})")
+            parts.append(data)
+            groups.append(np.full(data["index"].shape, g["index"], np.int32))
+    if not parts:
+        empty = np.zeros(0)
+        return Results(store.root, manifest, empty.astype(np.int64), empty.astype(np.int32), {}, {}, {}, missing)
+    keys = [k for k in parts[0] if k != "meta"]
+    cat = {k: np.concatenate([p[k] for p in parts]) for k in keys}
+    order = np.argsort(cat["index"], kind="stable")
+    cat = {k: v[order] for k, v in cat.items()}
+    group = np.concatenate(groups)[order]
+    if np.any(np.diff(cat["index"]) <= 0):
+        raise SweepError(f"{out}: an instance appears twice in the chunk files")
+    params = {k[6:]: v for k, v in cat.items() if k.startswith("param:")}
+    derived = {k[8:]: v for k, v in cat.items() if k.startswith("derived:")}
+    outcome = {k[4:]: v for k, v in cat.items() if k.startswith("out:")}
+    return Results(store.root, manifest, cat["index"], group, params, derived, outcome, missing)
+
+
+# --------------------------------------------------------------------------------------
+# summary
+# --------------------------------------------------------------------------------------
+def _fmt(x: float) -> str:
+    if x != x:
+        return "—"
+    if x == 0 or 1e-3 <= abs(x) < 1e4:
+        return f"{x:.4g}"
+    return f"{x:.3e}"
+
+
+def _median(values: np.ndarray) -> float:
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    return float(np.median(v)) if v.size else float("nan")
+
+
+def _min(values: np.ndarray) -> float:
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    return float(np.min(v)) if v.size else float("nan")
+
+
+def summarize(results: Results, max_values: int = 12) -> str:
+    """Markdown summary: success rate with Clopper–Pearson intervals overall, per group and per grid
+    value, failure causes, margins and solver statistics."""
+    m = results.manifest
+    succ = results.success
+    margins = [k for k in m["task"]["margins"] if k in results.outcome]
+    lines = [f"## Sweep `{m['name']}` ({m['hash']})", ""]
+    lines.append(f"{results.index.size} of {m['instances']} instances ({m['chunks'] - len(results.missing)}/"
+                 f"{m['chunks']} chunks), seed {m['seed']}, {m['dtype']}, task `{m['task']['name']}`.")
+    if results.index.size == 0:
+        return "\n".join(lines) + "\n"
+    r = results.rate()
+    lines.append(f"**{succ}: {r}** (95 % Clopper–Pearson).")
+    lines.append("")
+    head = ["group", "static", "n", f"{succ} rate [95 % CI]"] + [f"{k} median / min" for k in margins]
+    has_it = "iterations_mean" in results.outcome
+    if has_it:
+        head += ["iterations mean / max", "MAX_ITER steps"]
+    lines.append("| " + " | ".join(head) + " |")
+    lines.append("|" + "---|" * len(head))
+    for g in m["groups"]:
+        mask = results.group == g["index"]
+        if not mask.any():
+            continue
+        gr = results.rate(mask=mask)
+        static = ", ".join(f"{k}={v}" for k, v in g["static"].items()) or "—"
+        row = [str(g["index"]), static, str(int(mask.sum())), f"{gr.value:.4g} [{gr.lower:.3g}, {gr.upper:.3g}]"]
+        for k in margins:
+            row.append(f"{_fmt(_median(results.outcome[k][mask]))} / {_fmt(_min(results.outcome[k][mask]))}")
+        if has_it:
+            it = results.outcome["iterations_mean"][mask]
+            row.append(f"{_fmt(float(np.mean(it)))} / {int(np.max(results.outcome['iterations_max'][mask]))}")
+            row.append(str(int(np.sum(results.outcome.get("max_iter_steps", np.zeros(1))[mask]))))
+        lines.append("| " + " | ".join(row) + " |")
+    if "failed_status" in results.outcome:
+        fs = results.outcome["failed_status"]
+        failed = fs >= 0
+        if failed.any():
+            lines.append("")
+            counts = {Status(int(s)).name: int(np.sum(fs == s)) for s in np.unique(fs[failed])}
+            lines.append("Failures by QP status: " + ", ".join(f"{k} {v}" for k, v in counts.items()) + ".")
+            if "xu_margin_at_failure" in results.outcome:
+                at = results.outcome["xu_margin_at_failure"][failed]
+                outside = int(np.sum(at < 0))
+                lines.append(f"At the failing step x_u was outside the Prop. 4 region in {outside} of {int(failed.sum())} "
+                             f"failures (margin median {_fmt(_median(at))} m).")
+    for a in m["axes"]:
+        if a["static"] or a["random"] or len(a["values"]) > max_values or len(a["values"]) < 2:
+            continue
+        lines.append("")
+        lines.append(f"By `{a['name']}`:")
+        lines.append("")
+        lines.append(f"| {a['name']} | n | {succ} rate [95 % CI] |" + "".join(f" {k} median |" for k in margins))
+        lines.append("|---|---|---|" + "---|" * len(margins))
+        col = results.params[a["name"]]
+        for v in a["values"]:
+            mask = np.isclose(col, float(v), rtol=0, atol=1e-12 * max(1.0, abs(float(v))))
+            gr = results.rate(mask=mask)
+            extra = "".join(f" {_fmt(_median(results.outcome[k][mask]))} |" for k in margins)
+            lines.append(f"| {float(v):.4g} | {int(mask.sum())} | {gr.value:.4g} [{gr.lower:.3g}, {gr.upper:.3g}] |{extra}")
+    return "\n".join(lines) + "\n"
