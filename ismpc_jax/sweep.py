@@ -375,6 +375,7 @@ def run(spec: SweepSpec | str | Path, out: str | Path, *, devices: Any = None, p
     """
     if not isinstance(spec, SweepSpec):
         spec = load_spec(spec)
+    _check_dtype(spec)
     store, spec = _open(Path(out), spec)
     return _run(store, spec, devices=devices, progress=progress, stream=stream, plots=plots, max_chunks=max_chunks)
 

@@ -1,0 +1,152 @@
+"""`ismpc sweep` and `ismpc verify`: argument parsing only; the work is in ``sweep`` and ``verify``.
+
+Wire into the main parser with ``sweep_cli.add_parsers(subparsers)``; each sub-command sets
+``func``, which returns an exit status.
+
+    ismpc sweep CONFIG --out DIR        run a sweep (resumes DIR if it holds the same sweep)
+    ismpc sweep --resume DIR            continue an interrupted sweep from its own files
+    ismpc sweep --summary DIR           print the summary of a results folder
+    ismpc verify regions|preview|all [--config TOML] [--out DIR] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tomllib
+from pathlib import Path
+
+__all__ = ["add_parsers", "main"]
+
+
+def _enable_x64_if(dtype: str | None) -> None:
+    """float64 sweeps need JAX's x64 mode, which must be set before any JAX computation."""
+    if dtype == "float64":
+        import jax
+
+        jax.config.update("jax_enable_x64", True)
+
+
+def _peek_dtype_from_toml(path: Path) -> str | None:
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError):
+        return None  # the loader reports the problem
+    sweep = data.get("sweep", {})
+    return sweep.get("dtype") if isinstance(sweep, dict) else None
+
+
+def _peek_dtype_from_folder(folder: Path) -> str | None:
+    try:
+        return json.loads((folder / "manifest.json").read_text()).get("dtype")
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    given = [x for x in (args.config, args.resume, args.summary) if x is not None]
+    if len(given) != 1:
+        raise ValueError("give exactly one of CONFIG (with --out), --resume DIR or --summary DIR")
+    if args.summary is not None:
+        from ismpc_jax import sweep
+
+        print(sweep.summarize(sweep.load(args.summary)), end="")
+        return 0
+    if args.resume is not None:
+        folder = Path(args.resume)
+        _enable_x64_if(_peek_dtype_from_folder(folder))
+    else:
+        if args.out is None:
+            raise ValueError("--out DIR is required with a sweep CONFIG")
+        folder = Path(args.out)
+        _enable_x64_if(_peek_dtype_from_toml(Path(args.config)))
+    from ismpc_jax import sweep
+
+    kwargs = dict(devices=args.devices, progress=not args.quiet, plots=not args.no_plots, max_chunks=args.max_chunks)
+    try:
+        if args.resume is not None:
+            results = sweep.resume(folder, **kwargs)
+        else:
+            results = sweep.run(args.config, folder, **kwargs)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted; continue with: ismpc sweep --resume {folder}", file=sys.stderr)
+        return 130
+    if results.complete:
+        print(sweep.summarize(results), end="")
+        print(f"results in {folder}")
+        return 0
+    print(f"{len(results.missing)} chunk(s) left; continue with: ismpc sweep --resume {folder}")
+    return 0
+
+
+def _verify(args: argparse.Namespace) -> int:
+    import jax
+
+    jax.config.update("jax_enable_x64", True)  # the checks run in float64 (their configs say so)
+    from ismpc_jax import verify
+
+    checks = ["regions", "preview"] if args.check == "all" else [args.check]
+    status = 0
+    for check in checks:
+        spec_path = Path(args.config) if args.config else Path(verify.DEFAULT_SPECS[check])
+        changes = {}
+        if args.quick:
+            changes = verify.QUICK[check]
+        spec = verify.load_spec_with(spec_path, changes)
+        out = Path(args.out) / check if args.out else Path("results") / f"verify_{check}{'_quick' if args.quick else ''}"
+        fn = verify.regions if check == "regions" else verify.preview
+        report, _ = fn(spec, out, devices=args.devices, progress=not args.quiet)
+        print(report.table())
+        print(f"report and figure in {out}")
+        if check == "preview" and report.above.k > 0:
+            status = 1  # a failure above the (5.48) bound contradicts Prop. 5
+    return status
+
+
+def add_parsers(subparsers) -> None:
+    """Add the ``sweep`` and ``verify`` sub-commands to an argparse sub-parser group."""
+    p = subparsers.add_parser("sweep", help="run, resume or summarize a sweep of closed-loop instances",
+                              description="Run a sweep declared in TOML (see ismpc_jax.sweep_spec) into a results "
+                                          "folder, chunk by chunk, sharded over every device; resumable.")
+    p.add_argument("config", nargs="?", help="sweep TOML (configs/sweeps/*.toml)")
+    p.add_argument("--out", help="results folder (created; a folder of the same sweep is resumed)")
+    p.add_argument("--resume", metavar="DIR", help="continue the sweep stored in DIR")
+    p.add_argument("--summary", metavar="DIR", help="print the summary table of DIR and exit")
+    p.add_argument("--devices", default=None, help="'all' (default: every device of the default backend), 'cpu', 'gpu'")
+    p.add_argument("--max-chunks", type=int, default=None, help="stop after computing this many chunks")
+    p.add_argument("--no-plots", action="store_true", help="skip the heat maps and margin curves")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_sweep)
+
+    v = subparsers.add_parser("verify", help="statistical verification of Props. 4 and 5 (Clopper-Pearson rates)",
+                              description="Check 'regions': QP feasibility against the Prop. 4 region at sampled "
+                                          "states. Check 'preview': recursive feasibility against T_p - T_p,min (5.48).")
+    v.add_argument("check", choices=["regions", "preview", "all"])
+    v.add_argument("--config", help="sweep TOML of the check (default configs/sweeps/verify_<check>.toml)")
+    v.add_argument("--out", help="results folder (default results/verify_<check>)")
+    v.add_argument("--quick", action="store_true", help="reduced size (what the tests run)")
+    v.add_argument("--devices", default=None)
+    v.add_argument("--quiet", action="store_true")
+    v.set_defaults(func=_verify)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Stand-alone entry point (``python -m ismpc_jax.sweep_cli``) until ``ismpc`` wires these in."""
+    parser = argparse.ArgumentParser(prog="ismpc")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_parsers(sub)
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except Exception as exc:  # noqa: BLE001 - one-line errors, as ismpc_jax.cli
+        from ismpc_jax.config import ConfigError
+
+        if isinstance(exc, (ConfigError, FileNotFoundError, ValueError)):
+            print(f"ismpc: error: {exc}", file=sys.stderr)
+            return 2
+        raise
+
+
+if __name__ == "__main__":
+    sys.exit(main())
