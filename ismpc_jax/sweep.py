@@ -203,6 +203,12 @@ class Progress:
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
         self._last_print = 0.0
         self._last_len = 0
+        self.compiles_left = 0  # groups still to compile (their compile time joins the ETA)
+        self.compile_times: list[float] = []
+
+    def compiled(self, seconds: float) -> None:
+        self.compiles_left = max(0, self.compiles_left - 1)
+        self.compile_times.append(seconds)
 
     @property
     def rate(self) -> float:
@@ -216,6 +222,8 @@ class Progress:
         rate = self.rate
         left = self.total - self.done
         eta = left / rate if rate == rate and rate > 0 else float("nan")
+        if self.compile_times and self.compiles_left:
+            eta += self.compiles_left * sum(self.compile_times) / len(self.compile_times)
         eta_s = "--:--" if eta != eta else _clock(eta)
         rate_s = "  -- inst/s" if rate != rate else f"{rate:8.1f} inst/s"
         return f"[{bar}] {self.done}/{self.total} {100 * frac:5.1f}% {rate_s} ETA {eta_s}"
@@ -427,6 +435,7 @@ def _run(store: Store, spec: SweepSpec, *, devices=None, progress=True, stream=N
         if lost:
             bar.note(f"warning: {len(lost)} chunk(s) listed as done have no valid file and are recomputed: "
                      f"{', '.join(lost[:4])}{' …' if len(lost) > 4 else ''}")
+        bar.compiles_left = sum(1 for g in groups if any(chunk_name(g.index, c) not in done for c in range(g.chunks)))
         delay = float(os.environ.get(CHUNK_DELAY_ENV, "0") or 0)
         computed = 0
         dtype = np.dtype(spec.dtype)
@@ -448,6 +457,7 @@ def _run(store: Store, spec: SweepSpec, *, devices=None, progress=True, stream=N
                     bar.note(f"group {g.index} ({where}): compiling for {B} instances on {n_dev} device(s)…")
                     program, sharding, secs = make_program(spec, g, devs, batch)
                     run_info["compile_s"][str(g.index)] = round(secs, 3)
+                    bar.compiled(secs)
                     bar.note(f"group {g.index}: compiled in {secs:.1f} s")
                     bar.start_clock()
                 args = _put(batch, sharding, dtype)

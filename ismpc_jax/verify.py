@@ -302,28 +302,42 @@ def _split(dotted: str) -> list[str]:
 # --------------------------------------------------------------------------------------
 @dataclasses.dataclass
 class RegionsReport:
-    """Agreement of QP status with the Prop. 4 region, overall and per group and population."""
+    """Agreement of QP status with the Prop. 4 region, overall, per group, per population and distance band.
+
+    A disagreement is either a *wrong decision* (SOLVED with x_u outside the region, or certified
+    PRIMAL_INFEASIBLE with x_u inside) or an *undecided* QP (MAX_ITER and other statuses).
+    """
 
     name: str
     overall: stats.Rate
-    rows: list[dict[str, Any]]  # per group: static values, agreement, undecided, disagreements' distances
+    far: stats.Rate  # agreement of the decided QPs farther than eps from the boundary (eps: the group's tolerance)
+    wrong_ratio: float  # max |d| / eps over the wrong decisions
+    undecided_ratio: float  # max |d| / eps over the undecided QPs
+    rows: list[dict[str, Any]]  # per group
+    populations: list[dict[str, Any]]  # bulk probes / probes pinned near a boundary
     bands: list[dict[str, Any]]  # agreement per |distance| band
-    disagreements: list[dict[str, Any]]  # every disagreement (up to 200): group, distance, status
-    undecided: int
+    disagreements: list[dict[str, Any]]  # up to 200: instance, group, distance, status
     n: int
 
     def table(self) -> str:
         lines = [f"## Prop. 4: QP feasibility against the analytic region (`{self.name}`)", "",
-                 f"Agreement {self.overall} (95 % Clopper–Pearson) over {self.n} sampled states; "
-                 f"{self.undecided} QPs neither solved nor certified infeasible (counted as disagreements).", "",
-                 "| group | n | agreement [95 % CI] | disagreements | max \\|distance\\| of a disagreement [m] | solver eps |",
-                 "|---|---|---|---|---|---|"]
+                 f"Agreement of the QP status with the region: {self.overall} over {self.n} sampled states "
+                 f"(95 % Clopper–Pearson). Decided QPs farther than the solver tolerance eps from the boundary: "
+                 f"{self.far}. Every wrong decision lies within {self.wrong_ratio:.2g} eps of the boundary; undecided "
+                 f"QPs (iteration cap) within {self.undecided_ratio:.3g} eps.", "",
+                 "| group | solver eps [m] | n | agreement [95 % CI] | wrong decisions | max \\|d\\| wrong [m] | "
+                 "undecided | max \\|d\\| undecided [m] |", "|---|---|---|---|---|---|---|---|"]
         for r in self.rows:
             a = r["agreement"]
-            lines.append(f"| {r['label']} | {a.n} | {a.value:.5f} [{a.lower:.4f}, {a.upper:.4f}] | {a.n - a.k} | "
-                         f"{_g(r['max_disagreement_distance'])} | {r['eps']:.0e} |")
-        lines += ["", "Agreement by signed distance of x_u to the region boundary:", "",
-                  "| \\|distance\\| [m] | n | agreement [95 % CI] |", "|---|---|---|"]
+            lines.append(f"| {r['label']} | {r['eps']:.0e} | {a.n} | {a.value:.4f} [{a.lower:.4f}, {a.upper:.4f}] | "
+                         f"{r['wrong']} ({r['solved_outside']} solved outside, {r['infeasible_inside']} infeasible "
+                         f"inside) | {_g(r['max_wrong'])} | {r['undecided']} | {_g(r['max_undecided'])} |")
+        lines += ["", "| probes | n | agreement [95 % CI] |", "|---|---|---|"]
+        for p in self.populations:
+            a = p["agreement"]
+            lines.append(f"| {p['label']} | {a.n} | {a.value:.4f} [{a.lower:.4f}, {a.upper:.4f}] |")
+        lines += ["", "Agreement by distance d of x_u to the region boundary (all groups):", "",
+                  "| \\|d\\| [m] | n | agreement [95 % CI] |", "|---|---|---|"]
         for b in self.bands:
             a = b["agreement"]
             lines.append(f"| {b['label']} | {a.n} | {a.value:.4f} [{a.lower:.3g}, {a.upper:.3g}] |")
@@ -331,9 +345,10 @@ class RegionsReport:
 
     def as_dict(self) -> dict[str, Any]:
         conv = lambda r: {**r, "agreement": r["agreement"].as_dict()}  # noqa: E731
-        return {"name": self.name, "overall": self.overall.as_dict(), "rows": [conv(r) for r in self.rows],
-                "bands": [conv(b) for b in self.bands], "disagreements": self.disagreements,
-                "undecided": self.undecided, "n": self.n}
+        return {"name": self.name, "overall": self.overall.as_dict(), "far": self.far.as_dict(),
+                "wrong_ratio": self.wrong_ratio, "undecided_ratio": self.undecided_ratio,
+                "rows": [conv(r) for r in self.rows], "populations": [conv(p) for p in self.populations],
+                "bands": [conv(b) for b in self.bands], "disagreements": self.disagreements, "n": self.n}
 
 
 def _g(x: float) -> str:
@@ -343,21 +358,36 @@ def _g(x: float) -> str:
 BANDS = (0.0, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, math.inf)
 
 
+def _max_abs(x: np.ndarray) -> float:
+    return float(np.max(np.abs(x))) if x.size else float("nan")
+
+
 def analyze_regions(results: sweep.Results) -> RegionsReport:
     o = results.outcome
     agree = o["agree"].astype(bool)
     dist = o["distance"].astype(float)
+    solved, inside, decided = o["solved"].astype(bool), o["inside"].astype(bool), o["decided"].astype(bool)
+    wrong = decided & ~agree
+    undecided = ~decided
+    eps_of = np.zeros(agree.size)
     rows = []
     for g in results.manifest["groups"]:
         mask = results.group == g["index"]
         if not mask.any():
             continue
-        bad = mask & ~agree
         cfg = config.load(Path(results.root) / g["config"])
-        label = ", ".join(f"{k}={v}" for k, v in g["static"].items()) or "base"
-        rows.append({"group": g["index"], "label": label, "agreement": stats.rate(agree[mask]),
-                     "max_disagreement_distance": float(np.max(np.abs(dist[bad]))) if bad.any() else float("nan"),
-                     "eps": cfg.solver.eps_abs})
+        eps_of[mask] = cfg.solver.eps_abs
+        label = ", ".join(f"{k}={v}" for k, v in g["static"].items() if k != "solver.eps_abs") or "base"
+        rows.append({"group": g["index"], "label": label, "eps": cfg.solver.eps_abs, "agreement": stats.rate(agree[mask]),
+                     "wrong": int((mask & wrong).sum()), "solved_outside": int((mask & wrong & solved).sum()),
+                     "infeasible_inside": int((mask & wrong & ~solved & inside).sum()),
+                     "max_wrong": _max_abs(dist[mask & wrong]), "undecided": int((mask & undecided).sum()),
+                     "max_undecided": _max_abs(dist[mask & undecided])})
+    populations = []
+    if "probe.edge" in results.params:
+        edge = results.params["probe.edge"] > 0.5
+        populations = [{"label": "bulk: x_u uniform over [-0.5, 1.5] region widths", "agreement": stats.rate(agree[~edge])},
+                       {"label": "edge: x_u at 10^e region widths from a boundary", "agreement": stats.rate(agree[edge])}]
     bands = []
     for a, b in zip(BANDS[:-1], BANDS[1:]):
         mask = (np.abs(dist) >= a) & (np.abs(dist) < b)
@@ -368,24 +398,31 @@ def analyze_regions(results: sweep.Results) -> RegionsReport:
     for i in np.flatnonzero(~agree)[:200]:
         dis.append({"instance": int(results.index[i]), "group": int(results.group[i]), "distance": float(dist[i]),
                     "status": Status(int(o["status"][i])).name, "width": float(o["width"][i])})
-    undecided = int(np.sum(~o["decided"].astype(bool)))
-    return RegionsReport(results.manifest["name"], stats.rate(agree), rows, bands, dis, undecided, int(agree.size))
+    ratio = np.abs(dist) / eps_of
+    far = decided & (ratio >= 1.0)
+    return RegionsReport(results.manifest["name"], stats.rate(agree), stats.rate(agree[far]),
+                         float(np.max(ratio[wrong], initial=0.0)), float(np.max(ratio[undecided], initial=0.0)), rows,
+                         populations, bands, dis, int(agree.size))
 
 
 def regions_figure(results: sweep.Results, path: str | Path) -> Path:
-    """Left: agreement vs |distance| to the boundary (log); right: distances of the disagreements per group."""
+    """Left: agreement against |d| / eps (distance to the boundary in solver tolerances), for x_u inside and
+    outside the region; right: |d| of every disagreement per group, with the group's eps."""
     from ismpc_jax.sweep_plots import BLACK, CYAN, MAGENTA, RED, _pyplot
 
     plt = _pyplot()
     o = results.outcome
     agree, dist = o["agree"].astype(bool), o["distance"].astype(float)
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.6), constrained_layout=True)
-    edges = np.logspace(-10, -1, 19)
-    for sign, colour, name in ((1, CYAN, "inside (x_u in region)"), (-1, MAGENTA, "outside")):
+    groups = results.manifest["groups"]
+    eps = {g["index"]: config.load(Path(results.root) / g["config"]).solver.eps_abs for g in groups}
+    ratio = np.abs(dist) / np.array([eps[int(g)] for g in results.group])
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.8), constrained_layout=True)
+    edges = np.logspace(-6, 5, 23)
+    for sign, colour, name in ((1, CYAN, "x_u inside the region"), (-1, MAGENTA, "x_u outside")):
         sel = np.sign(dist) == sign
         centres, rate, lo, hi = [], [], [], []
         for a, b in zip(edges[:-1], edges[1:]):
-            m = sel & (np.abs(dist) >= a) & (np.abs(dist) < b)
+            m = sel & (ratio >= a) & (ratio < b)
             if m.any():
                 r = stats.rate(agree[m])
                 centres.append(math.sqrt(a * b))
@@ -395,23 +432,28 @@ def regions_figure(results: sweep.Results, path: str | Path) -> Path:
         if centres:
             ax1.fill_between(centres, lo, hi, color=colour, alpha=0.3)
             ax1.plot(centres, rate, marker="o", ms=3, color=colour, label=name)
+    ax1.axvline(1.0, color=BLACK, lw=0.8, ls="--", label="|d| = eps")
     ax1.set_xscale("log")
-    ax1.set_xlabel("|signed distance of x_u to the region boundary| [m]")
-    ax1.set_ylabel("agreement QP status vs Prop. 4 (95 % CI)")
+    ax1.set_xlabel("|d| / eps: distance of x_u to the region boundary in solver tolerances")
+    ax1.set_ylabel("agreement with Prop. 4 (95 % CI)")
     ax1.set_ylim(-0.02, 1.02)
     ax1.legend(fontsize=7)
-    groups = results.manifest["groups"]
     for g in groups:
         m = (results.group == g["index"]) & ~agree
-        if m.any():
-            ax2.scatter(np.full(m.sum(), g["index"]), np.abs(dist[m]), s=8, color=RED)
-        cfg = config.load(Path(results.root) / g["config"])
-        ax2.scatter([g["index"]], [cfg.solver.eps_abs], marker="_", s=200, color=BLACK)
+        decided = o["decided"].astype(bool)
+        for sel, marker, colour in ((m & decided, "o", RED), (m & ~decided, "x", BLACK)):
+            if sel.any():
+                ax2.scatter(np.full(sel.sum(), g["index"]), np.abs(dist[sel]), s=10, marker=marker, color=colour)
+        ax2.scatter([g["index"]], [eps[g["index"]]], marker="_", s=300, color=BLACK)
+    ax2.scatter([], [], s=10, marker="o", color=RED, label="wrong decision")
+    ax2.scatter([], [], s=10, marker="x", color=BLACK, label="undecided (iteration cap)")
+    ax2.scatter([], [], marker="_", s=150, color=BLACK, label="solver eps")
     ax2.set_yscale("log")
     ax2.set_xticks([g["index"] for g in groups],
                    [", ".join(str(v) for v in g["static"].values()) or "base" for g in groups], rotation=30,
                    ha="right", fontsize=7)
-    ax2.set_ylabel("|distance| of disagreements [m] (bar: solver eps)")
+    ax2.set_ylabel("|d| of the disagreements [m]")
+    ax2.legend(fontsize=7)
     path = Path(path)
     fig.savefig(path, dpi=130)
     plt.close(fig)
@@ -499,15 +541,15 @@ def analyze_preview(results: sweep.Results, bin_width: float = 0.1) -> PreviewRe
 
 
 def preview_figure(results: sweep.Results, report: PreviewReport, path: str | Path) -> Path:
-    from ismpc_jax.sweep_plots import BLACK, CYAN, MAGENTA, RED, _pyplot
+    from ismpc_jax.sweep_plots import BLACK, MAGENTA, RED, _pyplot
 
     plt = _pyplot()
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.6), constrained_layout=True)
-    c = [0.5 * (b["low"] + b["high"]) for b in report.bins]
-    ax1.fill_between(c, [b["rate"].lower for b in report.bins], [b["rate"].upper for b in report.bins], color=CYAN,
-                     alpha=0.35, step="mid", label="95 % CI")
-    ax1.step(c, [b["rate"].value for b in report.bins], where="mid", color=BLACK, label="failure rate")
-    ax1.plot(c, [b["upper"] for b in report.bins], ls=":", color=MAGENTA, label="one-sided 95 % upper")
+    c = np.array([0.5 * (b["low"] + b["high"]) for b in report.bins])
+    rate = np.array([b["rate"].value for b in report.bins])
+    err = np.array([[b["rate"].value - b["rate"].lower, b["rate"].upper - b["rate"].value] for b in report.bins]).T
+    ax1.errorbar(c, rate, yerr=err, fmt="o", color=BLACK, capsize=3, ms=4, label="failure rate (95 % CI)")
+    ax1.plot(c, [b["upper"] for b in report.bins], "v", color=MAGENTA, ms=5, label="one-sided 95 % upper bound")
     ax1.axvline(0.0, color=RED, lw=1.0, ls="--", label="(5.48)")
     ax1.set_xlabel("T_p − T_p,min [s]")
     ax1.set_ylabel("recursive-feasibility failure rate")

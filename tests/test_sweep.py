@@ -424,3 +424,12 @@ def test_bad_tables_and_instances_are_rejected():
     spec = sweep.loads_spec('[sweep]\nbase = "nao"\ntask = "toy"\n[axes."robot.zmp_box_x"]\nvalues = [0.03, 0.5]')
     with pytest.raises(SweepError, match=r"instance 1 \(robot.zmp_box_x = 0.5\).*must not exceed robot.foot_length"):
         materialize(spec, spec.groups()[0], np.arange(2))
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "configs" / "sweeps").glob("*.toml")), ids=lambda p: p.name)
+def test_every_shipped_sweep_config_validates_and_materializes(path):
+    spec = sweep.load_spec(path)
+    assert spec.n_instances > 0 and spec.n_chunks >= len(spec.groups())
+    for g in spec.groups():
+        b = materialize(spec, g, np.arange(g.start, min(g.start + 3, g.stop)))
+        assert all(np.shape(leaf)[0] == b.index.size for leaf in jax.tree.leaves(b.cfg))
