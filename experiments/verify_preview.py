@@ -27,7 +27,11 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     spec = verify.load_spec_with(args.config, verify.QUICK["preview"] if args.quick else None)
     out = Path(args.out or f"results/verify_preview{'_quick' if args.quick else ''}")
-    report, _ = verify.preview(spec, out)
+    try:
+        report, _ = verify.preview(spec, out)
+    except verify.SweepError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     print(report.table())
     print(f"report.md, report.json and preview.png in {out}")
     return 1 if report.above.k else 0

@@ -59,6 +59,7 @@ from ismpc_jax.sweep_spec import (
     families,
     load_spec,
     loads_spec,
+    Batch,
     materialize,
     random_words,
     register_family,
@@ -94,6 +95,9 @@ __all__ = [
     "summarize",
     "device_description",
     "make_program",
+    "instance_function",
+    "materialize",
+    "Batch",
 ]
 
 CHUNK_DELAY_ENV = "ISMPC_SWEEP_CHUNK_DELAY"  # seconds to sleep after each chunk (tests: a window to kill in)
@@ -135,15 +139,14 @@ def _check_dtype(spec: SweepSpec) -> None:
                          "(JAX_ENABLE_X64=1, or jax.config.update('jax_enable_x64', True); the CLI does it)")
 
 
-def make_program(spec: SweepSpec, group: Group, devices: Sequence, batch) -> tuple[Any, Any, float]:
-    """Compile the group's program for ``batch``'s shapes: (compiled, sharding, compile seconds).
+def instance_function(spec: SweepSpec):
+    """The per-instance function ``f(cfg, inputs) -> {outcome: scalar}`` of a sweep (traced, one instance).
 
-    The program is ``jit(vmap(instance))`` with every input and output sharded on the
-    instance axis over a one-axis mesh of ``devices``.
+    It casts the config to the sweep's dtype, builds the active families' disturbances and calls
+    the task. The engine jits and vmaps it; other users (e.g. gradient tuning) can vmap and
+    differentiate it over batches from ``materialize``.
     """
-    import jax
     import jax.numpy as jnp
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
     from ismpc_jax.sweep_tasks import compose_disturbances, task_inputs
 
@@ -157,9 +160,23 @@ def make_program(spec: SweepSpec, group: Group, devices: Sequence, batch) -> tup
         for fam in fams:
             if fam.disturbance is not None:
                 makers.append(lambda fam=fam: fam.disturbance(cfg, task_inputs(inputs, fam.name)))
-        out = task.fn(cfg, inputs, compose_disturbances(makers))
-        return dict(out)
+        return dict(task.fn(cfg, inputs, compose_disturbances(makers)))
 
+    return instance
+
+
+def make_program(spec: SweepSpec, group: Group, devices: Sequence, batch) -> tuple[Any, Any, float]:
+    """Compile the group's program for ``batch``'s shapes: (compiled, sharding, compile seconds).
+
+    The program is ``jit(vmap(instance))`` with every input and output sharded on the
+    instance axis over a one-axis mesh of ``devices``.
+    """
+    import jax
+    import jax.numpy as jnp
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    dtype = jnp.dtype(spec.dtype)
+    instance = instance_function(spec)
     mesh = Mesh(np.asarray(devices), ("batch",))
     sharding = NamedSharding(mesh, PartitionSpec("batch"))
     fn = jax.jit(jax.vmap(instance), in_shardings=(sharding, sharding), out_shardings=sharding)

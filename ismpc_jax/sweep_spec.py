@@ -184,16 +184,17 @@ def register_task(task: Task) -> Task:
 
 
 def families() -> dict[str, Family]:
+    _ensure_builtins()
     return dict(_FAMILIES)
 
 
 def tasks() -> dict[str, Task]:
-    _ensure_builtin_tasks()
+    _ensure_builtins()
     return dict(_TASKS)
 
 
-def _ensure_builtin_tasks() -> None:
-    from ismpc_jax import sweep_tasks  # noqa: F401  (registers closed_loop)
+def _ensure_builtins() -> None:
+    from ismpc_jax import sweep_families, sweep_tasks  # noqa: F401  (register closed_loop and plant)
 
 
 # --------------------------------------------------------------------------------------
@@ -671,7 +672,7 @@ def spec_from_dict(data: Mapping[str, Any], origin: Path | None = None) -> Sweep
     if not isinstance(plugins, list) or not all(isinstance(p, str) for p in plugins):
         raise SweepError(f"[sweep] plugins = {plugins!r}: must be a list of module names")
     _import_plugins(plugins)
-    _ensure_builtin_tasks()
+    _ensure_builtins()
 
     def integer(key: str, default: int | None, minimum: int, what: str) -> int:
         value = sweep.get(key, default)

@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 import time
+import types
 from pathlib import Path
 
 import jax
@@ -433,3 +434,30 @@ def test_every_shipped_sweep_config_validates_and_materializes(path):
     for g in spec.groups():
         b = materialize(spec, g, np.arange(g.start, min(g.start + 3, g.stop)))
         assert all(np.shape(leaf)[0] == b.index.size for leaf in jax.tree.leaves(b.cfg))
+
+
+def _toy_w(cfg, inputs, disturbance):
+    offset = jnp.array([0.1, -0.05])  # x_c − x_z
+    lip_state = jnp.stack([offset, jnp.zeros(2), jnp.zeros(2)], axis=-1)
+    w, known = disturbance(jnp.asarray(0.0), types.SimpleNamespace(lip=lip_state))
+    return {"ok": jnp.asarray(True), "wx": w[0], "wy": w[1], "kx": known[0]}
+
+
+register_task(Task("toy_w", _toy_w, success="ok"))
+register_family(Family("toyw", {"w": 0.0}, lambda b: FamilyOutput(inputs={"toyw.w": b.params["w"]}),
+                       disturbance=lambda cfg, p: (lambda t, s: (jnp.full(2, p["w"]), jnp.full(2, p["w"])))))
+
+
+def test_family_disturbances_reach_the_task_and_add_up(tmp_path):
+    """The plant family's model error w = (η_true² − η²)(x_c − x_z), plus a second family's constant w."""
+    spec = sweep.loads_spec('[sweep]\nbase = "nao"\ntask = "toy_w"\n[axes."plant.height_error"]\nvalues = [0.0, 0.02]\n'
+                            '[axes."toyw.w"]\nvalues = [0.0, 0.5]')
+    r = sweep.run(spec, tmp_path / "w", progress=False, plots=False)
+    g, z = 9.81, 0.23
+    gain = g / (z + r.params["plant.height_error"]) - g / z
+    np.testing.assert_allclose(r.outcome["wx"], gain * 0.1 + r.params["toyw.w"], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(r.outcome["wy"], gain * -0.05 + r.params["toyw.w"], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(r.outcome["kx"], r.params["toyw.w"])  # only the second family is known
+    with pytest.raises(SweepError, match="plant's CoM height"):
+        bad = sweep.loads_spec('[sweep]\nbase = "nao"\ntask = "toy_w"\n[axes."plant.height_error"]\nvalues = [-0.3]')
+        materialize(bad, bad.groups()[0], np.arange(1))

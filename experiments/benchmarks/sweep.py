@@ -148,8 +148,11 @@ def osqp_closed_loop(instances: int, steps: int, tc: float) -> dict:
     m0 = prepare(cfg0)
     st0 = ismpc.initial_state(config.cast(cfg0))
     jax.block_until_ready(dense(cfg0, m0, st0))
-    q, l, u, plan = qp_data(cfg0, m0, st0)
-    jax.block_until_ready(advance(cfg0, m0, st0, jnp.zeros(2), plan))
+    for _ in range(3):  # the state's types settle after the first step: compile every variant here
+        q, l, u, plan = qp_data(cfg0, m0, st0)
+        st0 = advance(cfg0, m0, st0, jnp.asarray(np.zeros(2)), plan)
+    jax.block_until_ready(st0.lip)
+    compiles = (qp_data._cache_size(), advance._cache_size())
     for i in range(instances):
         cfg = one(i)
         model = prepare(cfg)
@@ -177,6 +180,8 @@ def osqp_closed_loop(instances: int, steps: int, tc: float) -> dict:
             n_steps += 1
         jax.block_until_ready(state.lip)
         total_s += time.perf_counter() - t_inst
+    if (qp_data._cache_size(), advance._cache_size()) != compiles:
+        raise RuntimeError("the OSQP loop recompiled inside the timed region")
     return {"instances": instances, "steps": n_steps, "total_s": total_s, "solve_s": solve_s,
             "inst_steps_per_s": n_steps / total_s, "solve_only_steps_per_s": n_steps / solve_s, "failures": failures}
 
