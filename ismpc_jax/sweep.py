@@ -31,8 +31,6 @@ floating-point round-off in the batched kernels (tests compare them).
 from __future__ import annotations
 
 import dataclasses
-import json
-import math
 import os
 import platform
 import socket
@@ -44,7 +42,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ismpc_jax import config, stats
-from ismpc_jax.config import Config, ConfigError
+from ismpc_jax.config import Config
 from ismpc_jax.qp.problem import Status
 from ismpc_jax.sweep_spec import (
     FORMAT,
