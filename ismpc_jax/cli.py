@@ -128,6 +128,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo = sub.add_parser("demo", help="run the main job on the embedded default configuration (HRP-4 L-walk)")
     _common_options(demo, "results/demo")
     demo.set_defaults(func=_demo)
+    from ismpc_jax import sweep_cli  # sweeps and statistical verification (their imports stay lazy)
+
+    sweep_cli.add_parsers(sub)
     return parser
 
 

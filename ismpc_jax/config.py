@@ -237,10 +237,10 @@ class Robot(_Section):
     foot_width: float = _traced(0.12, positive, "sole width [m] (simulation, plots)")
 
     def _check(self) -> None:
-        if _concrete(self.zmp_box_x) is not None and float(self.zmp_box_x) > float(self.foot_length) + 1e-12:
-            self._fail("zmp_box_x", f"must not exceed robot.foot_length = {self.foot_length}")
-        if _concrete(self.zmp_box_y) is not None and float(self.zmp_box_y) > float(self.foot_width) + 1e-12:
-            self._fail("zmp_box_y", f"must not exceed robot.foot_width = {self.foot_width}")
+        for box, foot in (("zmp_box_x", "foot_length"), ("zmp_box_y", "foot_width")):
+            b, f = _concrete(getattr(self, box)), _concrete(getattr(self, foot))
+            if b is not None and f is not None and np.any(b > f + 1e-12):  # also for batched values
+                self._fail(box, f"must not exceed robot.{foot} = {_show(getattr(self, foot))}")
 
 
 @pytree_dataclass

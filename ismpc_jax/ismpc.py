@@ -269,7 +269,7 @@ def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array
     skip = jnp.where(state.failed, Status.SKIPPED, Status.UNSOLVED).astype(jnp.int32)
     sol, op_final = qp.solve_operator(op, q, l, u, cfg.solver, warm, status0=skip,
                                       return_operator=True, shift=ref)
-    ok = sol.status == Status.SOLVED
+    ok = sol.solved  # SOLVED, or the cap within 10× the tolerances
     chosen = state.footsteps
     if automatic:
         # the MPC's footsteps replace the candidates: the swing foot and the next support follow them

@@ -32,6 +32,7 @@ import numpy as np
 from jax import Array
 
 from ismpc_jax import config, feasibility, footsteps, ismpc, lip, qp, stats, sweep
+from ismpc_jax._pytree import replace
 from ismpc_jax.config import Config
 from ismpc_jax.qp.problem import Status
 from ismpc_jax.sweep_spec import Family, FamilyBatch, FamilyOutput, SweepError, Task, register_family, register_task
@@ -229,8 +230,7 @@ def region_probe(cfg: Config, inputs: Mapping[str, Array], disturbance=None) -> 
     xu = lo + _fractions(p) * (hi - lo)
     com = zmp
     lip_state = jnp.stack([com, model.eta * (xu - com), zmp], axis=-1)
-    st = ismpc.MpcState(lip_state, gait, t, state.warm_x, state.warm_y, state.rho, state.failed, state.failed_step,
-                        state.step)
+    st = replace(state, lip=lip_state, gait=gait, time=t)
     op, q, l, u = ismpc.build_qp(cfg, model, st, tl)
     ref = ismpc.reference_velocities(tl, zmp, delta, C)
     sol = qp.solve_operator(op, q, l, u, cfg.solver, shift=ref)

@@ -33,6 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ismpc_jax import config, footsteps, ismpc, lip, sweep
+from ismpc_jax._pytree import replace
 from ismpc_jax.sweep import _put
 from ismpc_jax.sweep_spec import materialize
 
@@ -130,8 +131,8 @@ def osqp_closed_loop(instances: int, steps: int, tc: float) -> dict:
         cfg = config.cast(cfg)
         period = cfg.mpc.period
         new_lip = jax.vmap(lambda st, v: lip.step(st, v, model.eta, period))(state.lip, u0)
-        return ismpc.MpcState(new_lip, footsteps.advance(state.gait, plan, state.time + period), state.time + period,
-                              state.warm_x, state.warm_y, state.rho, state.failed, state.failed_step, state.step + 1)
+        return replace(state, lip=new_lip, gait=footsteps.advance(state.gait, plan, state.time + period),
+                       time=state.time + period, step=state.step + 1)
 
     @jax.jit
     def dense(cfg, model, state):

@@ -28,6 +28,7 @@ from ismpc_jax.qp.problem import INFINITY, Status
 __all__ = ["Iterate", "run"]
 
 _DIVISION_TOL = 1e-30
+INACCURATE = 10.0  # "solved inaccurate" at the cap within this factor of the tolerances, as OSQP
 
 
 class Iterate(NamedTuple):
@@ -41,6 +42,7 @@ class Iterate(NamedTuple):
     primal_residual: Array
     dual_residual: Array
     rho_ratio: Array  # last ρ-update estimate (diagnostic)
+    close: Array  # bool: the last check was within 10× the tolerances
 
 
 def _inf_norm(v: Array) -> Array:
@@ -117,7 +119,7 @@ def run(op, q: Array, l: Array, u: Array, settings: Solver, x0: Array, z0: Array
     zero = jnp.asarray(0.0, dtype)
     start = jnp.asarray(Status.UNSOLVED, jnp.int32) if status0 is None else status0
     init = Iterate(x0, jnp.clip(z0, l, u), y0, start, jnp.asarray(0, jnp.int32),
-                   jnp.asarray(jnp.inf, dtype), jnp.asarray(jnp.inf, dtype), jnp.asarray(1.0, dtype))
+                   jnp.asarray(jnp.inf, dtype), jnp.asarray(jnp.inf, dtype), jnp.asarray(1.0, dtype), jnp.asarray(False))
 
     def cond(carry):
         it, _ = carry
@@ -129,7 +131,8 @@ def run(op, q: Array, l: Array, u: Array, settings: Solver, x0: Array, z0: Array
         def inner(_, xzy):
             return _step(op_c, q, l, u, *xzy, s.alpha)
 
-        x, z, y = jax.lax.fori_loop(0, k - 1, inner, (it.x, it.z, it.y))
+        # unrolled: the k − 1 steps between checks become one straight-line block (fewer loop launches on GPUs)
+        x, z, y = jax.lax.fori_loop(0, k - 1, inner, (it.x, it.z, it.y), unroll=True)
         x_new, z_new, y_new = _step(op_c, q, l, u, x, z, y, s.alpha)
         prim, dual, eps_p, eps_d, ratio = _residuals(op_c, q, x_new, z_new, y_new, s)
         finite = _finite(x_new, z_new, y_new, prim, dual)
@@ -142,16 +145,18 @@ def run(op, q: Array, l: Array, u: Array, settings: Solver, x0: Array, z0: Array
                  jnp.where(d_inf, Status.DUAL_INFEASIBLE, Status.UNSOLVED)))).astype(jnp.int32)
         # a non-finite chunk is discarded: keep the last finite iterate, never return NaN
         keep = lambda new, old: jnp.where(finite, new, old)  # noqa: E731
+        close = finite & (prim <= INACCURATE * eps_p) & (dual <= INACCURATE * eps_d)
         new = Iterate(keep(x_new, it.x), keep(z_new, it.z), keep(y_new, it.y), status,
                       it.iterations + k, keep(prim, it.primal_residual), keep(dual, it.dual_residual),
-                      jnp.where(finite, ratio, it.rho_ratio))
+                      jnp.where(finite, ratio, it.rho_ratio), close)
         if s.adaptive_rho and hasattr(op_c, "with_rho"):
             interval = k * max(1, -(-s.adaptive_rho_interval // k))
             op_c = _adapt_rho(op_c, new, ratio, s, (new.iterations % interval) == 0)
         return new, op_c
 
     final, op_final = jax.lax.while_loop(cond, body, (init, op))
-    status = jnp.where(final.status == Status.UNSOLVED, Status.MAX_ITER, final.status).astype(jnp.int32)
+    capped = jnp.where(final.close, Status.SOLVED_INACCURATE, Status.MAX_ITER)
+    status = jnp.where(final.status == Status.UNSOLVED, capped, final.status).astype(jnp.int32)
     return final._replace(status=status), op_final
 
 

@@ -46,6 +46,7 @@ class Status(enum.IntEnum):
     NON_FINITE = 5
     INVALID_INPUT = 6
     SKIPPED = 7  # not attempted: the caller marked the instance as already failed
+    SOLVED_INACCURATE = 8  # iteration cap reached within 10× the tolerances (OSQP's "solved inaccurate")
 
 
 @pytree_dataclass
@@ -62,7 +63,8 @@ class Solution:
 
     @property
     def solved(self) -> Array:
-        return self.status == Status.SOLVED
+        """SOLVED, or SOLVED_INACCURATE (the cap hit within 10× the tolerances)."""
+        return (self.status == Status.SOLVED) | (self.status == Status.SOLVED_INACCURATE)
 
 
 class WarmStart(NamedTuple):
