@@ -33,6 +33,7 @@ __all__ = [
     "Simulation",
     "FootstepPlacement",
     "Robust",
+    "Disturbance",
     "Terrain",
     "TwoMass",
     "Config",
@@ -434,7 +435,49 @@ class Robust(_Section):
     restriction_slope: float = _traced(0.0, nonnegative, "r, slope of R(t) = r t [m/s]")
     restriction_margin: float = _traced(0.0, nonnegative, "saturated R(t) = min(r t, d/2 - margin) [m]")
     disturbance_range: float = _traced(0.0, nonnegative, "Δ_max, bound on |w - w_m| [m/s²]")
-    observer_poles: np.ndarray = _traced([-20.0, -21.0, -22.0, -23.0, -24.0], vector(5, elem=negative), "observer poles [1/s]")
+    observer_poles: np.ndarray = _traced([-20.0, -21.0, -22.0, -23.0, -24.0], vector(5, elem=negative),
+                                         "observer poles [1/s] (continuous time; the first four on (x_c, ẋ_c, w, ẇ), the last on x_z)")
+    observer_rate: bool = _static(False, boolean,
+                                  "also compensate the estimated ẇ: w in (7.3) becomes ŵ + ŵ̇/η, the bounded solution (4.17) for a ramp")
+    slope_rule: str = _static("given", choice("given", "prop7", "corollary1"),
+                              "r from restriction_slope, from (7.11) (Prop. 7), or from (7.21) (Corollary 1) with Δ_max = disturbance_range")
+    tail_velocity_max: float = _traced(0.0, nonnegative, "v_z^max of the tail error bound (7.19) [m/s]; 0: 𝒯_max = 0")
+
+
+@pytree_dataclass
+class Disturbance(_Section):
+    """Disturbance on the CoM of the perturbed LIP (3.13) in the closed loop, and what the controller sees (Ch. 7).
+
+    The components add up (``disturbances.from_config``); forces become w = F/m with robot.mass.
+    """
+
+    section = "disturbance"
+    force: np.ndarray = _traced([0.0, 0.0], vector(2), "constant force (F_x, F_y) [N] from onset on")
+    onset: float = _traced(0.0, nonnegative, "time the constant and the sinusoidal force start [s]")
+    ramp: float = _traced(0.0, nonnegative, "time over which they fade in [s]; 0: a step")
+    sinusoid_force: np.ndarray = _traced([0.0, 0.0], vector(2), "amplitude of a sinusoidal force per axis [N]")
+    sinusoid_frequency: float = _traced(0.0, nonnegative, "its angular frequency [rad/s]")
+    sinusoid_phase: np.ndarray = _traced([0.0, 0.0], vector(2), "its phase per axis [rad]")
+    slope_angle: float = _traced(0.0, finite, "ground inclination [rad]; w = g sin(angle) along slope_heading (downhill)")
+    slope_heading: float = _traced(0.0, finite, "downhill direction in the world frame [rad]")
+    push_time: float = _traced(0.0, nonnegative, "time of an impulsive push [s]")
+    push_angle: float = _traced(0.0, finite, "direction of the push in the world frame [rad]")
+    push_velocity: float = _traced(0.0, nonnegative, "CoM velocity change of the push [m/s] (impulse / mass); 0: none")
+    random: str = _static("none", choice("none", "constant", "walk"),
+                          "bounded random variation (7.1): none, about a constant mid-range, or a mid-range random walk obeying (7.2)")
+    random_range: float = _traced(0.0, nonnegative, "Δ_max of the random variation [m/s²]: |w − w_m| and |w_m^{k+1} − w_m^k| ≤ Δ_max")
+    random_bias: float = _traced(0.5, unit_closed, "share of Δ_max drawn once per run (a persistent offset, and the trend of the walk)")
+    random_limit: float = _traced(1.0, nonnegative, "bound on the random walk's mid-range |w_m| [m/s²] (it reflects there)")
+    seen: str = _static("true", choice("true", "midrange", "affine", "none"),
+                        "what the controller is told: the true w, the mid-range w_m^k (7.1), gain·w + bias, or nothing")
+    seen_gain: np.ndarray = _traced([1.0, 1.0], vector(2), "gain per axis of seen = 'affine'")
+    seen_bias: np.ndarray = _traced([0.0, 0.0], vector(2), "bias per axis of seen = 'affine' [m/s²]")
+
+    def _check(self) -> None:
+        if self.random == "walk":
+            limit, delta = _concrete(self.random_limit), _concrete(self.random_range)
+            if limit is not None and delta is not None and np.any(limit < delta):
+                self._fail("random_limit", f"must be >= disturbance.random_range = {_show(self.random_range)} (the walk reflects there)")
 
 
 @pytree_dataclass
@@ -478,6 +521,7 @@ _SECTIONS: dict[str, type] = {
     "robust": Robust,
     "terrain": Terrain,
     "two_mass": TwoMass,
+    "disturbance": Disturbance,
 }
 
 
@@ -496,6 +540,7 @@ class Config:
     robust: Robust = field(default_factory=Robust)
     terrain: Terrain = field(default_factory=Terrain)
     two_mass: TwoMass = field(default_factory=TwoMass)
+    disturbance: Disturbance = field(default_factory=Disturbance)
 
     def __post_init__(self) -> None:
         for name, cls in _SECTIONS.items():

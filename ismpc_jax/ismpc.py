@@ -7,6 +7,12 @@ previous solution, apply the first input and integrate the exact model (5.7) ove
 period. The standard MPC of Sect. 5.6.4 (no stability constraint, ‖CoM jerk‖² cost) runs in
 the same loop with ``mpc.scheme = "standard"``.
 
+Robust IS-MPC (Ch. 7): the plant is the perturbed LIP (3.13) driven by the true w (and jumped by
+impulsive pushes); the stability constraint (7.3) and the prediction model (7.4) use the w the
+controller has, per ``robust.compensation``: none, the known value, or the observer's ŵ
+(``ismpc_jax.observer``, state carried in ``MpcState.observer``). The ZMP restriction (7.8) uses
+the slope of ``robust.restriction_slope`` (``robust.slope_rule``).
+
 Everything acts on one instance; vmap over configs (``config.stack``) for batches. An instance
 whose QP fails carries ``failed`` and the step it failed at, and stops evolving: its state
 stays finite and frozen for the rest of the run.
@@ -21,7 +27,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from ismpc_jax import constraints, footsteps, lip, qp
+from ismpc_jax import constraints, footsteps, lip, qp, robust
+from ismpc_jax import observer as disturbance_observer
 from ismpc_jax._pytree import pytree_dataclass
 from ismpc_jax.config import Config
 from ismpc_jax.config import cast as config_cast
@@ -45,6 +52,7 @@ class Model:
     baseline: object  # DenseCostZmpOperator for the standard MPC, or None
     jerk_map: Array  # (C, C) J with jerk = J u + η² Φ s (standard MPC)
     given: Array  # (N, 3) given footsteps, or (0, 3)
+    observer: object = None  # disturbance_observer.Observer at the re-solve period (robust.compensation = "observer")
 
 
 @pytree_dataclass
@@ -60,6 +68,7 @@ class MpcState:
     failed: Array  # () bool
     failed_step: Array  # () int32, −1 while feasible
     step: Array  # () int32
+    observer: Array | None = None  # (2, 5) predicted observer state x̂_{k|k−1} per axis (Sect. 7.5)
 
 
 @pytree_dataclass
@@ -83,6 +92,9 @@ class StepOutput:
     box_angle: Array
     box_half: Array  # (2,)
     failed: Array  # bool, after this step
+    disturbance: Array  # (2,) true w on the plant over this period [m/s²]
+    compensation: Array  # (2,) w used in (7.3)/(7.4): known, ŵ, or 0 [m/s²]
+    prediction: Array  # (2, 3) state at t_k + period by the prediction model (7.4) with that w
 
 
 @pytree_dataclass
@@ -137,7 +149,10 @@ def prepare(cfg: Config) -> Model:
         J = jnp.zeros((0, 0))
         baseline = None
         vmap_ = jnp.zeros((0, 3))
-    return Model(eta, weights, vmap_, baseline, J, given)
+    obs = None
+    if cfg.robust.compensation == "observer":
+        obs = disturbance_observer.design(eta, cfg.mpc.period, cfg.robust.observer_poles)
+    return Model(eta, weights, vmap_, baseline, J, given, obs)
 
 
 def _given(cfg: Config, model: Model) -> Array | None:
@@ -154,7 +169,7 @@ def initial_state(cfg: Config) -> MpcState:
     dtype = state.dtype
     return MpcState(state, footsteps.initial_gait_state(cfg), jnp.asarray(0.0, dtype), jnp.zeros(2 * C, dtype),
                     jnp.zeros(m, dtype), jnp.asarray(cfg.solver.rho, dtype), jnp.asarray(False),
-                    jnp.asarray(-1, jnp.int32), jnp.asarray(0, jnp.int32))
+                    jnp.asarray(-1, jnp.int32), jnp.asarray(0, jnp.int32), disturbance_observer.initial_state(state))
 
 
 def reference_velocities(tl: Timeline, zmp: Array, delta: float, C: int) -> Array:
@@ -172,7 +187,7 @@ def build_qp(cfg: Config, model: Model, state: MpcState, tl: Timeline, known_dis
     shrink = None
     if cfg.robust.restriction != "none":
         rel_t = tl.time[1:C + 1] - tl.time[0]
-        shrink = constraints.restriction(rel_t, cfg.robust.restriction_slope, tl.half_size[1:C + 1],
+        shrink = constraints.restriction(rel_t, robust.restriction_slope(cfg, eta), tl.half_size[1:C + 1],
                                          cfg.robust.restriction, cfg.robust.restriction_margin)
     l_z, u_z, angles = constraints.zmp_bounds(tl, zmp, C, shrink)
     dtype = x.dtype
@@ -203,30 +218,63 @@ def _warm_start(cfg: Config, state: MpcState) -> qp.WarmStart:
     return qp.WarmStart(_shift(state.warm_x, C, 2), None, jnp.concatenate([y_zmp, y[2 * C:]]))
 
 
+def _compensation(cfg: Config, model: Model, state: MpcState, known: Array | None) -> tuple[Array | None, Array | None]:
+    """(w for (7.3)/(7.4) or None, corrected observer estimate x̂_{k|k} (2, 5) or None), per robust.compensation."""
+    kind = cfg.robust.compensation
+    if kind == "observer":
+        obs = model.observer
+        y = disturbance_observer.measure(state.lip)  # the plant's x_c and x_z at t_k
+        est = jax.vmap(lambda e, yi: disturbance_observer.correct(obs, e, yi))(state.observer, y)
+        if cfg.robust.observer_rate:
+            # the observer's exosystem is a ramp: −(1/η)∫e^{−ητ}(ŵ + ŵ̇τ)dτ = −(ŵ + ŵ̇/η)/η²
+            return est[:, 3] + est[:, 4] / model.eta, est
+        return est[:, 3], est
+    if kind == "known":
+        return (jnp.zeros(2, state.lip.dtype) if known is None else jnp.asarray(known, state.lip.dtype)), None
+    return None, None  # nominal IS-MPC ignores whatever it is told
+
+
 def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array | None = None,
-             known_disturbance: Array | None = None) -> tuple[MpcState, StepOutput, Plan, qp.Solution]:
+             known_disturbance: Array | None = None, jump: Array | None = None,
+             differentiable: bool = False) -> tuple[MpcState, StepOutput, Plan, qp.Solution]:
     """One IS-MPC iteration at t_k = state.time; integrates the plant over one re-solve period.
 
     Args:
         true_disturbance: w (2,) [m/s²] acting on the plant over this period (3.13); None: 0.
-        known_disturbance: w the controller compensates in (7.3)/(7.4); None: none.
+        known_disturbance: w the controller is told; used in (7.3)/(7.4) when robust.compensation = "known".
+        jump: (2, 3) increment of the plant state at the end of the period (impulsive pushes); None: 0.
+        differentiable: solve with ``qp.solve_factored`` (implicit differentiation in the bounds,
+            so gradients reach r, disturbances and the state) instead of ``qp.solve_operator``.
     """
     C, P, delta = cfg.mpc.control_samples, cfg.mpc.preview_samples, cfg.mpc.sampling_time
     period = cfg.mpc.period
     t = state.time
     plan = footsteps.plan(cfg, state.gait, t, given=_given(cfg, model))
     tl = timeline(plan, t, delta, P)
-    op, q, l, u = build_qp(cfg, model, state, tl, known_disturbance)
+    w_comp, estimate = _compensation(cfg, model, state, known_disturbance)
+    op, q, l, u = build_qp(cfg, model, state, tl, w_comp)
     ref = reference_velocities(tl, state.lip[:, 2], delta, C)
-    # an instance that failed earlier is frozen: skip its QP so that a batch does not wait on it
-    skip = jnp.where(state.failed, Status.SKIPPED, Status.UNSOLVED).astype(jnp.int32)
-    sol, op_final = qp.solve_operator(op, q, l, u, cfg.solver, _warm_start(cfg, state), status0=skip,
-                                      return_operator=True, shift=ref)
+    if differentiable:
+        sol = qp.solve_factored(op, q, l, u, cfg.solver, _warm_start(cfg, state))
+        op_final = op
+    else:
+        # an instance that failed earlier is frozen: skip its QP so that a batch does not wait on it
+        skip = jnp.where(state.failed, Status.SKIPPED, Status.UNSOLVED).astype(jnp.int32)
+        sol, op_final = qp.solve_operator(op, q, l, u, cfg.solver, _warm_start(cfg, state), status0=skip,
+                                          return_operator=True, shift=ref)
     ok = sol.status == Status.SOLVED
     u0 = jnp.stack([sol.x[0], sol.x[C]])
-    w = jnp.zeros(2, state.lip.dtype) if true_disturbance is None else true_disturbance
+    w = jnp.zeros(2, state.lip.dtype) if true_disturbance is None else jnp.asarray(true_disturbance, state.lip.dtype)
     eta = model.eta
-    new_lip = jax.vmap(lambda s, v, wi: lip.step(s, v, eta, period, wi))(state.lip, u0, w)
+    step_all = jax.vmap(lambda s, v, wi: lip.step(s, v, eta, period, wi))
+    new_lip = step_all(state.lip, u0, w)  # the plant (3.13)
+    if jump is not None:
+        new_lip = new_lip + jnp.asarray(jump, new_lip.dtype)
+    w_used = jnp.zeros(2, state.lip.dtype) if w_comp is None else w_comp
+    prediction = step_all(state.lip, u0, w_used)  # the prediction model (7.4)
+    new_observer = state.observer
+    if estimate is not None:
+        new_observer = jax.vmap(lambda e, v: disturbance_observer.predict(model.observer, e, v))(estimate, u0)
     new_gait = footsteps.advance(state.gait, plan, t + period)
     failed = state.failed | ~ok
     newly = failed & ~state.failed
@@ -236,6 +284,7 @@ def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array
         keep(new_lip, state.lip), keep(new_gait, state.gait), keep(t + period, t),
         keep(sol.x, state.warm_x), keep(sol.y, state.warm_y), keep(jnp.asarray(rho, state.rho.dtype), state.rho),
         failed, jnp.where(newly, state.step, state.failed_step).astype(jnp.int32), state.step + 1,
+        keep(new_observer, state.observer),
     )
     com = state.lip[:, 0]
     swing, _ = swing_foot(state.gait, plan, t, cfg.gait.step_height)
@@ -244,6 +293,7 @@ def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array
         t, jnp.concatenate([com, jnp.asarray(cfg.robot.com_height, com.dtype)[None]]), state.lip[:, 1], state.lip[:, 2],
         applied, lip.unstable_component(state.lip, eta), sol.status, sol.iterations, sol.primal_residual,
         plan.pose[0], plan.side[0], plan.pose[1], swing, tl.center[0], tl.angle[0], tl.half_size[0], failed,
+        w, w_used, prediction,
     )
     return nxt, out, plan, sol
 
@@ -251,13 +301,28 @@ def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array
 DisturbanceFn = Callable[[Array, MpcState], tuple[Array, Array]]
 
 
-def simulate(cfg: Config, disturbance: DisturbanceFn | None = None, steps: int | None = None, dtype=None) -> Trajectory:
+def _disturbance_at(disturbance, state: MpcState, period: float, eta: Array) -> tuple[Array | None, Array | None, Array | None]:
+    """(true w, known w, jump) over the period from t_k, from a ``disturbances.Scenario`` or a function."""
+    if disturbance is None:
+        return None, None, None
+    if hasattr(disturbance, "sample"):  # disturbances.Scenario: a pytree, so it can be a jit/vmap argument
+        s = disturbance.sample(state.time, period, eta)
+        dtype = state.lip.dtype
+        return s.true.astype(dtype), s.known.astype(dtype), s.jump.astype(dtype)
+    w_true, w_known = disturbance(state.time, state)
+    return w_true, w_known, None
+
+
+def simulate(cfg: Config, disturbance=None, steps: int | None = None, dtype=None,
+             differentiable: bool = False) -> Trajectory:
     """Run the closed loop for one instance (traceable: jit and vmap it).
 
     Args:
-        disturbance: optional ``f(t, state) -> (true w (2,), known w (2,))``.
+        disturbance: optional ``disturbances.Scenario`` (a pytree: pass it through jit and vmap), or a
+            function ``f(t, state) -> (true w (2,), known w (2,))``.
         steps: number of MPC steps; default duration / period.
         dtype: floating dtype of the run; default float64 with x64 enabled, else float32.
+        differentiable: static; QPs by ``qp.solve_factored`` so that the run can be differentiated.
     """
     cfg = config_cast(cfg, dtype)
     model = prepare(cfg)
@@ -265,11 +330,8 @@ def simulate(cfg: Config, disturbance: DisturbanceFn | None = None, steps: int |
     K = steps_in(cfg) if steps is None else steps
 
     def body(state, _):
-        if disturbance is None:
-            w_true, w_known = None, None
-        else:
-            w_true, w_known = disturbance(state.time, state)
-        nxt, out, _, _ = mpc_step(cfg, model, state, w_true, w_known)
+        w_true, w_known, jump = _disturbance_at(disturbance, state, cfg.mpc.period, model.eta)
+        nxt, out, _, _ = mpc_step(cfg, model, state, w_true, w_known, jump, differentiable)
         return nxt, out
 
     final, outs = jax.lax.scan(body, state0, None, length=K)
