@@ -18,6 +18,16 @@ The linear R must also stay within the box, r ≤ d/(2T_c) (7.7). With the nao-r
 of Sect. 7.6, so :func:`saturated_restriction_gain` gives 𝓡 for the saturated restriction
 R(t) = min(r t, s) that ``constraints.restriction`` also implements, and
 :func:`min_saturated_restriction_slope` the smallest r for which it satisfies (7.16).
+
+The QP this package solves is discrete: the ZMP is piecewise linear between samples and the
+current sample x_z^k is not a decision variable. Repeating the proof on it (shift the plan of t_k
+by one sample, and absorb 𝓦 + 𝒯 with the slack the restriction leaves on samples 1…C−1) gives
+the room :func:`discrete_restriction_gain`, 𝓡_d = Σ_{j=1}^{C−1} c_j (R_{j+1} − R_j), with c_j the
+weight of sample j in η∫_0^{T_c} e^{−ητ} x_z dτ. For the linear R it is r δ (1 − e^{−ηT_c} − c_0 − c_C):
+the current sample's share c_0 = 1 − e^{−ηδ} − ((1 − e^{−ηδ})/(ηδ) − e^{−ηδ}) ≈ ηδ/2 is missing,
+so the discrete QP needs a slope about 1/(1 − ηδ/2) times (7.11)/(7.21) (14 % more at δ = 0.05 s,
+η = 5.45/s). :func:`min_discrete_restriction_slope` gives that slope, for the linear and the
+saturated restriction.
 """
 
 from __future__ import annotations
@@ -27,6 +37,7 @@ import jax.numpy as jnp
 from jax import Array
 from jax.typing import ArrayLike
 
+from ismpc_jax import constraints
 from ismpc_jax.config import Config
 
 __all__ = [
@@ -38,6 +49,8 @@ __all__ = [
     "tail_error_bound",
     "saturated_restriction_gain",
     "min_saturated_restriction_slope",
+    "discrete_restriction_gain",
+    "min_discrete_restriction_slope",
     "restriction_slope",
 ]
 
@@ -128,6 +141,52 @@ def min_saturated_restriction_slope(eta: ArrayLike, delta: ArrayLike, T_c: Array
 
     lo, hi = jax.lax.fori_loop(0, iterations, solve_r, (jnp.zeros_like(r_top), r_top))
     return jnp.where(gain(r_top) >= need, hi, jnp.inf)
+
+
+def _sample_weights(eta: ArrayLike, delta: float, C: int) -> Array:
+    """c_0 … c_C (C + 1,): weights of the ZMP samples in η∫_0^{Cδ} e^{−ητ} x_z dτ, x_z linear between samples."""
+    return constraints.segment_weights(jnp.asarray(eta, float), delta, 0, C)
+
+
+def discrete_restriction_gain(eta: ArrayLike, delta: float, C: int, slope: ArrayLike,
+                              saturation: ArrayLike = jnp.inf) -> Array:
+    """𝓡_d = Σ_{j=1}^{C−1} c_j (R((j+1)δ) − R(jδ)) [m] for R(t) = min(r t, s): the room of Prop. 7 in the discrete QP.
+
+    Args:
+        delta: MPC sampling time δ [s] (static); C: samples in the control horizon (static).
+        saturation: s = d/2 − margin [m]; inf for the linear R.
+    """
+    c = _sample_weights(eta, delta, C)
+    j = jnp.arange(1, C)
+    R = lambda t: jnp.minimum(slope * t, saturation)  # noqa: E731
+    return jnp.sum(c[1:C] * (R((j + 1) * delta) - R(j * delta)))
+
+
+def min_discrete_restriction_slope(eta: ArrayLike, delta: float, C: int, delta_max: ArrayLike,
+                                   tail_error_max: ArrayLike = 0.0, constant_midrange: ArrayLike = False,
+                                   saturation: ArrayLike = jnp.inf) -> Array:
+    """Smallest r [m/s] with 𝓡_d ≥ 𝓦 + 𝒯_max (see :func:`discrete_restriction_gain`); inf if no slope suffices.
+
+    𝓡_d is piecewise linear in r, with breaks where R saturates at a sample, r = s/(mδ): the
+    smallest crossing is found piece by piece, exactly (no iteration).
+    """
+    eta = jnp.asarray(eta, float)
+    need = disturbance_term(eta, delta, delta_max, constant_midrange) + tail_error_max
+    c = _sample_weights(eta, delta, C)
+    S = jnp.concatenate([jnp.zeros(1, c.dtype), jnp.cumsum(c[1:C])])  # S[n] = Σ_{j=1}^{n} c_j, n = 0…C−1
+    linear = need / (delta * S[C - 1])  # no saturation up to sample C
+    s = jnp.asarray(saturation, c.dtype)
+    # piece m = 1…C−1: R_j = r jδ for j ≤ m and R_{m+1} = s, i.e. r ∈ [s/((m+1)δ), s/(mδ)]
+    m = jnp.arange(1, C)
+    lo, hi = s / ((m + 1) * delta), s / (m * delta)
+    gain = lambda r: r * delta * S[m - 1] + c[m] * (s - r * m * delta)  # noqa: E731
+    g_lo, g_hi = gain(lo), gain(hi)
+    cross = lo + (hi - lo) * jnp.clip((need - g_lo) / jnp.where(g_hi != g_lo, g_hi - g_lo, 1.0), 0.0, 1.0)
+    ok = (g_lo >= need) | ((g_hi >= need) & (g_hi > g_lo))
+    candidate = jnp.where(g_lo >= need, lo, cross)
+    pieces = jnp.min(jnp.where(ok, candidate, jnp.inf))
+    saturating = jnp.where(jnp.isfinite(s), jnp.minimum(pieces, jnp.where(linear * C * delta <= s, linear, jnp.inf)), linear)
+    return saturating
 
 
 def restriction_slope(cfg: Config, eta: ArrayLike) -> Array:
