@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from ismpc_jax import constraints, feasibility, ismpc, lip
+from ismpc_jax import constraints, feasibility, ismpc, lip, robust
 from ismpc_jax.config import Config
 from ismpc_jax.qp.problem import Status
 from ismpc_jax.sweep_spec import Task, register_task
@@ -46,7 +46,7 @@ def _region(cfg: Config, model: ismpc.Model, state: ismpc.MpcState, plan, w_know
     shrink = None
     if cfg.robust.restriction != "none":  # as ismpc.build_qp
         rel_t = tl.time[1:C + 1] - tl.time[0]
-        shrink = constraints.restriction(rel_t, cfg.robust.restriction_slope, tl.half_size[1:C + 1],
+        shrink = constraints.restriction(rel_t, robust.restriction_slope(cfg, model.eta), tl.half_size[1:C + 1],
                                          cfg.robust.restriction, cfg.robust.restriction_margin)
     lo, hi = feasibility.region(tl, state.lip[:, 2], model.eta, delta, C, P, cfg.mpc.tail, cfg.mpc.residual_tail,
                                 w_known, shrink)
@@ -88,17 +88,16 @@ def closed_loop(cfg: Config, inputs: Mapping[str, Array] | None = None,
 
     def body(carry, _):
         state, acc = carry
-        if disturbance is None:
-            w_true, w_known = None, None
-        else:
-            w_true, w_known = disturbance(state.time, state)
-        nxt, out, plan, sol = ismpc.mpc_step(cfg, model, state, w_true, w_known)
+        w_true, w_known, jump = ismpc._disturbance_at(disturbance, state, cfg.mpc.period, model.eta)
+        nxt, out, plan, sol = ismpc.mpc_step(cfg, model, state, w_true, w_known, jump)
         live = ~state.failed
         newly = nxt.failed & live
-        ok = sol.status == Status.SOLVED
+        ok = sol.solved
         m_zmp = zmp_box_margin(out.zmp, out.box_center, out.box_angle, out.box_half)
         if with_region:
-            lo, hi, angle = _region(cfg, model, state, plan, w_known)
+            # (7.9): the region moves with the w the controller compensates, not the true one
+            w_comp = out.compensation if cfg.robust.compensation != "none" else None
+            lo, hi, angle = _region(cfg, model, state, plan, w_comp)
             m_xu = region_margin(lip.unstable_component(state.lip, model.eta), lo, hi)
         else:
             m_xu, angle = jnp.asarray(jnp.nan, dtype), jnp.max(jnp.abs(out.box_angle))
