@@ -23,12 +23,14 @@ __all__ = [
     "rotation_y",
     "rotation_z",
     "rotation_from_euler",
+    "rotation_to_quaternion",
     "leg_link_frames",
     "leg_fk",
     "leg_ik",
     "com_position",
     "Posture",
     "whole_body_ik",
+    "whole_body_ik_frames",
 ]
 
 # Smallest value under a square root whose argument may touch 0 (straight knee, vertical leg):
@@ -220,24 +222,73 @@ def whole_body_ik(
     The pelvis is upright with yaw ``torso_yaw`` [rad]; its position comes from ``iterations`` fixed-point
     steps p ← p + (com − CoM(p)), each with both legs' closed-form IK. The CoM moves less than the pelvis
     (the feet stay), so each step cuts the error 3.5–5× (measured; about 1 µm after the default 8).
-    ``reachable`` is False for a leg whose knee had to be clipped.
+    ``reachable`` is False for a leg whose knee had to be clipped. Soles flat (yaw only); see
+    :func:`whole_body_ik_frames` for tilted soles, a tilted torso or a warm start.
+    """
+    yaw = _check(torso_yaw, (), "torso_yaw")
+    return whole_body_ik_frames(
+        geometry,
+        com,
+        left_sole_position,
+        rotation_z(_check(left_yaw, (), "left_yaw")),
+        right_sole_position,
+        rotation_z(_check(right_yaw, (), "right_yaw")),
+        rotation_z(yaw),
+        iterations,
+    )
+
+
+def rotation_to_quaternion(rot: ArrayLike) -> Array:
+    """Unit quaternion (w, x, y, z), w >= 0, of a rotation matrix (3, 3) (Shepperd's method, any rotation)."""
+    r = _check(rot, (3, 3), "rotation")
+    trace = r[0, 0] + r[1, 1] + r[2, 2]
+    # the four candidate formulas, each well conditioned where its pivot is the largest
+    cands = jnp.stack([
+        jnp.stack([1 + trace, r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]]),
+        jnp.stack([r[2, 1] - r[1, 2], 1 + r[0, 0] - r[1, 1] - r[2, 2], r[0, 1] + r[1, 0], r[0, 2] + r[2, 0]]),
+        jnp.stack([r[0, 2] - r[2, 0], r[0, 1] + r[1, 0], 1 - r[0, 0] + r[1, 1] - r[2, 2], r[1, 2] + r[2, 1]]),
+        jnp.stack([r[1, 0] - r[0, 1], r[0, 2] + r[2, 0], r[1, 2] + r[2, 1], 1 - r[0, 0] - r[1, 1] + r[2, 2]]),
+    ])
+    pivot = jnp.argmax(jnp.stack([trace, r[0, 0], r[1, 1], r[2, 2]]))
+    q = cands[pivot]
+    q = q / jnp.linalg.norm(q)
+    return jnp.where(q[0] < 0, -q, q)
+
+
+def whole_body_ik_frames(
+    geometry: LegGeometry,
+    com: ArrayLike,
+    left_sole_position: ArrayLike,
+    left_sole_rotation: ArrayLike,
+    right_sole_position: ArrayLike,
+    right_sole_rotation: ArrayLike,
+    pelvis_rotation: ArrayLike,
+    iterations: int = 8,
+    initial_pelvis: ArrayLike | None = None,
+) -> Posture:
+    """:func:`whole_body_ik` for full sole rotations (3, 3) (tilted floors) and a given pelvis rotation (3, 3).
+
+    ``initial_pelvis`` (3,) starts the fixed point (e.g. the previous control step's pelvis, so that 2–3
+    iterations suffice); None starts from the straight-legged posture's CoM offset.
     """
     target = _check(com, (3,), "com")
-    rot = rotation_z(_check(torso_yaw, (), "torso_yaw"))
+    rot = _check(pelvis_rotation, (3, 3), "pelvis_rotation")
     soles = (
-        (_check(left_sole_position, (3,), "left_sole_position"), rotation_z(_check(left_yaw, (), "left_yaw"))),
-        (_check(right_sole_position, (3,), "right_sole_position"), rotation_z(_check(right_yaw, (), "right_yaw"))),
+        (_check(left_sole_position, (3,), "left_sole_position"), _check(left_sole_rotation, (3, 3), "left_sole_rotation")),
+        (_check(right_sole_position, (3,), "right_sole_position"), _check(right_sole_rotation, (3, 3), "right_sole_rotation")),
     )
-    # start from the CoM offset of the straight-legged posture
-    offset = com_position(geometry, jnp.zeros(3, target.dtype), rot, jnp.zeros(12, target.dtype))
+    if initial_pelvis is None:
+        # start from the CoM offset of the straight-legged posture
+        offset = com_position(geometry, jnp.zeros(3, target.dtype), rot, jnp.zeros(12, target.dtype))
+        start = target - offset
+    else:
+        start = _check(initial_pelvis, (3,), "initial_pelvis")
 
     def step(_, pelvis):
         joints, _ = _legs_ik(geometry, pelvis, rot, soles)
         return pelvis + (target - com_position(geometry, pelvis, rot, joints))
 
-    pelvis = jax.lax.fori_loop(0, iterations, step, target - offset)
+    pelvis = jax.lax.fori_loop(0, iterations, step, start)
     joints, reachable = _legs_ik(geometry, pelvis, rot, soles)
-    half = 0.5 * _check(torso_yaw, (), "torso_yaw")
-    quat = jnp.stack([jnp.cos(half), jnp.zeros_like(half), jnp.zeros_like(half), jnp.sin(half)])
-    qpos = jnp.concatenate([pelvis, quat.astype(pelvis.dtype), joints])
+    qpos = jnp.concatenate([pelvis, rotation_to_quaternion(rot).astype(pelvis.dtype), joints])
     return Posture(joints, qpos, pelvis, rot, com_position(geometry, pelvis, rot, joints), reachable)

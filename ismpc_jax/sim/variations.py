@@ -1,4 +1,4 @@
-"""Model variations for batched sweeps: mass, friction, servo gains and slope (tilted gravity).
+"""Model variations for batched sweeps: mass, friction, servo gains and slope (tilted gravity or floor).
 
 :func:`apply` changes one MJX model by one :class:`Variation`. :func:`batch` applies a batch of
 variations (leading axis on every leaf) and returns the batched model with the ``in_axes`` tree that
@@ -16,8 +16,9 @@ from jax import Array
 from mujoco import mjx
 
 from ismpc_jax._pytree import field, pytree_dataclass
+from ismpc_jax.sim import ik
 
-__all__ = ["Variation", "VARIED_FIELDS", "apply", "batch", "slope_gravity"]
+__all__ = ["Variation", "VARIED_FIELDS", "apply", "batch", "slope_gravity", "floor_rotation", "floor_quaternion"]
 
 # every field :func:`apply` may change; batch() batches exactly these
 VARIED_FIELDS = (
@@ -29,6 +30,7 @@ VARIED_FIELDS = (
     "actuator_gainprm",
     "actuator_biasprm",
     "opt.gravity",
+    "geom_quat",
 )
 
 
@@ -42,6 +44,7 @@ class Variation:
     kv_scale: float = field(1.0)  # position-servo damping ×
     slope: float = field(0.0)  # ground slope [rad] emulated by tilting gravity
     slope_direction: float = field(0.0)  # azimuth [rad] of the downhill direction in the world xy plane
+    floor_slope: float = field(0.0)  # tilt [rad] of the floor plane itself, downhill towards slope_direction
 
 
 def slope_gravity(magnitude: Array, slope: Array, direction: Array) -> Array:
@@ -53,10 +56,29 @@ def slope_gravity(magnitude: Array, slope: Array, direction: Array) -> Array:
     return jnp.stack([horizontal * jnp.cos(direction), horizontal * jnp.sin(direction), -magnitude * jnp.cos(slope)])
 
 
-def apply(model: mjx.Model, variation: Variation) -> mjx.Model:
-    """One model changed by one variation (position actuators: gain kp, bias (0, −kp, −kv))."""
+def floor_rotation(slope: Array, direction: Array) -> Array:
+    """Rotation (3, 3) taking world z to the normal of a floor sloping down by ``slope`` towards azimuth ``direction``.
+
+    R = R_z(d) R_y(s) R_z(−d): a rotation by s about the horizontal axis (−sin d, cos d, 0). The floor
+    through the origin is then z = −tan(s) (x cos d + y sin d).
+    """
+    rz = ik.rotation_z(direction)
+    return rz @ ik.rotation_y(slope) @ rz.T
+
+
+def floor_quaternion(slope: Array, direction: Array) -> Array:
+    """Quaternion (w, x, y, z) of :func:`floor_rotation`: angle s about (−sin d, cos d, 0)."""
+    half = 0.5 * jnp.asarray(slope)
+    return jnp.stack([jnp.cos(half), -jnp.sin(half) * jnp.sin(direction), jnp.sin(half) * jnp.cos(direction), 0 * half])
+
+
+def apply(model: mjx.Model, variation: Variation, floor_geom: int = 0) -> mjx.Model:
+    """One model changed by one variation (position actuators: gain kp, bias (0, −kp, −kv)).
+
+    ``floor_geom`` is the id of the floor plane that ``floor_slope`` tilts (0 in the shipped models).
+    """
     v = variation
-    for name in ("mass_scale", "friction_scale", "kp_scale", "kv_scale", "slope", "slope_direction"):
+    for name in ("mass_scale", "friction_scale", "kp_scale", "kv_scale", "slope", "slope_direction", "floor_slope"):
         if jnp.ndim(getattr(v, name)) != 0:
             raise ValueError(f"Variation.{name} must be a scalar for apply(); use batch() for a batch")
     gain = model.actuator_gainprm.at[:, 0].multiply(v.kp_scale)
@@ -73,6 +95,7 @@ def apply(model: mjx.Model, variation: Variation) -> mjx.Model:
         "actuator_gainprm": gain,
         "actuator_biasprm": bias,
         "opt.gravity": slope_gravity(jnp.linalg.norm(model.opt.gravity), v.slope, v.slope_direction),
+        "geom_quat": model.geom_quat.at[floor_geom].set(floor_quaternion(v.floor_slope, v.slope_direction)),
     }
     # keep each field's dtype (float32 models stay float32 whatever the variation's dtype)
     return model.tree_replace({k: jnp.asarray(x).astype(_get(model, k).dtype) for k, x in changes.items()})
