@@ -1,0 +1,130 @@
+"""Kinematic controller: the "stack of tasks" of Sect. 5.1 / Fig. 5.1 as closed-form IK, all in JAX.
+
+Between two MPC samples t_k and t_k + period the references are evaluated at any time t:
+
+- the CoM p_c*(t) = (x_c(t), y_c(t), z̄_c) is the LIP (5.7) integrated exactly from the MPC's state at
+  t_k with the applied ZMP velocity ẋ_z^k (step 3 of the algorithm in Sect. 5.5);
+- the swing foot follows ``swing.swing_pose`` from its origin to the next footstep (``out.next_footstep``,
+  so that automatic footstep placement moves it), the support foot stays;
+- the torso is upright, with the mean yaw of the two feet.
+
+:func:`joint_targets` turns them into joint targets with the whole-body IK (closed-form legs plus a few
+warm-started fixed-point iterations on the pelvis, so that the true CoM, not the pelvis, follows p_c*).
+On a tilted floor (``mjx.slope_mode = "floor"``) footsteps are projected onto the plane and the soles
+are rotated to it. One instance per call; vmap at the top.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from jax import Array
+
+from ismpc_jax import lip
+from ismpc_jax._pytree import pytree_dataclass
+from ismpc_jax.footsteps import GaitState, Plan
+from ismpc_jax.ismpc import MpcState, StepOutput
+from ismpc_jax.sim import ik
+from ismpc_jax.sim.model import LegGeometry
+from ismpc_jax.swing import swing_pose
+from ismpc_jax.timeline import wrap_angle
+
+__all__ = ["Floor", "flat_floor", "tilted_floor", "Tick", "References", "tick", "references", "joint_targets"]
+
+
+@pytree_dataclass
+class Floor:
+    """A plane through the origin: z = −(n_x x + n_y y) / n_z, with ``rotation`` taking world z to its normal n."""
+
+    rotation: Array  # (3, 3)
+
+    def height(self, xy: Array) -> Array:
+        """Floor height [m] under the point(s) xy (..., 2)."""
+        n = self.rotation[:, 2]
+        return -(xy[..., 0] * n[0] + xy[..., 1] * n[1]) / n[2]
+
+
+def flat_floor(dtype=None) -> Floor:
+    return Floor(jnp.eye(3, dtype=dtype))
+
+
+def tilted_floor(slope: Array, direction: Array) -> Floor:
+    """The floor sloping down by ``slope`` [rad] towards azimuth ``direction`` (``variations.floor_rotation``)."""
+    from ismpc_jax.sim.variations import floor_rotation
+
+    return Floor(floor_rotation(slope, direction))
+
+
+@pytree_dataclass
+class Tick:
+    """What the controller keeps from one MPC step at t_k to interpolate the references until t_k + period."""
+
+    time: Array  # () t_k [s]
+    lip: Array  # (2, 3) the MPC's initial state (x_c, ẋ_c, x_z) per axis, as it solved from it
+    zmp_velocity: Array  # (2,) the applied input ẋ_z^k (0 after a failure)
+    failed: Array  # () bool: the MPC has failed; the CoM reference holds still
+    gait: GaitState  # gait state at t_k
+    next_footstep: Array  # (3,) p_1, the swing foot's target
+    ds_start: Array  # () start of the current double support [s]
+    eta: Array  # () η [1/s]
+    com_height: Array  # () the height the IK tracks [m] (z̄_c plus any CoM-height model error)
+    step_height: Array  # () swing apex [m]
+
+
+def tick(state: MpcState, out: StepOutput, plan: Plan, eta: Array, com_height: Array, step_height: Array) -> Tick:
+    """The :class:`Tick` of an MPC step from its input ``state`` and its outputs ``out``, ``plan``."""
+    return Tick(out.time, state.lip, out.zmp_velocity, out.failed, state.gait, out.next_footstep, plan.ds_start[0],
+                eta, com_height, step_height)
+
+
+@pytree_dataclass
+class References:
+    """References of the kinematic controller at one time t."""
+
+    com: Array  # (3,) p_c*(t) [m]
+    zmp: Array  # (2,) nominal ZMP x_z(t) [m]
+    soles: Array  # (2, 3) sole positions (left, right) [m]
+    sole_yaws: Array  # (2,) sole yaws about the floor normal [rad]
+    torso_yaw: Array  # () [rad]
+    support_side: Array  # () +1 left, −1 right in single support; 0 during the initial double support
+    double_support: Array  # () bool
+
+
+def _feet(gait: GaitState, target: Array, ds_start: Array, t: Array, height: Array) -> tuple[Array, Array, Array]:
+    """(xy θ) of the left and right soles (2, 3), and the swing height above the floor, at t."""
+    swing, _ = swing_pose(gait.swing_origin, target, gait.step_start, ds_start, t, height)
+    resting = gait.support_side == 0
+    left_first = gait.first_side > 0
+    # initial double support: the first support foot and the other initial foot, both resting
+    init_left = jnp.where(left_first, gait.first_foot, gait.swing_origin)
+    init_right = jnp.where(left_first, gait.swing_origin, gait.first_foot)
+    swing_xyt = jnp.concatenate([swing[:2], swing[3:]])
+    walk_left = jnp.where(gait.support_side > 0, gait.support, swing_xyt)
+    walk_right = jnp.where(gait.support_side > 0, swing_xyt, gait.support)
+    left = jnp.where(resting, init_left, walk_left)
+    right = jnp.where(resting, init_right, walk_right)
+    lift = jnp.where(resting, 0.0, swing[2])
+    lifts = jnp.where(gait.support_side > 0, jnp.stack([0.0 * lift, lift]), jnp.stack([lift, 0.0 * lift]))
+    return jnp.stack([left, right]), lifts, resting
+
+
+def references(k: Tick, t: Array, floor: Floor) -> References:
+    """Controller references at time t ∈ [t_k, t_k + period] (extrapolated a little beyond for a lead)."""
+    tau = t - k.time
+    state = jax.vmap(lambda s, u: lip.step(s, u, k.eta, tau))(k.lip, k.zmp_velocity)  # (2, 3)
+    state = jnp.where(k.failed, k.lip, state)
+    feet, lifts, resting = _feet(k.gait, k.next_footstep, k.ds_start, t, k.step_height)
+    soles = jnp.concatenate([feet[:, :2], (floor.height(feet[:, :2]) + lifts)[:, None]], axis=1)
+    com = jnp.concatenate([state[:, 0], (k.com_height + floor.height(state[:, 0]))[None]])
+    yaws = feet[:, 2]
+    torso = yaws[0] + 0.5 * wrap_angle(yaws[1] - yaws[0])
+    double = resting | (t >= k.ds_start)
+    side = jnp.where(resting, 0.0, k.gait.support_side)
+    return References(com, state[:, 2], soles, yaws, torso, side, double)
+
+
+def joint_targets(geometry: LegGeometry, ref: References, floor: Floor, pelvis: Array | None, iterations: int) -> ik.Posture:
+    """Whole-body IK of the references; ``pelvis`` (3,) warm-starts the CoM fixed point (``iterations`` steps), None: cold."""
+    rot = jax.vmap(lambda yaw: floor.rotation @ ik.rotation_z(yaw))(ref.sole_yaws)
+    return ik.whole_body_ik_frames(geometry, ref.com, ref.soles[0], rot[0], ref.soles[1], rot[1],
+                                   ik.rotation_z(ref.torso_yaw), iterations, initial_pelvis=pelvis)

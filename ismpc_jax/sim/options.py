@@ -1,0 +1,252 @@
+"""Options of an MJX rollout: the ``[mjx]`` table of an experiment config, as a frozen pytree.
+
+A file for an MJX experiment is an ordinary ismpc-jax config plus one ``[mjx]`` table::
+
+    extends = "hrp4"
+    [robot]
+    zmp_box_x = 0.04
+    [mjx]
+    feedback = "none"
+    push_force = 40.0
+
+:func:`load` reads it with ``tomllib``, hands everything but ``[mjx]`` to :func:`ismpc_jax.config.loads`
+(which rejects unknown sections) and builds :class:`Mjx` from ``[mjx]``. Static fields (timestep,
+feedback mode, IK iterations, slope mode, recording) select the compiled program; traced fields
+(pushes, forces, slope, model errors, fall thresholds) are leaves that can be vmapped: every one of
+them is a sweep axis. The section follows ``config.py``'s conventions so that it can move there.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from ismpc_jax import config
+from ismpc_jax._pytree import pytree_dataclass
+from ismpc_jax.config import (
+    Config,
+    ConfigError,
+    _is_multiple,
+    _Section,
+    _static,
+    _traced,
+    boolean,
+    choice,
+    finite,
+    nonnegative,
+    positive,
+    positive_int,
+    unit_closed,
+    vector,
+)
+
+__all__ = ["Mjx", "FEEDBACK_MODES", "SLOPE_MODES", "load", "loads", "from_dict", "to_toml", "override", "validate",
+           "substeps", "stack"]
+
+FEEDBACK_MODES = ("none", "com", "com_zmp")
+SLOPE_MODES = ("gravity", "floor")
+
+_quarter_turn = config._numeric(lambda a: np.abs(a) < math.pi / 4, "in (-pi/4, pi/4) rad", 1.0)
+_ratio = config._numeric(lambda a: (a > 0) & (a < 1), "in (0, 1)", 1.0)
+
+
+@pytree_dataclass
+class Mjx(_Section):
+    """MJX rollout options: physics, the kinematic controller, disturbances, model errors, falls.
+
+    Forces are world-frame [N] on the torso (the pelvis body, which carries the lumped trunk), at its
+    centre of mass, through ``xfrc_applied``. Directions are azimuths [rad] in the world xy plane
+    (0: +x, forward; π/2: +y, to the left).
+    """
+
+    section = "mjx"
+    # --- physics and controller (static)
+    timestep: float = _static(0.002, positive, "physics timestep [s]; must divide mpc period (substeps = period / timestep)")
+    feedback: str = _static("none", choice(*FEEDBACK_MODES),
+                            "MPC initial state: 'none' (open loop, the MPC's own LIP), 'com' (measured CoM position and "
+                            "velocity), 'com_zmp' (measured CoM and ZMP)")
+    ik_iterations: int = _static(2, positive_int, "CoM fixed-point iterations of the whole-body IK per physics step (warm started)")
+    slope_mode: str = _static("gravity", choice(*SLOPE_MODES),
+                              "how slope is made: 'gravity' tilts gravity over a flat floor; 'floor' tilts the floor and "
+                              "orients the feet to it")
+    freeze_on_fall: bool = _static(True, boolean, "stop the physics of an instance once it has fallen (its state stays finite)")
+    record: bool = _static(True, boolean, "record per-MPC-step trajectories; false: the summary only (benchmarks, sweeps)")
+    # --- controller (traced)
+    feedback_gain: float = _traced(1.0, unit_closed, "blend of the measurement into the MPC state, 0 (model) … 1 (measured)")
+    reference_lead: float = _traced(0.0, nonnegative,
+                                    "the joint targets are the IK of the references this far ahead [s]; kv/kp cancels "
+                                    "the position servos' ramp lag")
+    # --- disturbances (traced)
+    push_force: float = _traced(0.0, nonnegative, "push magnitude [N]")
+    push_direction: float = _traced(0.0, finite, "push azimuth [rad]")
+    push_start: float = _traced(0.0, nonnegative, "push start time [s]")
+    push_duration: float = _traced(0.1, nonnegative, "push duration [s]")
+    force_constant: np.ndarray = _traced([0.0, 0.0], vector(2), "constant world force (x, y) [N] from t = 0")
+    force_amplitude: np.ndarray = _traced([0.0, 0.0], vector(2), "sinusoidal force amplitude (x, y) [N]: A sin(ω t)")
+    force_frequency: float = _traced(0.0, nonnegative, "ω of the sinusoidal force [rad/s]")
+    slope: float = _traced(0.0, _quarter_turn, "ground slope [rad], downhill towards slope_direction")
+    slope_direction: float = _traced(0.0, finite, "azimuth of the downhill direction [rad]")
+    # --- model errors (traced): the controller keeps its nominal model
+    mass_scale: float = _traced(1.0, positive, "every body's mass and inertia ×")
+    com_height_error: float = _traced(0.0, finite, "true CoM height − the MPC's z̄_c [m]: the IK tracks z̄_c + this")
+    friction_scale: float = _traced(1.0, positive, "sole friction ×")
+    kp_scale: float = _traced(1.0, positive, "servo stiffness ×")
+    kv_scale: float = _traced(1.0, positive, "servo damping ×")
+    # --- measurements (traced)
+    fall_height: float = _traced(0.6, _ratio, "fallen when the pelvis is below this fraction of its initial height above the floor")
+    fall_tilt: float = _traced(0.6, positive, "fallen when the pelvis tilts more than this [rad]")
+    polygon_tolerance: float = _traced(1e-3, nonnegative, "the measured ZMP counts as inside up to this far outside the polygon [m]")
+    min_foot_force: float = _traced(1.0, nonnegative, "a sole is loaded above this normal force [N]")
+
+    def _check(self) -> None:
+        if self.timestep > 0.01 + 1e-12:
+            self._fail("timestep", "must be <= 0.01 s (the contacts' time constant is 0.02 s)")
+
+
+def substeps(cfg: Config, opts: Mjx) -> int:
+    """Physics steps per MPC period, period / timestep (validated by :func:`validate`)."""
+    return int(round(cfg.mpc.period / opts.timestep))
+
+
+def validate(cfg: Config, opts: Mjx) -> None:
+    """Cross-checks of an MJX run before tracing (raises ConfigError)."""
+    from ismpc_jax.sim import model
+
+    if not _is_multiple(cfg.mpc.period, opts.timestep, 1e-6):
+        n = max(1, round(cfg.mpc.period / opts.timestep))
+        fits = sorted({cfg.mpc.period / k for k in (n, n + 1, max(1, n - 1))})
+        raise ConfigError(f"mjx.timestep = {opts.timestep!r}: must divide the MPC period {cfg.mpc.period} s "
+                          f"(substeps = period / timestep); e.g. {', '.join(f'{v:.6g}' for v in fits)}")
+    if cfg.robot.name not in model.ROBOTS:
+        raise ConfigError(f"robot.name = {cfg.robot.name!r}: no MJX model; valid: {', '.join(model.ROBOTS)}")
+    if cfg.terrain.enabled:
+        raise ConfigError("terrain.enabled = true: the MJX rollout has a planar floor only")
+    if cfg.two_mass.enabled:
+        raise ConfigError("two_mass.enabled = true: not supported by the MJX rollout")
+
+
+# --------------------------------------------------------------------------------------
+# TOML
+# --------------------------------------------------------------------------------------
+def from_dict(data: Mapping[str, Any], *, base: Mjx | None = None) -> Mjx:
+    """An :class:`Mjx` from the ``[mjx]`` table, over ``base``; unknown keys are errors."""
+    base = base or Mjx()
+    names = [f.name for f in dataclasses.fields(Mjx)]
+    values = {n: getattr(base, n) for n in names}
+    for key, value in data.items():
+        if key not in names:
+            raise config._unknown("key in [mjx]:", key, names)
+        values[key] = np.asarray(value, dtype=float) if isinstance(value, list) else value
+    return Mjx(**values)
+
+
+def _dumps(data: Mapping[str, Any]) -> str:
+    """TOML text of a config dict: top-level keys, then one table per section."""
+    lines = [f"{k} = {config._toml_value(v)}" for k, v in data.items() if not isinstance(v, Mapping)]
+    for name, table in data.items():
+        if isinstance(table, Mapping):
+            lines += ["", f"[{name}]"] + [f"{k} = {config._toml_value(v)}" for k, v in table.items()]
+    return "\n".join(lines) + "\n"
+
+
+def _merge(base: dict, top: Mapping) -> dict:
+    out = {k: (dict(v) if isinstance(v, Mapping) else v) for k, v in base.items()}
+    for key, value in top.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = {**out[key], **value}
+        else:
+            out[key] = value
+    return out
+
+
+def _resolve_files(data: dict, origin: Path | None, seen: tuple[str, ...] = ()) -> dict:
+    """Merge ``extends`` chains through files (each may hold ``[mjx]``); a preset parent stays as ``extends``."""
+    parent = data.get("extends")
+    if not isinstance(parent, str) or parent in config.preset_names():
+        return data
+    if parent in seen:
+        raise ConfigError(f"extends = {parent!r}: circular chain {' -> '.join(seen + (parent,))}")
+    path = Path(parent)
+    if not path.is_absolute() and origin is not None:
+        path = origin.parent / path
+    if not path.exists():
+        raise ConfigError(f"extends = {parent!r}: neither a preset ({', '.join(config.preset_names())}) nor an existing file")
+    parent_data = _resolve_files(tomllib.loads(path.read_text()), path, seen + (parent,))
+    child = {k: v for k, v in data.items() if k != "extends"}
+    merged = _merge({k: v for k, v in parent_data.items() if k != "extends"}, child)
+    if "extends" in parent_data:
+        merged = {"extends": parent_data["extends"], **merged}
+    return merged
+
+
+def loads(text: str, *, origin: Path | None = None) -> tuple[Config, Mjx]:
+    """(Config, Mjx) from the TOML text of an MJX experiment config."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        where = f"{origin}: " if origin else ""
+        raise ConfigError(f"{where}invalid TOML: {exc}") from None
+    data = _resolve_files(data, origin)
+    table = data.pop("mjx", {})
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"mjx: must be a table of settings, got {table!r}")
+    cfg = config.loads(_dumps(data), origin=origin)
+    opts = from_dict(table)
+    validate(cfg, opts)
+    return cfg, opts
+
+
+def load(path: str | Path) -> tuple[Config, Mjx]:
+    """Load and validate an MJX experiment config file: (Config, Mjx)."""
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError(f"config file {str(path)!r} does not exist")
+    try:
+        return loads(path.read_text(), origin=path)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+
+
+def to_dict(opts: Mjx) -> dict[str, Any]:
+    out = {}
+    for f in dataclasses.fields(opts):
+        value = getattr(opts, f.name)
+        if isinstance(value, np.ndarray) or hasattr(value, "shape"):
+            arr = np.asarray(value)
+            value = arr.tolist() if arr.ndim else arr.item()
+        out[f.name] = value
+    return out
+
+
+def to_toml(cfg: Config, opts: Mjx) -> str:
+    """The resolved config with its ``[mjx]`` table; :func:`loads` rebuilds both."""
+    return config.to_toml(cfg) + "\n[mjx]\n" + "".join(f"{k} = {config._toml_value(v)}\n" for k, v in to_dict(opts).items())
+
+
+def override(cfg: Config, opts: Mjx, changes: Mapping[str, Any]) -> tuple[Config, Mjx]:
+    """Dotted-key changes to either part (``{"mjx.push_force": 30, "mpc.control_horizon": 1.0}``)."""
+    core = {k: v for k, v in changes.items() if not k.startswith("mjx.")}
+    mine = {k[4:]: v for k, v in changes.items() if k.startswith("mjx.")}
+    cfg = config.override(cfg, core) if core else cfg
+    opts = from_dict(mine, base=opts) if mine else opts
+    validate(cfg, opts)
+    return cfg, opts
+
+
+def stack(options: list[Mjx]) -> Mjx:
+    """Stack options that share every static field into one batched Mjx (leading axis on traced leaves)."""
+    import jax
+
+    if not options:
+        raise ConfigError("stack: need at least one Mjx")
+    structure = jax.tree_util.tree_structure(options[0])
+    for i, o in enumerate(options[1:], start=1):
+        if jax.tree_util.tree_structure(o) != structure:
+            raise ConfigError(f"stack: Mjx {i} differs from Mjx 0 in a static field; batch only traced fields")
+    return jax.tree.map(lambda *xs: np.stack([np.asarray(x, dtype=float) for x in xs]), *options)
+

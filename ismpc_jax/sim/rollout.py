@@ -1,0 +1,442 @@
+"""IS-MPC coupled to MuJoCo MJX: one humanoid rollout as a ``lax.scan`` over MPC periods (Fig. 5.1 closed on physics).
+
+Per MPC period [t_k, t_k + period):
+
+1. read the latest measurements (CoM, CoM velocity, CoP) and, with ``mjx.feedback``, blend them into
+   the MPC's initial state (Sect. 5.5: "one may either use measured data or the current model
+   prediction");
+2. one IS-MPC step (``ismpc.mpc_step``) at t_k; an instance that has fallen skips its QP;
+3. an inner ``lax.scan`` over the ``period / mjx.timestep`` physics steps: the controller's references
+   at each step's time (plus ``mjx.reference_lead``), the whole-body IK, joint targets to the position
+   servos, the disturbance force on the torso through ``xfrc_applied``, ``mjx.step``, and the
+   measurements of that step: measured ZMP/CoP and CoM, the nominal ZMP, support-polygon membership,
+   ZMP errors split by single/double support, the fall check.
+
+One instance per call (``rollout``); ``jax.vmap`` over ``Mjx`` options (and, if wanted, over configs) at
+the top: the model variations (mass, friction, gains, slope) are applied inside, per instance, so only
+the varied model fields get a batch axis. Results carry flags, not exceptions: ``fallen`` with its
+time, ``mpc_failed`` with its time; never NaN (a fallen instance's physics is frozen, its later
+measurements are masked).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import Any, Protocol
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from jax import Array
+from mujoco import mjx
+
+from ismpc_jax import config, footsteps, ismpc, lip
+from ismpc_jax._pytree import pytree_dataclass, replace, static_field
+from ismpc_jax.config import Config, ConfigError
+from ismpc_jax.sim import controller, measure, model, variations, zmp
+from ismpc_jax.sim.model import LegGeometry, SensorLayout
+from ismpc_jax.sim.options import Mjx, substeps, validate
+
+__all__ = ["Robot", "robot", "from_mj_model", "instance_model", "disturbance_force", "Estimator", "Stats", "Summary", "Record",
+           "Rollout", "rollout", "simulate", "step_schedule", "push_time", "to_numpy"]
+
+
+@dataclasses.dataclass(frozen=True)
+class _Ids:
+    pelvis: int  # body that carries the torso (pushes go there)
+    soles: tuple[int, int]  # sole sites (left, right)
+    floor: int  # floor plane geom
+
+
+@pytree_dataclass
+class Robot:
+    """A shipped biped ready for rollouts: its MJX model, IK geometry and the addresses the rollout reads."""
+
+    model: mjx.Model
+    geometry: LegGeometry
+    layout: SensorLayout = static_field()
+    ids: _Ids = static_field()
+    name: str = static_field()
+
+
+def from_mj_model(mj_model: mujoco.MjModel, name: str) -> Robot:
+    """A :class:`Robot` from a compiled biped of the shipped layout (e.g. a modified ``mjcf.mjcf`` text)."""
+    mx = model.load_mjx_model(mj_model)
+    dtype = jnp.float64 if jax.config.jax_enable_x64 else jnp.float32
+    geometry = jax.tree.map(lambda a: jnp.asarray(a, dtype), model.leg_geometry(mj_model))
+    obj = mujoco.mjtObj
+    ids = _Ids(
+        pelvis=mujoco.mj_name2id(mj_model, obj.mjOBJ_BODY, "pelvis"),
+        soles=tuple(mujoco.mj_name2id(mj_model, obj.mjOBJ_SITE, f"{s}_sole") for s in ("left", "right")),
+        floor=mujoco.mj_name2id(mj_model, obj.mjOBJ_GEOM, "floor"),
+    )
+    return Robot(mx, geometry, model.sensor_layout(mj_model), ids, name)
+
+
+@functools.lru_cache(maxsize=None)
+def _load(name: str, x64: bool) -> Robot:
+    return from_mj_model(model.load_mj_model(name), name)
+
+
+def robot(name: str) -> Robot:
+    """The shipped robot ``name`` ("nao" or "hrp4"), in JAX's current default float dtype (cached)."""
+    if name not in model.ROBOTS:
+        raise ValueError(f"unknown robot {name!r}; valid: {', '.join(model.ROBOTS)}")
+    return _load(name, bool(jax.config.jax_enable_x64))
+
+
+def instance_model(rb: Robot, opts: Mjx) -> mjx.Model:
+    """The MJX model of one instance: timestep, mass, friction, servo gains, and the slope (gravity or floor)."""
+    gravity = opts.slope_mode == "gravity"
+    zero = jnp.zeros_like(jnp.asarray(opts.slope))
+    v = variations.Variation(
+        mass_scale=opts.mass_scale, friction_scale=opts.friction_scale, kp_scale=opts.kp_scale, kv_scale=opts.kv_scale,
+        slope=opts.slope if gravity else zero, slope_direction=opts.slope_direction,
+        floor_slope=zero if gravity else opts.slope,
+    )
+    m = variations.apply(rb.model, v, rb.ids.floor)
+    return m.tree_replace({"opt.timestep": jnp.asarray(opts.timestep, m.opt.timestep.dtype)})
+
+
+def _floor(opts: Mjx, dtype) -> controller.Floor:
+    if opts.slope_mode == "floor":
+        return controller.tilted_floor(jnp.asarray(opts.slope, dtype), jnp.asarray(opts.slope_direction, dtype))
+    return controller.flat_floor(dtype)
+
+
+def disturbance_force(opts: Mjx, t: Array) -> Array:
+    """World force (3,) [N] on the torso at time t: the push pulse, the constant force and the sinusoid."""
+    t = jnp.asarray(t)
+    on = (t >= opts.push_start) & (t < opts.push_start + opts.push_duration)
+    push = jnp.where(on, opts.push_force, 0.0) * jnp.stack([jnp.cos(opts.push_direction), jnp.sin(opts.push_direction)])
+    xy = push + jnp.asarray(opts.force_constant) + jnp.asarray(opts.force_amplitude) * jnp.sin(opts.force_frequency * t)
+    return jnp.concatenate([xy, jnp.zeros(1, xy.dtype)]).astype(t.dtype)
+
+
+class Estimator(Protocol):
+    """Disturbance estimate for ``robust.compensation = "observer"`` (the robust scheme's observer plugs in here).
+
+    ``init(cfg, mpc_state) -> est`` and ``update(est, cfg, mpc_state, measured) -> (est, w_hat (2,))``, where
+    ``measured`` is the (2, 3) LIP state (x_c, ẋ_c, x_z) per axis from the measurements. Both traceable.
+    """
+
+    def init(self, cfg: Config, mpc_state: ismpc.MpcState) -> Any: ...
+
+    def update(self, est: Any, cfg: Config, mpc_state: ismpc.MpcState, measured: Array) -> tuple[Any, Array]: ...
+
+
+@pytree_dataclass
+class Stats:
+    """Accumulators over the physics steps before a fall (each count or sum is a float scalar)."""
+
+    samples: Array  # measured steps
+    inside: Array  # steps with the measured ZMP inside the support polygon
+    ss: Array  # (4,) single support: count, Σ|e|, Σ|e|², max |e| of the ZMP error e [m]
+    ds: Array  # (4,) double support: the same
+    com_sq: Array  # Σ |CoM − p_c*|² over the xy plane [m²]
+    unreachable: Array  # steps where a leg's IK target was out of reach (knee clipped)
+
+    @staticmethod
+    def zeros(dtype) -> "Stats":
+        z = jnp.zeros((), dtype)
+        return Stats(z, z, jnp.zeros(4, dtype), jnp.zeros(4, dtype), z, z)
+
+
+@pytree_dataclass
+class Summary:
+    """Per-instance outcome of a rollout."""
+
+    fallen: Array  # bool
+    fall_time: Array  # [s], −1 when it did not fall
+    mpc_failed: Array  # bool: a QP failed (the MPC's references froze there)
+    mpc_failed_time: Array  # [s], −1 when none failed
+    survived: Array  # bool: neither fell nor lost the MPC
+    duration: Array  # simulated time [s]
+    zmp_inside_fraction: Array  # measured ZMP inside the support polygon, fraction of measured steps
+    zmp_error_ss_mean: Array  # |measured − nominal ZMP| in single support [m]
+    zmp_error_ss_rms: Array
+    zmp_error_ss_max: Array
+    zmp_error_ds_mean: Array  # the same in double support
+    zmp_error_ds_rms: Array
+    zmp_error_ds_max: Array
+    com_error_rms: Array  # |measured CoM − p_c*| over xy [m]
+    measured_fraction: Array  # measured steps / all steps (1 unless it fell)
+    ik_unreachable_fraction: Array
+    final_com: Array  # (3,) last measured CoM [m]
+
+
+@pytree_dataclass
+class Record:
+    """Per-MPC-step samples (leading axis K), taken at t_k (the first physics step of each period)."""
+
+    time: Array
+    com_reference: Array  # (3,) p_c*(t_k)
+    com: Array  # (3,) measured CoM
+    com_velocity: Array  # (3,) measured
+    zmp_reference: Array  # (2,) nominal ZMP
+    zmp: Array  # (3,) measured ZMP (CoP of the sole contact forces)
+    zmp_margin: Array  # > 0: outside the support polygon [m]
+    zmp_inside: Array  # bool
+    double_support: Array  # bool (planned phase)
+    support: Array  # (3,) the support footstep (x, y, θ) of the plan
+    support_side: Array  # +1 left, −1 right, 0 initial double support
+    next_footstep: Array  # (3,)
+    box_center: Array  # (2,) the MPC's ZMP box at t_k
+    box_angle: Array
+    box_half: Array  # (2,)
+    foot_force: Array  # (2,) normal force on each sole [N]
+    pelvis_height: Array  # above the floor [m]
+    tilt: Array  # pelvis tilt [rad]
+    force: Array  # (3,) disturbance force on the torso [N]
+    qpos: Array  # (nq,)
+    valid: Array  # bool: measured before any fall
+    mpc_status: Array  # int32 qp.Status
+    mpc_failed: Array  # bool
+
+
+@pytree_dataclass
+class Rollout:
+    summary: Summary
+    record: Record | None  # None when ``mjx.record = false``
+
+
+@pytree_dataclass
+class _Carry:
+    mpc: ismpc.MpcState
+    data: mjx.Data
+    pelvis: Array  # (3,) IK warm start
+    fallen: Array
+    fall_time: Array
+    stats: Stats
+    estimator: Any
+
+
+def _measured_lip(rb: Robot, m: mjx.Model, data: mjx.Data, dt: float, fallback: Array) -> Array:
+    """(2, 3) (x_c, ẋ_c, x_z) per axis from the latest physics step: its sensors are one timestep old, so the
+    CoM is moved on by its velocity × timestep. A ZMP with no sole loaded keeps ``fallback``'s."""
+    com = zmp.measured_com(data.sensordata, rb.layout)
+    vel = measure.com_velocity(m, data)
+    readout = zmp.measured_zmp(data.sensordata, rb.layout)
+    touching = readout.foot_force.sum() > 0
+    z = jnp.where(touching, readout.zmp[:2], fallback[:, 2])
+    return jnp.stack([com[:2] + dt * vel[:2], vel[:2], z], axis=-1)
+
+
+INITIAL_DEPTH = 1e-4  # [m], below the static contact penetration of both robots (about 0.2 mm)
+
+_FEEDBACK_COLUMNS = {"none": (0.0, 0.0, 0.0), "com": (1.0, 1.0, 0.0), "com_zmp": (1.0, 1.0, 1.0)}
+
+
+def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, estimator: Estimator | None = None) -> Rollout:
+    """One coupled IS-MPC + IK + MJX rollout (traceable: jit it, vmap it over ``opts`` and/or ``cfg``).
+
+    Args:
+        rb: the robot (``robot(cfg.robot.name)``).
+        cfg: the IS-MPC configuration (validated; its traced leaves may be tracers).
+        opts: the MJX options (one instance: scalar traced fields).
+        steps: number of MPC periods; default ``simulation.duration / period``.
+        estimator: the disturbance observer for ``robust.compensation = "observer"``.
+    """
+    shapes = {jnp.shape(leaf) for leaf in jax.tree.leaves(opts)} - {()}
+    if shapes - {(2,)} or any(jnp.ndim(x) != 1 for x in (opts.force_constant, opts.force_amplitude)):
+        raise ValueError(f"rollout is one instance: the Mjx fields must be scalars (force vectors (2,)); vmap for "
+                         f"batches. Got shapes {sorted(shapes)}")
+    dtype = rb.model.body_mass.dtype
+    cfg = config.cast(cfg, dtype)
+    opts = jax.tree.map(lambda v: jnp.asarray(v, dtype), opts)
+    compensation = cfg.robust.compensation
+    if compensation == "observer" and estimator is None:
+        raise ConfigError("robust.compensation = 'observer' needs an estimator (the robust scheme's observer, "
+                          "ismpc_jax.observer, is not merged yet); use 'none' or 'known'")
+    period, dt = cfg.mpc.period, opts.timestep
+    n_sub = substeps(cfg, opts)
+    K = ismpc.steps_in(cfg) if steps is None else steps
+    geometry, layout, ids = rb.geometry, rb.layout, rb.ids
+    m = instance_model(rb, opts)
+    floor = _floor(opts, dtype)
+    mpc_model = ismpc.prepare(cfg)
+    eta = mpc_model.eta
+    height = cfg.robot.com_height + opts.com_height_error
+    mass = jnp.sum(m.body_mass)
+    columns = jnp.asarray(_FEEDBACK_COLUMNS[opts.feedback], dtype) * opts.feedback_gain
+
+    # standing on both initial feet, CoM at its initial position: the IK's cold start
+    state0 = ismpc.initial_state(cfg)
+    gait0 = state0.gait
+    tick0 = controller.Tick(jnp.zeros((), dtype), state0.lip, jnp.zeros(2, dtype), jnp.asarray(False), gait0,
+                            gait0.first_foot, jnp.asarray(jnp.inf, dtype), eta, height, cfg.gait.step_height)
+    ref0 = controller.references(tick0, jnp.zeros((), dtype), floor)
+    # soles a little into the floor, so that every corner contact is active from the first step; at exactly
+    # zero depth the contact's activation is decided by rounding, and batched and single runs part ways
+    ref0 = replace(ref0, soles=ref0.soles - INITIAL_DEPTH * floor.rotation[:, 2])
+    posture0 = controller.joint_targets(geometry, ref0, floor, None, 8)
+    data0 = mjx.make_data(m).replace(qpos=posture0.qpos.astype(dtype), ctrl=posture0.joints.astype(dtype))
+    height0 = posture0.qpos[2] - floor.height(posture0.qpos[:2])
+    est0 = estimator.init(cfg, state0) if compensation == "observer" else None
+
+    def known_disturbance(t: Array) -> Array:
+        """w (2,) [m/s²] of the LIP (3.13) from the true force and gravity slope (compensation = 'known')."""
+        w = disturbance_force(opts, t)[:2] / mass
+        if opts.slope_mode == "gravity":
+            g = jnp.linalg.norm(m.opt.gravity)
+            w = w + g * jnp.sin(opts.slope) * jnp.stack([jnp.cos(opts.slope_direction), jnp.sin(opts.slope_direction)])
+        return w
+
+    def period_step(c: _Carry, k: Array):
+        t_k = k.astype(dtype) * period
+        # at t_0 nothing has been measured yet (the robot stands at the MPC's initial state)
+        measured = jnp.where(k == 0, c.mpc.lip, _measured_lip(rb, m, c.data, dt, c.mpc.lip))
+        state = replace(c.mpc, lip=c.mpc.lip + columns * (measured - c.mpc.lip))
+        est = c.estimator
+        if compensation == "known":
+            w_true = w_known = known_disturbance(t_k)
+        elif compensation == "observer":
+            est, w_known = estimator.update(est, cfg, state, measured)
+            w_true = w_known
+        else:
+            w_true = w_known = None
+        # a fallen instance skips its QP (the batch does not wait on it) and keeps its MPC state
+        nxt, out, plan, _ = ismpc.mpc_step(cfg, mpc_model, replace(state, failed=state.failed | c.fallen), w_true, w_known)
+        nxt = replace(nxt, failed=jnp.where(c.fallen, state.failed, nxt.failed),
+                      failed_step=jnp.where(c.fallen, state.failed_step, nxt.failed_step))
+        tk = controller.tick(state, out, plan, eta, height, cfg.gait.step_height)
+
+        def substep(s, i):
+            data, pelvis, fallen, fall_time, stats = s
+            t = t_k + i.astype(dtype) * dt
+            posture = controller.joint_targets(geometry, controller.references(tk, t + opts.reference_lead, floor), floor,
+                                               pelvis, opts.ik_iterations)
+            force = disturbance_force(opts, t)
+            xfrc = jnp.zeros_like(data.xfrc_applied).at[ids.pelvis, :3].set(force)
+            data = mjx.step(m, data.replace(ctrl=posture.joints.astype(dtype), xfrc_applied=xfrc))
+            # measurements at t (MuJoCo's sensors and kinematics of this step are those at its start)
+            ref = controller.references(tk, t, floor)
+            readout = zmp.measured_zmp(data.sensordata, layout, opts.min_foot_force)
+            com = zmp.measured_com(data.sensordata, layout)
+            corners = jax.vmap(lambda p, r: measure.sole_corners(p, r, geometry.foot_length, geometry.foot_width))(
+                data.site_xpos[jnp.asarray(ids.soles)], data.site_xmat[jnp.asarray(ids.soles)].reshape(2, 3, 3))
+            polygon = measure.support_corners(corners, ref.support_side, ref.double_support)
+            margin = measure.polygon_margin(readout.zmp[:2], polygon)
+            touching = readout.foot_force.sum() > opts.min_foot_force
+            inside = touching & (margin <= opts.polygon_tolerance)
+            err = jnp.linalg.norm(readout.zmp[:2] - ref.zmp)
+            # the fall check on the new state (t + dt)
+            qpos = data.qpos
+            pelvis_height = qpos[2] - floor.height(qpos[:2])
+            tilt = measure.tilt(qpos[3:7])
+            broken = ~jnp.all(jnp.isfinite(qpos)) | ~jnp.all(jnp.isfinite(data.qvel))
+            down = broken | (pelvis_height < opts.fall_height * height0) | (tilt > opts.fall_tilt)
+            fall_time = jnp.where(down & ~fallen, t + dt, fall_time)
+            fallen = fallen | down
+            use = ~fallen
+            f = lambda x: jnp.where(use, x, 0.0).astype(dtype)  # noqa: E731
+            com_err = jnp.sum((com[:2] - ref.com[:2]) ** 2)
+            stats = Stats(
+                stats.samples + f(1.0), stats.inside + f(inside.astype(dtype)),
+                _phase(stats.ss, err, use & ~ref.double_support), _phase(stats.ds, err, use & ref.double_support),
+                stats.com_sq + f(com_err), stats.unreachable + f((~jnp.all(posture.reachable)).astype(dtype)),
+            )
+            sample = None
+            if opts.record:
+                vel = measure.com_velocity(m, data)
+                sample = dict(com_reference=ref.com, com=com, com_velocity=vel, zmp_reference=ref.zmp, zmp=readout.zmp,
+                              zmp_margin=margin, zmp_inside=inside, double_support=ref.double_support,
+                              foot_force=readout.foot_force, pelvis_height=pelvis_height, tilt=tilt, force=force,
+                              valid=use)
+            return (data, posture.pelvis_position, fallen, fall_time, stats), sample
+
+        start = (c.data, c.pelvis, c.fallen, c.fall_time, c.stats)
+        (data, pelvis, fallen, fall_time, stats), samples = jax.lax.scan(substep, start, jnp.arange(n_sub))
+        # frozen after a fall (or at once if the physics broke): the state stays finite
+        freeze = ~jnp.all(jnp.isfinite(data.qpos)) | ~jnp.all(jnp.isfinite(data.qvel))
+        if opts.freeze_on_fall:
+            freeze = freeze | c.fallen
+        data = jax.tree.map(lambda new, old: jnp.where(freeze, old, new), data, c.data)
+        pelvis = jnp.where(freeze, c.pelvis, pelvis)
+        record = None
+        if opts.record:
+            first = jax.tree.map(lambda x: x[0], samples)
+            record = Record(
+                time=t_k, support=out.support, support_side=out.support_side, next_footstep=out.next_footstep,
+                box_center=out.box_center, box_angle=out.box_angle, box_half=out.box_half, qpos=data.qpos,
+                mpc_status=out.status, mpc_failed=nxt.failed, **first,
+            )
+        nc = _Carry(nxt, data, pelvis, fallen, fall_time, stats, est)
+        return nc, record
+
+    carry0 = _Carry(state0, data0, posture0.pelvis_position, jnp.asarray(False), jnp.asarray(-1.0, dtype),
+                    Stats.zeros(dtype), est0)
+    final, record = jax.lax.scan(period_step, carry0, jnp.arange(K))
+    s = final.stats
+    ss_n, ds_n = jnp.maximum(s.ss[0], 1.0), jnp.maximum(s.ds[0], 1.0)
+    failed_t = jnp.where(final.mpc.failed, final.mpc.failed_step.astype(dtype) * period, -1.0)
+    summary = Summary(
+        fallen=final.fallen, fall_time=final.fall_time, mpc_failed=final.mpc.failed, mpc_failed_time=failed_t,
+        survived=~final.fallen & ~final.mpc.failed, duration=jnp.asarray(K * period, dtype),
+        zmp_inside_fraction=s.inside / jnp.maximum(s.samples, 1.0),
+        zmp_error_ss_mean=s.ss[1] / ss_n, zmp_error_ss_rms=jnp.sqrt(s.ss[2] / ss_n), zmp_error_ss_max=s.ss[3],
+        zmp_error_ds_mean=s.ds[1] / ds_n, zmp_error_ds_rms=jnp.sqrt(s.ds[2] / ds_n), zmp_error_ds_max=s.ds[3],
+        com_error_rms=jnp.sqrt(s.com_sq / jnp.maximum(s.samples, 1.0)),
+        measured_fraction=s.samples / (K * n_sub), ik_unreachable_fraction=s.unreachable / jnp.maximum(s.samples, 1.0),
+        final_com=zmp.measured_com(final.data.sensordata, layout),
+    )
+    return Rollout(summary, record)
+
+
+def _phase(acc: Array, err: Array, use: Array) -> Array:
+    """Update (count, Σe, Σe², max e) with e where ``use``."""
+    e = jnp.where(use, err, 0.0).astype(acc.dtype)
+    return jnp.stack([acc[0] + use.astype(acc.dtype), acc[1] + e, acc[2] + e * e, jnp.maximum(acc[3], e)])
+
+
+def simulate(cfg: Config, opts: Mjx, steps: int | None = None) -> Rollout:
+    """Validate, compile and run one instance (eager entry point)."""
+    ismpc.validate(cfg)
+    validate(cfg, opts)
+    rb = robot(cfg.robot.name)
+    return _jitted(steps)(rb, cfg, opts)
+
+
+@functools.lru_cache(maxsize=None)
+def _jitted(steps):
+    return jax.jit(lambda rb, cfg, opts: rollout(rb, cfg, opts, steps))
+
+
+def step_schedule(cfg: Config, count: int) -> dict[str, np.ndarray]:
+    """Nominal timing of the first ``count`` support phases (step 0: the initial double support).
+
+    The timing rule (5.1) depends only on the reference velocities, so these are the times of any run of
+    ``cfg`` (also with feedback). Returns ``start``, ``ds_start``, ``ds_end`` [s] and ``side`` (count,).
+    """
+    cfg = config.cast(cfg)
+
+    @jax.jit
+    def run(cfg):
+        def body(gait, _):
+            plan = footsteps.plan(cfg, gait, gait.step_start)
+            row = (gait.step_start, plan.ds_start[0], plan.ds_end[0], gait.support_side)
+            return footsteps.advance(gait, plan, plan.ds_end[0]), row
+
+        return jax.lax.scan(body, footsteps.initial_gait_state(cfg), None, length=count)[1]
+
+    start, ds_start, ds_end, side = (np.asarray(a) for a in run(cfg))
+    return dict(start=start, ds_start=ds_start, ds_end=ds_end, side=side)
+
+
+def push_time(cfg: Config, step: int, phase: float) -> float:
+    """Start time [s] of a push at ``phase`` ∈ [0, 1) of support phase ``step`` (from its start to its double support's end)."""
+    if not 0 <= phase < 1:
+        raise ValueError(f"phase = {phase!r}: must be in [0, 1)")
+    s = step_schedule(cfg, step + 1)
+    return float(s["start"][step] + phase * (s["ds_end"][step] - s["start"][step]))
+
+
+def to_numpy(result: Rollout, prefix: str = "") -> dict[str, np.ndarray]:
+    """Flat dict of NumPy arrays (summary fields, and record fields as ``record_<name>``) for ``.npz`` files."""
+    out = {f"{prefix}{k}": np.asarray(getattr(result.summary, k)) for k in result.summary.__dataclass_fields__}
+    if result.record is not None:
+        out.update({f"{prefix}record_{k}": np.asarray(getattr(result.record, k)) for k in result.record.__dataclass_fields__})
+    return out
+

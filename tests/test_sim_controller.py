@@ -1,0 +1,177 @@
+"""Kinematic controller, measurements and disturbances, without an MJX rollout (fast; MuJoCo C as reference)."""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from mujoco import mjx
+from sim_helpers import float64
+
+from ismpc_jax import config, ismpc
+from ismpc_jax.sim import controller, ik, measure, mjcf, model, options, rollout, variations
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _x64():
+    with float64():
+        yield
+
+
+def _random_rotations(n, rng):
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    mats = []
+    for qi in q:
+        m = np.zeros(9)
+        mujoco.mju_quat2Mat(m, qi)
+        mats.append(m.reshape(3, 3))
+    # and rotations by ~π, where the trace formula breaks down
+    for axis in np.eye(3):
+        m = np.zeros(9)
+        mujoco.mju_quat2Mat(m, np.r_[1e-9, axis])
+        mats.append(m.reshape(3, 3))
+    return np.array(mats)
+
+
+def test_rotation_to_quaternion_matches_mujoco():
+    for rot in _random_rotations(32, np.random.default_rng(0)):
+        ref = np.zeros(4)
+        mujoco.mju_mat2Quat(ref, rot.reshape(-1))
+        ref = ref if ref[0] >= 0 else -ref
+        q = np.asarray(ik.rotation_to_quaternion(jnp.asarray(rot)))
+        assert min(np.abs(q - ref).max(), np.abs(q + ref).max()) < 1e-9  # same rotation (± at w = 0)
+
+
+def test_tilted_floor_in_mujoco_matches_the_controllers_plane():
+    slope, direction = 0.1, 0.7
+    quat = np.asarray(variations.floor_quaternion(slope, direction))
+    rot = np.asarray(variations.floor_rotation(slope, direction))
+    # C MuJoCo bakes static world geoms at compile time: tilt the floor in the XML
+    text = mjcf.mjcf("nao").replace('<geom name="floor" type="plane"', '<geom name="floor" type="plane" quat="{:.17g} {:.17g} {:.17g} {:.17g}"'.format(*quat))
+    mj_model = mujoco.MjModel.from_xml_string(text)
+    floor_id = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+    data = mujoco.MjData(mj_model)
+    mujoco.mj_forward(mj_model, data)
+    np.testing.assert_allclose(data.geom_xmat[floor_id].reshape(3, 3), rot, atol=1e-12)
+    # MJX, unlike C MuJoCo, recomputes world geoms from geom_quat: variations.apply tilts the floor at run time
+    mx = variations.apply(model.load_mjx_model(model.load_mj_model("nao")), variations.Variation(floor_slope=slope, slope_direction=direction))
+    np.testing.assert_allclose(mx.geom_quat[floor_id], quat, atol=1e-15)
+    floor = controller.Floor(jnp.asarray(rot))
+    # downhill towards the azimuth, by tan(slope)
+    xy = jnp.array([np.cos(direction), np.sin(direction)])
+    assert float(floor.height(xy)) == pytest.approx(-np.tan(slope), rel=1e-12)
+    p = jnp.array([0.3, -0.2])
+    assert float(jnp.dot(rot[:, 2], jnp.r_[p, floor.height(p)])) == pytest.approx(0.0, abs=1e-14)
+
+
+def test_com_velocity_is_mujocos_subtree_linvel():
+    mj_model, mx = model.load("nao")
+    data = mujoco.MjData(mj_model)
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        quat = rng.normal(size=4)
+        data.qpos[:] = np.r_[rng.normal(size=3), quat / np.linalg.norm(quat), rng.uniform(-0.5, 0.5, 12)]
+        data.qvel[:] = rng.normal(size=mj_model.nv)
+        mujoco.mj_forward(mj_model, data)
+        mujoco.mj_subtreeVel(mj_model, data)
+        np.testing.assert_allclose(measure.com_velocity(mx, mjx.put_data(mj_model, data)), data.subtree_linvel[1], atol=1e-12)
+
+
+def test_support_polygon_margin():
+    left = measure.sole_corners(jnp.array([0.0, 0.05, 0.0]), jnp.eye(3), 0.16, 0.08)
+    right = measure.sole_corners(jnp.array([0.1, -0.05, 0.0]), jnp.eye(3), 0.16, 0.08)
+    corners = jnp.stack([left, right])
+    ss = measure.support_corners(corners, jnp.asarray(1.0), jnp.asarray(False))
+    ds = measure.support_corners(corners, jnp.asarray(1.0), jnp.asarray(True))
+    margin = lambda p, poly: float(measure.polygon_margin(jnp.asarray(p), poly))  # noqa: E731
+    assert margin([0.0, 0.05], ss) == pytest.approx(-0.04)  # sole centre: 4 cm from the long edges
+    assert margin([0.0, 0.12], ss) == pytest.approx(0.03)  # 3 cm beside the outer edge
+    assert margin([0.05, 0.0], ss) > 0 and margin([0.05, 0.0], ds) < 0  # between the feet: only the hull holds it
+    assert margin([-0.08, 0.09], ss) == pytest.approx(0.0, abs=1e-12)  # a corner is on the boundary
+    # the hull edge from the left sole's back-right corner to the right sole's back-right corner
+    a, b = np.array([-0.08, 0.01]), np.array([0.02, -0.09])
+    mid = (a + b) / 2
+    normal = np.array([b[1] - a[1], a[0] - b[0]]) / np.linalg.norm(b - a)
+    assert margin(mid + 0.01 * normal, ds) == pytest.approx(0.01, abs=1e-12)
+    rotated = measure.sole_corners(jnp.zeros(3), ik.rotation_z(np.pi / 2), 0.16, 0.08)
+    assert margin([0.0, 0.07], jnp.concatenate([rotated, rotated])) == pytest.approx(-0.01)
+
+
+def test_tilt():
+    for angle in (0.0, 0.3, 1.2):
+        for axis in (np.array([1.0, 0, 0]), np.array([0.6, 0.8, 0])):
+            q = np.r_[np.cos(angle / 2), np.sin(angle / 2) * axis]
+            assert float(measure.tilt(jnp.asarray(q))) == pytest.approx(angle, abs=1e-7)
+    yaw = np.r_[np.cos(0.4), 0, 0, np.sin(0.4)]
+    assert float(measure.tilt(jnp.asarray(yaw))) == pytest.approx(0.0, abs=1e-7)
+
+
+def test_disturbance_force_pulse_and_sinusoid():
+    opts = options.Mjx(push_force=10.0, push_direction=np.pi / 2, push_start=1.0, push_duration=0.2,
+                       force_constant=[1.0, 0.0], force_amplitude=[0.0, 2.0], force_frequency=np.pi)
+    f = lambda t: np.asarray(rollout.disturbance_force(opts, jnp.asarray(t)))  # noqa: E731
+    np.testing.assert_allclose(f(0.5), [1.0, 2.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(f(1.0), [1.0, 10.0 + 2 * np.sin(np.pi), 0.0], atol=1e-9)
+    np.testing.assert_allclose(f(1.2), [1.0, 2 * np.sin(1.2 * np.pi), 0.0], atol=1e-9)  # [start, start + duration)
+
+
+def test_push_times_follow_the_gait_schedule():
+    cfg, _ = options.load("configs/mjx_nao_walk.toml")
+    s = rollout.step_schedule(cfg, 4)
+    # step 0 is the initial double support (one cruise step long), then steps of the timing rule (5.1)
+    np.testing.assert_allclose(s["start"][:2], [0.0, 0.5], atol=1e-9)
+    np.testing.assert_allclose(s["ds_end"][:-1], s["start"][1:], atol=1e-9)
+    assert s["side"].tolist()[:3] == [0.0, -1.0, 1.0]  # the first support foot is the right one
+    t = rollout.push_time(cfg, 2, 0.25)
+    assert t == pytest.approx(s["start"][2] + 0.25 * (s["ds_end"][2] - s["start"][2]))
+    with pytest.raises(ValueError, match="phase"):
+        rollout.push_time(cfg, 2, 1.0)
+
+
+def _tick(cfg, t):
+    """The controller's Tick of the open-loop MPC at time t (the closed loop run with the exact LIP)."""
+    cfg = config.cast(cfg)
+    steps = int(round(t / cfg.mpc.period))
+    model_ = ismpc.prepare(cfg)
+
+    @jax.jit
+    def run(cfg):
+        state = ismpc.simulate(cfg, steps=steps).final
+        _, out, plan, _ = ismpc.mpc_step(cfg, model_, state)
+        return controller.tick(state, out, plan, model_.eta, cfg.robot.com_height, cfg.gait.step_height)
+
+    return run(cfg)
+
+
+def test_references_on_a_tilted_floor_and_their_ik():
+    cfg, _ = options.load("configs/mjx_nao_walk.toml")
+    rb = rollout.robot("nao")
+    schedule = rollout.step_schedule(cfg, 3)
+    t = float(schedule["start"][2] + 0.5 * (schedule["ds_start"][2] - schedule["start"][2]))  # mid swing
+    k = _tick(cfg, t - 0.004)
+    floor = controller.tilted_floor(jnp.asarray(0.08), jnp.asarray(0.3))
+    ref = controller.references(k, jnp.asarray(t), floor)
+    assert not bool(ref.double_support) and float(ref.support_side) == 1.0  # left support at step 2
+    # the support sole lies on the plane, the swing sole above it by the swing height
+    heights = np.asarray(ref.soles[:, 2] - floor.height(ref.soles[:, :2]))
+    assert heights[0] == pytest.approx(0.0, abs=1e-12) and heights[1] > 0.5 * float(cfg.gait.step_height)
+    # the CoM reference is the LIP from the tick's state, at z̄_c above the floor under it
+    eta = float(k.eta)
+    x = np.asarray(k.lip[0])
+    tau = t - float(k.time)
+    expected = x[0] * np.cosh(eta * tau) + x[1] / eta * np.sinh(eta * tau) + x[2] * (1 - np.cosh(eta * tau)) + float(
+        k.zmp_velocity[0]) * (tau - np.sinh(eta * tau) / eta)
+    assert float(ref.com[0]) == pytest.approx(expected, abs=1e-12)
+    assert float(ref.com[2] - floor.height(ref.com[:2])) == pytest.approx(0.26, abs=1e-12)
+    # whole-body IK: soles on target with the floor's orientation, true CoM on p_c*
+    posture = controller.joint_targets(rb.geometry, ref, floor, None, 8)
+    assert bool(np.all(posture.reachable))
+    np.testing.assert_allclose(posture.com, ref.com, atol=2e-6)
+    for i, side in enumerate(("left", "right")):
+        pos, rot = ik.leg_fk(rb.geometry, side, posture.pelvis_position, posture.pelvis_rotation, posture.joints[6 * i:6 * i + 6])
+        np.testing.assert_allclose(pos, ref.soles[i], atol=1e-9)
+        np.testing.assert_allclose(rot, floor.rotation @ ik.rotation_z(ref.sole_yaws[i]), atol=1e-9)
+    # warm-started from the answer, two iterations keep it there
+    again = controller.joint_targets(rb.geometry, ref, floor, posture.pelvis_position, 2)
+    np.testing.assert_allclose(again.com, ref.com, atol=2e-6)

@@ -1,0 +1,151 @@
+"""IS-MPC + IK + MJX rollouts of the NAO-like model (configs/mjx_nao_walk.toml, 3 s, float64).
+
+Two compiled functions for the whole module (MJX compile dominates): the single-instance rollout,
+shared by the walk, the push and the one-by-one runs, and its vmap over 4 instances.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from ismpc_jax.qp.problem import Status
+from ismpc_jax.sim import options, rollout
+
+CONFIG = "configs/mjx_nao_walk.toml"
+PUSH_START = 1.2  # [s], in the single support of the third step
+TRACES = []
+
+
+def _single(rb, cfg, opts):
+    TRACES.append(None)
+    return rollout.rollout(rb, cfg, opts)
+
+
+SINGLE = jax.jit(_single)
+BATCH = jax.jit(jax.vmap(rollout.rollout, in_axes=(None, None, 0)))
+
+
+@pytest.fixture(scope="module")
+def setup():
+    cfg, opts = options.load(CONFIG)
+    return rollout.robot("nao"), cfg, opts
+
+
+def _run(setup, **changes):
+    rb, cfg, opts = setup
+    return SINGLE(rb, cfg, options.from_dict(changes, base=opts))
+
+
+@pytest.fixture(scope="module")
+def walk(setup):
+    return _run(setup)
+
+
+@pytest.fixture(scope="module")
+def pushed(setup):
+    # 40 N for 0.15 s on a 5.3 kg robot: 6 N s, a 1.1 m/s change of the CoM velocity, sideways
+    return _run(setup, push_force=40.0, push_direction=np.pi / 2, push_start=PUSH_START, push_duration=0.15)
+
+
+def test_short_walk_does_not_fall_and_its_zmp_stays_in_the_support_polygon(setup, walk):
+    _, cfg, _ = setup
+    s, r = walk.summary, walk.record
+    assert not bool(s.fallen) and float(s.fall_time) == -1.0
+    assert not bool(s.mpc_failed) and np.all(np.asarray(r.mpc_status) == Status.SOLVED)
+    assert float(s.measured_fraction) == 1.0 and float(s.ik_unreachable_fraction) == 0.0
+    assert float(s.zmp_inside_fraction) >= ZMP_INSIDE
+    # it walked (0.15 m/s after the 0.5 s initial double support, starting from rest), following p_c*
+    assert float(s.final_com[0]) > 0.5 * 0.15 * (cfg.simulation.duration - 0.5)
+    np.testing.assert_allclose(s.final_com[:2], np.asarray(r.com_reference)[-1, :2], atol=0.01)
+    assert float(s.com_error_rms) < 0.01
+    assert float(s.zmp_error_ss_rms) < ZMP_ERROR_RMS and float(s.zmp_error_ds_rms) < ZMP_ERROR_RMS
+    # both phases occur, with loaded soles as planned: SS has one loaded foot
+    ds = np.asarray(r.double_support)
+    assert 0.2 < ds.mean() < 0.8
+    loaded = (np.asarray(r.foot_force) > 1.0).sum(axis=1)
+    assert np.mean(loaded[~ds] == 1) > 0.8
+    assert all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(walk))
+
+
+def test_a_strong_push_makes_it_fall_and_the_fall_is_detected(pushed):
+    s, r = pushed.summary, pushed.record
+    assert bool(s.fallen) and not bool(s.survived)
+    t_fall = float(s.fall_time)
+    assert PUSH_START < t_fall < PUSH_START + 1.0
+    # nothing is NaN; measurements stop at the fall, the physics is frozen one period later
+    assert all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(pushed))
+    t, valid = np.asarray(r.time), np.asarray(r.valid)
+    assert np.all(valid[t < t_fall - 0.011]) and not np.any(valid[t > t_fall])
+    assert float(s.measured_fraction) < 1.0
+    qpos = np.asarray(r.qpos)[t > t_fall + 0.02]
+    np.testing.assert_array_equal(qpos, np.broadcast_to(qpos[0], qpos.shape))
+    # the MPC of a fallen instance skips its QPs
+    assert np.all(np.asarray(r.mpc_status)[t > t_fall + 0.02] == Status.SKIPPED)
+    # and the fall is real: the torso tilted past the threshold or dropped
+    assert np.max(np.asarray(r.tilt)) > 0.3 or np.min(np.asarray(r.pelvis_height)) < 0.2
+
+
+def _instances(opts):
+    """4 instances: different pushes (magnitude, direction, start, duration) and gravity slopes."""
+    rows = [
+        dict(),
+        dict(push_force=8.0, push_direction=0.0, push_start=1.0, push_duration=0.1, slope=0.02),
+        dict(push_force=40.0, push_direction=np.pi / 2, push_start=PUSH_START, push_duration=0.15),
+        dict(push_force=5.0, push_direction=-2.0, push_start=0.7, push_duration=0.2, slope=0.03, slope_direction=np.pi / 2),
+    ]
+    return [options.from_dict(row, base=opts) for row in rows]
+
+
+def test_vmap_over_pushes_and_slopes_equals_running_them_one_by_one(setup, walk, pushed):
+    rb, cfg, opts = setup
+    instances = _instances(opts)
+    batched = BATCH(rb, cfg, options.stack(instances))
+    singles = [walk, None, pushed, None]
+    for k, inst in enumerate(instances):
+        one = singles[k] if singles[k] is not None else SINGLE(rb, cfg, inst)
+        b = jax.tree.map(lambda x: np.asarray(x)[k], batched)
+        # the same program: equal to rounding (measured: qpos within 4e-15 after 3 s; the rollout starts the
+        # soles 0.1 mm deep, since contact activation at exactly zero depth is decided by rounding)
+        for name in one.summary.__dataclass_fields__:
+            np.testing.assert_allclose(getattr(b.summary, name), np.asarray(getattr(one.summary, name)),
+                                       rtol=1e-9, atol=1e-12, err_msg=f"instance {k}: summary.{name}")
+        for name in one.record.__dataclass_fields__:
+            np.testing.assert_allclose(getattr(b.record, name), np.asarray(getattr(one.record, name)),
+                                       rtol=1e-9, atol=1e-11, err_msg=f"instance {k}: record.{name}")
+    fallen = np.asarray(batched.summary.fallen)
+    assert fallen.tolist() == [False, False, True, False]
+
+
+def test_the_single_instance_rollout_compiled_once(setup, walk, pushed):
+    # walk, push and the one-by-one runs: different traced options, one trace
+    _run(setup, push_force=1.0, slope=0.01, mass_scale=1.05, kp_scale=0.9, com_height_error=0.005)
+    assert len(TRACES) == 1
+
+
+def test_rollout_rejects_a_batch_and_an_observer_without_estimator(setup):
+    rb, cfg, opts = setup
+    with pytest.raises(ValueError, match="vmap"):
+        rollout.rollout(rb, cfg, options.stack([opts, opts]), steps=1)
+    from ismpc_jax import config
+
+    observed = config.override(cfg, {"robust.compensation": "observer"})
+    with pytest.raises(config.ConfigError, match="estimator"):
+        rollout.rollout(rb, observed, opts, steps=1)
+
+
+ZMP_INSIDE = 0.9
+ZMP_ERROR_RMS = 0.06
+
+
+def test_plots_of_a_rollout(setup, walk, pushed, tmp_path):
+    from ismpc_jax.sim import plots
+
+    _, cfg, _ = setup
+    for name, result in (("walk", walk), ("pushed", pushed)):
+        arrays = rollout.to_numpy(result)
+        assert arrays["record_qpos"].shape == (300, 19) and arrays["fallen"].shape == ()
+        top = plots.top_view(arrays, float(cfg.robot.foot_length), float(cfg.robot.foot_width), title=name)
+        assert plots.save(top, tmp_path / f"{name}_top.png").stat().st_size > 1000
+        assert plots.save(plots.time_series(arrays), tmp_path / f"{name}_ts.png").stat().st_size > 1000
+        assert "zmp_inside_fraction" in plots.summary_text({k: v for k, v in arrays.items() if not k.startswith("record_")})
