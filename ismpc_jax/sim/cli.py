@@ -1,0 +1,152 @@
+"""``ismpc simulate`` and ``ismpc render``: thin sub-commands over ``sim.rollout`` and ``sim.render``.
+
+The main CLI wires them in with ``sim.cli.add_parsers(subparsers)``. Nothing heavy is imported here, so
+that ``render`` can choose MuJoCo's GL backend before ``mujoco`` is first imported.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+__all__ = ["add_parsers", "simulate", "render", "main"]
+
+
+def _changes(items: list[str]) -> dict:
+    """``key=value`` pairs (values parsed as TOML values, e.g. 0.1, "com", [1.0, 2.0], true)."""
+    import tomllib
+
+    out = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or "." not in key:
+            raise ValueError(f"--set {item!r}: expected section.key=value, e.g. mjx.push_force=30")
+        try:
+            out[key.strip()] = tomllib.loads(f"v = {value.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key.strip()] = value.strip()  # a bare string
+    return out
+
+
+def _load(args: argparse.Namespace):
+    from ismpc_jax.sim import options
+
+    cfg, opts = options.load(args.config)
+    changes = _changes(args.set)
+    if getattr(args, "duration", None) is not None:
+        changes["simulation.duration"] = args.duration
+    if changes:
+        cfg, opts = options.override(cfg, opts, changes)
+    return cfg, opts
+
+
+def simulate(args: argparse.Namespace) -> int:
+    """Run one rollout; write config.toml, trajectory.npz, summary.json and the figures into --out."""
+    if args.dtype == "float64":
+        import jax
+
+        jax.config.update("jax_enable_x64", True)
+    from ismpc_jax.sim import options, plots, rollout
+
+    cfg, opts = _load(args)
+    if not opts.record:
+        opts = options.from_dict({"record": True}, base=opts)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.toml").write_text(options.to_toml(cfg, opts))
+    start = time.perf_counter()
+    result = rollout.simulate(cfg, opts)
+    arrays = rollout.to_numpy(result)
+    elapsed = time.perf_counter() - start
+    import numpy as np
+
+    np.savez_compressed(out / "trajectory.npz", **arrays)
+    summary = {k: np.asarray(v).tolist() for k, v in arrays.items() if not k.startswith("record_")}
+    summary["wall_time_s"] = elapsed
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    title = f"{cfg.robot.name}: {Path(args.config).name}"
+    plots.save(plots.top_view(arrays, float(cfg.robot.foot_length), float(cfg.robot.foot_width), title=title), out / "top_view.png")
+    plots.save(plots.time_series(arrays, title=title), out / "time_series.png")
+    print(plots.summary_text({k: v for k, v in arrays.items() if not k.startswith("record_")}))
+    print(f"wall time {elapsed:.1f} s (compile included); wrote {out}/")
+    return 0
+
+
+def render(args: argparse.Namespace) -> int:
+    """Render a rollout (from --trajectory, or run --config first) to a GIF or MP4 with mujoco.Renderer."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import numpy as np
+
+    from ismpc_jax.sim import render as render_mod
+
+    if args.trajectory:
+        arrays = np.load(args.trajectory)
+        name = args.robot
+        if name is None:
+            config_file = Path(args.trajectory).with_name("config.toml")
+            if not config_file.exists():
+                raise ValueError(f"--robot is needed: no config.toml beside {args.trajectory}")
+            from ismpc_jax.sim import options
+
+            name = options.load(config_file)[0].robot.name
+        t, qpos = arrays["record_time"], arrays["record_qpos"]
+    elif args.config:
+        from ismpc_jax.sim import options, rollout
+
+        cfg, opts = _load(args)
+        opts = options.from_dict({"record": True}, base=opts)
+        result = rollout.simulate(cfg, opts)
+        name, t, qpos = cfg.robot.name, np.asarray(result.record.time), np.asarray(result.record.qpos)
+    else:
+        raise ValueError("give --config (run and render) or --trajectory (render a saved trajectory.npz)")
+    path = render_mod.render_rollout(name, t, qpos, args.out, fps=args.fps, height=args.height, width=args.width)
+    print(f"wrote {path}")
+    return 0
+
+
+def add_parsers(subparsers) -> None:
+    """Add ``simulate`` and ``render`` to the main CLI's sub-parsers."""
+    sim = subparsers.add_parser("simulate", help="IS-MPC coupled to an MJX humanoid: one rollout, trajectories and plots")
+    sim.add_argument("--config", required=True, help="experiment TOML with an [mjx] table (e.g. configs/mjx_hrp4_walk.toml)")
+    sim.add_argument("--out", required=True, help="output folder")
+    sim.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a setting (repeatable)")
+    sim.add_argument("--duration", type=float, help="override simulation.duration [s]")
+    sim.add_argument("--dtype", choices=("float32", "float64"), default="float32")
+    sim.set_defaults(func=simulate)
+
+    ren = subparsers.add_parser("render", help="video (.mp4) or GIF of a rollout with mujoco.Renderer (EGL or OSMesa)")
+    ren.add_argument("--out", required=True, help="output .gif or .mp4")
+    ren.add_argument("--config", help="run this experiment TOML, then render it")
+    ren.add_argument("--trajectory", help="render a trajectory.npz written by `ismpc simulate`")
+    ren.add_argument("--robot", choices=("nao", "hrp4"), help="robot of --trajectory (default: from config.toml beside it)")
+    ren.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a setting (repeatable)")
+    ren.add_argument("--duration", type=float, help="override simulation.duration [s]")
+    ren.add_argument("--fps", type=float, default=30.0)
+    ren.add_argument("--width", type=int, default=480)
+    ren.add_argument("--height", type=int, default=360)
+    ren.set_defaults(func=render)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Stand-alone entry point (``python -m ismpc_jax.sim.cli simulate ...``) until the main CLI wires these in."""
+    parser = argparse.ArgumentParser(prog="ismpc")
+    add_parsers(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except Exception as exc:  # noqa: BLE001 - one line for user errors, as the main CLI does
+        from ismpc_jax.config import ConfigError
+        from ismpc_jax.sim.render import RenderError
+
+        if isinstance(exc, (ConfigError, RenderError, FileNotFoundError, ValueError)):
+            print(f"ismpc: error: {exc}", file=sys.stderr)
+            return 2
+        raise
+
+
+if __name__ == "__main__":
+    sys.exit(main())
