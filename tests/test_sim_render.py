@@ -18,7 +18,9 @@ def trajectory(tmp_path_factory):
     geometry = model.leg_geometry(model.load_mj_model("nao"))
     qpos = np.asarray(standing_posture(geometry, "nao", com_height=0.26).qpos)
     path = tmp_path_factory.mktemp("render") / "trajectory.npz"
-    np.savez(path, record_time=np.array([0.0, 0.05, 0.1]), record_qpos=np.stack([qpos] * 3))
+    frames = np.stack([qpos] * 3)
+    frames[:, 7] += [0.0, 0.3, 0.6]  # the left hip yaws: three different pictures
+    np.savez(path, record_time=np.array([0.0, 0.05, 0.1]), record_qpos=frames)
     return path
 
 

@@ -26,8 +26,17 @@ class RenderError(RuntimeError):
     """Rendering is impossible here; the message names the backend to install."""
 
 
+def _mujoco():
+    """``import mujoco``; with MUJOCO_GL naming a backend whose libraries are missing, the import itself fails."""
+    try:
+        import mujoco
+    except (ImportError, OSError, AttributeError) as exc:
+        raise RenderError(_HELP.format(gl=os.environ.get("MUJOCO_GL", ""), err=f"{type(exc).__name__}: {exc}")) from exc
+    return mujoco
+
+
 def _renderer(mj_model, height: int, width: int):
-    import mujoco
+    mujoco = _mujoco()
 
     try:
         return mujoco.Renderer(mj_model, height=height, width=width)
@@ -38,7 +47,7 @@ def _renderer(mj_model, height: int, width: int):
 def frames(mj_model, qpos: np.ndarray, *, height: int = 360, width: int = 480, distance: float | None = None,
            azimuth: float = 150.0, elevation: float = -15.0) -> Iterable[np.ndarray]:
     """RGB frames (height, width, 3) uint8 of the postures ``qpos`` (T, nq), a camera tracking the pelvis."""
-    import mujoco
+    mujoco = _mujoco()
 
     qpos = np.asarray(qpos, dtype=np.float64)
     if qpos.ndim != 2 or qpos.shape[1] != mj_model.nq:
@@ -88,6 +97,7 @@ def write(path: str | Path, images: Iterable[np.ndarray], fps: float) -> Path:
 def render_rollout(name: str, time: np.ndarray, qpos: np.ndarray, path: str | Path, *, fps: float = 30.0,
                    height: int = 360, width: int = 480) -> Path:
     """Render robot ``name``'s recorded postures (``record.time`` (K,), ``record.qpos`` (K, nq)) at ``fps``."""
+    _mujoco()
     from ismpc_jax.sim import model
 
     time, qpos = np.asarray(time), np.asarray(qpos)
