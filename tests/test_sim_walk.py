@@ -149,3 +149,19 @@ def test_plots_of_a_rollout(setup, walk, pushed, tmp_path):
         assert plots.save(top, tmp_path / f"{name}_top.png").stat().st_size > 1000
         assert plots.save(plots.time_series(arrays), tmp_path / f"{name}_ts.png").stat().st_size > 1000
         assert "zmp_inside_fraction" in plots.summary_text({k: v for k, v in arrays.items() if not k.startswith("record_")})
+
+
+@pytest.mark.parametrize("core, mjx_", [
+    ({"robust.compensation": "known"}, {"push_force": 3.0}),  # the true w = F/m (+ g sin slope) goes to (7.3)
+    ({}, {"slope_mode": "floor", "slope": 0.05}),
+    ({}, {"feedback": "com_zmp", "feedback_gain": 0.5, "record": False}),
+])
+def test_other_static_options_trace(setup, core, mjx_):
+    """Every static branch traces to the same output structure (eval_shape: no compile, no run)."""
+    from ismpc_jax import config
+
+    rb, cfg, opts = setup
+    cfg = config.override(cfg, core) if core else cfg
+    out = jax.eval_shape(lambda c, o: rollout.rollout(rb, c, o, steps=2), cfg, options.from_dict(mjx_, base=opts))
+    assert out.summary.fallen.shape == () and out.summary.final_com.shape == (3,)
+    assert (out.record is None) == (mjx_.get("record") is False)

@@ -1,0 +1,159 @@
+"""Throughput of the coupled loop (IS-MPC + IK + MJX) against raw MJX stepping of the same model, same run.
+
+Environment steps are physics steps: an instance advances ``periods × substeps`` of them per run. The
+coupled loop is ``sim.rollout.rollout`` with ``mjx.record = false`` (summary only), vmapped over B
+instances; the raw loop is a vmapped ``lax.scan`` of ``mjx.step`` over the same per-instance models from
+the same standing posture with constant joint targets. Compile time is measured separately (lower +
+compile); the steady state is the median of ``--repeats`` runs. Target (issue 7): at B >= 1024 on a GPU,
+coupled >= 50 % of raw (the MPC and IK cost at most 1x raw stepping).
+
+    python experiments/benchmarks/mjx_coupled.py                      # CPU, B = 1, 8, 64
+    python experiments/benchmarks/mjx_coupled.py --gpu                # CUDA, B = 1 … 4096
+    python experiments/benchmarks/mjx_coupled.py --robot hrp4 --batch 1 16
+
+Writes the Markdown table to stdout and to results/benchmarks/mjx_coupled[_gpu].md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+CONFIGS = {"nao": ROOT / "configs" / "mjx_nao_walk.toml", "hrp4": ROOT / "configs" / "mjx_hrp4_walk.toml"}
+
+
+def parse(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--gpu", action="store_true", help="run on a CUDA GPU (JAX with CUDA); default CPU")
+    p.add_argument("--robot", choices=tuple(CONFIGS), default="nao")
+    p.add_argument("--batch", type=int, nargs="+", help="batch sizes (default CPU: 1 8 64; GPU: 1 16 64 256 1024 4096)")
+    p.add_argument("--periods", type=int, default=None, help="MPC periods per run (default CPU 20, GPU 100)")
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--out", type=Path, default=None, help="Markdown file (default results/benchmarks/mjx_coupled[_gpu].md)")
+    return p.parse_args(argv)
+
+
+def machine(jax, device) -> str:
+    import mujoco
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return (f"device: {device.device_kind} ({device.platform}); host CPU: {cpu}, {os.cpu_count()} logical cores; "
+            f"Python {platform.python_version()}, JAX {jax.__version__}, MuJoCo/MJX {mujoco.__version__}")
+
+
+def main(argv=None) -> int:
+    args = parse(argv)
+    import jax
+
+    jax.config.update("jax_platforms", "cuda" if args.gpu else "cpu")
+    try:
+        device = jax.devices()[0]
+    except RuntimeError as exc:
+        print(f"mjx_coupled: no {'CUDA GPU' if args.gpu else 'CPU'} device for JAX ({exc}); for --gpu install "
+              "jax[cuda12] on a machine with an NVIDIA GPU", file=sys.stderr)
+        return 2
+    import jax.numpy as jnp
+    import numpy as np
+    from mujoco import mjx
+
+    from ismpc_jax.sim import controller, options, rollout
+
+    batches = args.batch or ([1, 16, 64, 256, 1024, 4096] if args.gpu else [1, 8, 64])
+    periods = args.periods or (100 if args.gpu else 20)
+    cfg, opts = options.load(CONFIGS[args.robot])
+    opts = options.from_dict({"record": False}, base=opts)
+    rb = rollout.robot(cfg.robot.name)
+    n_sub = options.substeps(cfg, opts)
+    env_steps = periods * n_sub
+    dtype = rb.model.body_mass.dtype
+
+    def coupled(opts_b):
+        return jax.vmap(lambda o: rollout.rollout(rb, cfg, o, steps=periods).summary, in_axes=0)(opts_b)
+
+    def raw(opts_b):
+        def one(o):
+            m = rollout.instance_model(rb, o)
+            # the rollout's initial standing posture, held by constant targets
+            ik_ref = controller.References(
+                com=jnp.array([0.0, 0.0, float(cfg.robot.com_height)], dtype),
+                zmp=jnp.zeros(2, dtype),
+                soles=jnp.array([[0.0, float(cfg.gait.coronal_distance) / 2, 0.0], [0.0, -float(cfg.gait.coronal_distance) / 2, 0.0]], dtype),
+                sole_yaws=jnp.zeros(2, dtype), torso_yaw=jnp.zeros((), dtype), support_side=jnp.zeros((), dtype),
+                double_support=jnp.asarray(True))
+            floor = controller.flat_floor(dtype)
+            posture = controller.joint_targets(rb.geometry, ik_ref, floor, None, 8)
+            data = mjx.make_data(m).replace(qpos=posture.qpos.astype(dtype), ctrl=posture.joints.astype(dtype))
+            data = jax.lax.scan(lambda d, _: (mjx.step(m, d), None), data, None, length=env_steps)[0]
+            return data.qpos
+
+        return jax.vmap(one)(opts_b)
+
+    rows = []
+    for B in batches:
+        # instances differ (small pushes at different times), so the batch is not B copies of one problem
+        rng = np.random.default_rng(B)
+        batch = options.stack([options.from_dict({"push_force": float(f), "push_start": float(s), "push_direction": float(d)},
+                                                 base=opts)
+                               for f, s, d in zip(rng.uniform(0, 2, B), rng.uniform(0, 0.1, B), rng.uniform(-np.pi, np.pi, B))])
+        batch = jax.device_put(jax.tree.map(lambda x: jnp.asarray(x, dtype), batch), device)
+        result = {}
+        for name, fn in (("raw", raw), ("coupled", coupled)):
+            t0 = time.perf_counter()
+            compiled = jax.jit(fn).lower(batch).compile()
+            compile_s = time.perf_counter() - t0
+            jax.block_until_ready(compiled(batch))  # warm-up
+            times = []
+            for _ in range(args.repeats):
+                t0 = time.perf_counter()
+                out = jax.block_until_ready(compiled(batch))
+                times.append(time.perf_counter() - t0)
+            median = statistics.median(times)
+            result[name] = dict(compile=compile_s, median=median, rate=B * env_steps / median, out=out)
+        summary = result["coupled"]["out"]
+        rows.append(dict(B=B, raw=result["raw"]["rate"], coupled=result["coupled"]["rate"],
+                         ratio=result["coupled"]["rate"] / result["raw"]["rate"],
+                         raw_ms=1e3 * result["raw"]["median"], coupled_ms=1e3 * result["coupled"]["median"],
+                         raw_compile=result["raw"]["compile"], coupled_compile=result["coupled"]["compile"],
+                         failed=int(np.sum(np.asarray(summary.mpc_failed))), fallen=int(np.sum(np.asarray(summary.fallen)))))
+        r = rows[-1]
+        print(f"B={B}: raw {r['raw']:.3g} env-steps/s, coupled {r['coupled']:.3g} ({r['ratio']:.1%})", file=sys.stderr, flush=True)
+
+    lines = [
+        f"# MJX coupled loop vs raw MJX ({'GPU' if args.gpu else 'CPU'})",
+        "",
+        machine(jax, device),
+        "",
+        f"Robot {cfg.robot.name} ({CONFIGS[args.robot].name}): MPC period {cfg.mpc.period} s, C = {cfg.mpc.control_samples}, "
+        f"physics timestep {opts.timestep} s ({n_sub} substeps), {periods} MPC periods = {env_steps} env-steps per instance "
+        f"per run, dtype {jnp.dtype(dtype).name}, IK iterations {opts.ik_iterations}. Median of {args.repeats} runs; "
+        "compile (lower + compile) timed separately. Coupled/raw is the throughput ratio (target >= 50 % at B >= 1024 on a GPU).",
+        "",
+        "| B | raw env-steps/s | coupled env-steps/s | coupled/raw | raw run [ms] | coupled run [ms] | raw compile [s] | coupled compile [s] | MPC failed / fallen |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        lines.append(f"| {r['B']} | {r['raw']:.3g} | {r['coupled']:.3g} | {r['ratio']:.1%} | {r['raw_ms']:.1f} | "
+                     f"{r['coupled_ms']:.1f} | {r['raw_compile']:.1f} | {r['coupled_compile']:.1f} | {r['failed']} / {r['fallen']} |")
+    text = "\n".join(lines) + "\n"
+    print(text)
+    out = args.out or ROOT / "results" / "benchmarks" / f"mjx_coupled{'_gpu' if args.gpu else ''}.md"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,105 @@
+"""Push-recovery map: the largest survivable push against its direction and the gait phase, per scheme.
+
+Each scheme is an MJX experiment config (``--scheme NAME=FILE``, repeatable; default: fixed footsteps,
+configs/mjx_nao_push_recovery.toml). All (direction, phase) instances of a scheme run in one vmapped
+rollout; the push force is bisected per instance between a survived and a fallen value (``--iterations``
+rounds). Survival: no fall and no MPC failure until the end of the run. The push lasts
+``mjx.push_duration``; the map reports the impulse F × duration [N s].
+
+Writes results/mjx_push_recovery/{push_map.png, push_map.md, push_map.npz, config_<scheme>.toml}.
+
+    python experiments/mjx_push_recovery.py [--directions 8] [--phases 0 0.25 0.5 0.75] [--iterations 6]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--scheme", action="append", metavar="NAME=FILE",
+                   help="scheme name and its config (default: 'fixed footsteps'=configs/mjx_nao_push_recovery.toml)")
+    p.add_argument("--directions", type=int, default=8, help="push azimuths, evenly spaced from 0 (forward)")
+    p.add_argument("--phases", type=float, nargs="+", default=[0.0, 0.25, 0.5, 0.75],
+                   help="phases of the pushed step (0: its single support starts; ds_end: 1)")
+    p.add_argument("--step", type=int, default=3, help="index of the pushed support phase (0: initial double support)")
+    p.add_argument("--max-force", type=float, default=None, help="upper bracket [N] (default: 2 m g)")
+    p.add_argument("--iterations", type=int, default=6, help="bisection rounds")
+    p.add_argument("--out", type=Path, default=ROOT / "results")
+    args = p.parse_args(argv)
+
+    import jax
+    import numpy as np
+
+    from ismpc_jax.sim import options, plots, rollout
+
+    schemes = [s.split("=", 1) for s in (args.scheme or [f"fixed footsteps={ROOT / 'configs' / 'mjx_nao_push_recovery.toml'}"])]
+    out = args.out / "mjx_push_recovery"
+    out.mkdir(parents=True, exist_ok=True)
+    directions = 2 * np.pi * np.arange(args.directions) / args.directions
+    phases = np.asarray(args.phases)
+    largest, log = {}, []
+    for name, path in schemes:
+        cfg, opts = options.load(path)
+        slug = "".join(c if c.isalnum() else "_" for c in name)
+        (out / f"config_{slug}.toml").write_text(options.to_toml(cfg, opts))
+        opts = options.from_dict({"record": False}, base=opts)
+        starts = np.array([rollout.push_time(cfg, args.step, float(ph)) for ph in phases])
+        mass = float(cfg.robot.mass)
+        lo = np.zeros((phases.size, directions.size))
+        hi = np.full_like(lo, args.max_force or 2 * mass * 9.81)
+        run = jax.jit(jax.vmap(lambda o: rollout.rollout(rollout.robot(cfg.robot.name), cfg, o).summary))
+        grid_start = np.broadcast_to(starts[:, None], lo.shape)
+        grid_dir = np.broadcast_to(directions[None, :], lo.shape)
+
+        def survives(force):
+            batch = options.stack([
+                options.from_dict({"push_force": float(f), "push_direction": float(d), "push_start": float(s)}, base=opts)
+                for f, d, s in zip(force.ravel(), grid_dir.ravel(), grid_start.ravel())])
+            summary = run(batch)
+            return np.asarray(summary.survived).reshape(force.shape)
+
+        t0 = time.perf_counter()
+        top = survives(hi)
+        if top.any():
+            print(f"{name}: {int(top.sum())} instances survive the upper bracket {hi.max():.0f} N; raise --max-force", file=sys.stderr)
+        for _ in range(args.iterations):
+            mid = (lo + hi) / 2
+            ok = survives(mid)
+            lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+        wall = time.perf_counter() - t0
+        duration = float(opts.push_duration)
+        largest[name] = lo * duration
+        log.append((name, path, wall, duration, starts))
+        print(f"{name}: {lo.size} instances × {args.iterations + 1} rollouts in {wall:.0f} s", file=sys.stderr)
+
+    np.savez(out / "push_map.npz", directions=directions, phases=phases,
+             **{f"impulse_{''.join(c if c.isalnum() else '_' for c in k)}": v for k, v in largest.items()})
+    plots.save(plots.push_map(directions, phases, largest), out / "push_map.png")
+    lines = ["# Push-recovery map: largest survivable push impulse [N s]", ""]
+    for name, path, wall, duration, starts in log:
+        cfg, _ = options.load(path)
+        lines += [f"## {name} ({Path(path).name})", "",
+                  f"Robot {cfg.robot.name}, push of {duration} s on the torso in support phase {args.step} "
+                  f"(starts {', '.join(f'{s:.3f}' for s in starts)} s for phases {', '.join(f'{p:g}' for p in phases)}); "
+                  f"bisection, {args.iterations} rounds (resolution {2 * float(cfg.robot.mass) * 9.81 * duration / 2 ** args.iterations:.3g} N s "
+                  f"with the default bracket); {wall:.0f} s wall.", "",
+                  "| phase \\ direction [deg] | " + " | ".join(f"{np.degrees(d):.0f}" for d in directions) + " |",
+                  "|---|" + "---:|" * directions.size]
+        for k, phase in enumerate(phases):
+            lines.append(f"| {phase:g} | " + " | ".join(f"{v:.2f}" for v in largest[name][k]) + " |")
+        lines.append("")
+    text = "\n".join(lines)
+    (out / "push_map.md").write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
