@@ -175,8 +175,10 @@ def iteration_stats(iterations: np.ndarray, status: np.ndarray, failed_step: np.
     """Iteration and feasibility figures of a run; arrays (K,) or (B, K)."""
     it = np.atleast_2d(iterations)
     st = np.atleast_2d(status)
+    solved = (st == Status.SOLVED) | (st == Status.SOLVED_INACCURATE)  # what mpc_step accepts (Solution.solved)
     return dict(iters_mean=float(it.mean()), iters_batch_max=float(it.max(axis=0).mean()), iters_max=int(it.max()),
-                solved=float(np.mean(st == Status.SOLVED)), failed=int(np.sum(np.atleast_1d(failed_step) >= 0)))
+                solved=float(np.mean(solved)), inaccurate=float(np.mean(st == Status.SOLVED_INACCURATE)),
+                failed=int(np.sum(np.atleast_1d(failed_step) >= 0)))
 
 
 # ----------------------------------------------------------------------------------------
@@ -218,7 +220,7 @@ def our_solve(cfg, model, state):
     skip = jnp.where(state.failed, Status.SKIPPED, Status.UNSOLVED).astype(jnp.int32)
     sol, op_final = qp.solve_operator(op, q, l, u, cfg.solver, warm, status0=skip, return_operator=True, shift=ref)
     rho = op_final.step if hasattr(op_final, "step") else state.rho
-    return sol.x, sol.y, sol.status == Status.SOLVED, sol.iterations, jnp.asarray(rho, state.rho.dtype)
+    return sol.x, sol.y, sol.solved, sol.iterations, jnp.asarray(rho, state.rho.dtype)
 
 
 def advance(cfg, model, state, x, y, ok, rho):
@@ -242,10 +244,11 @@ def advance(cfg, model, state, x, y, ok, rho):
     next_chosen = jnp.where(switched, jnp.concatenate([chosen[1:], plan.pose[M + 1:M + 2]]), chosen)
     failed = state.failed | ~ok
     keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(failed, b, a), new, old)  # noqa: E731
-    nxt = ismpc.MpcState(keep(new_lip, state.lip), keep(new_gait, state.gait), t + period, keep(x, state.warm_x),
-                         keep(y, state.warm_y), keep(rho, state.rho), failed,
-                         jnp.where(failed & ~state.failed, state.step, state.failed_step).astype(jnp.int32),
-                         state.step + 1, keep(next_chosen, state.footsteps))
+    # every other field (the observer state, …) is carried over unchanged, as mpc_step does without compensation
+    nxt = _replace(state, lip=keep(new_lip, state.lip), gait=keep(new_gait, state.gait), time=t + period,
+                   warm_x=keep(x, state.warm_x), warm_y=keep(y, state.warm_y), rho=keep(rho, state.rho), failed=failed,
+                   failed_step=jnp.where(failed & ~state.failed, state.step, state.failed_step).astype(jnp.int32),
+                   step=state.step + 1, footsteps=keep(next_chosen, state.footsteps))
     return nxt, state.lip[:, 0]
 
 
@@ -429,7 +432,8 @@ def measure_osqp_batch(cfg: config.Config, args, cpu: jax.Device) -> dict:
     return osqp_figures(walks)
 
 
-def measure_batched(scheme: str, args, device: jax.Device, cpu: jax.Device, notes: list[str]) -> list[dict]:
+def measure_batched(scheme: str, args, device: jax.Device, cpu: jax.Device, rows: list[dict], save) -> None:
+    """Append one row per (precision, B) to ``rows``, calling ``save()`` after each (a capped run keeps its rows)."""
     preset = args.batch_preset
     cfg = scheme_config(preset, scheme, args.batch_duration)
     K = ismpc.steps_in(cfg)
@@ -443,7 +447,6 @@ def measure_batched(scheme: str, args, device: jax.Device, cpu: jax.Device, note
         with jax.default_device(cpu):
             arg = jax.device_put(cfg, cpu)
             reference = jax.device_get(jax.jit(summary).lower(arg).compile()(arg))["com"]
-    rows = []
     for precision in args.matmul_precision:
         context = contextlib.nullcontext() if precision == "default" else jax.default_matmul_precision(precision)
         for B in args.batch_sizes:
@@ -466,8 +469,8 @@ def measure_batched(scheme: str, args, device: jax.Device, cpu: jax.Device, note
             if osqp:
                 row["speedup"] = row["throughput"] / osqp["osqp_steps_per_s"]
             rows.append(row)
+            save()
             del arg, out, compiled
-    return rows
 
 
 # ----------------------------------------------------------------------------------------
@@ -484,7 +487,8 @@ def _rate(v) -> str:
 def _feasible(r: dict, prefix: str = "") -> str:
     if prefix:
         return "–" if f"{prefix}solved" not in r else f"{r[prefix + 'solved']:.1%}"
-    return f"{r['solved']:.1%}" + ("" if r["failed"] == 0 else f", {r['failed']} failed")
+    inaccurate = f" ({r['inaccurate']:.1%} inaccurate)" if r.get("inaccurate") else ""
+    return f"{r['solved']:.1%}{inaccurate}" + ("" if r["failed"] == 0 else f", {r['failed']} failed")
 
 
 def single_table(rows: list[dict]) -> str:
@@ -583,6 +587,27 @@ def targets(rows: list[dict], overheads: list[dict], gpu: bool) -> list[str]:
     return lines
 
 
+COM_TOLERANCE = {"osqp": 1e-3, "replay": 1e-4, "device": 1e-3}  # [m]: ours vs OSQP (eps 1e-4, float32 vs float64),
+# the Python driver with our solver vs simulate (same solver, other compiled program), accelerator vs CPU (instance 0)
+
+
+def checks(rows: list[dict]) -> list[tuple[str, bool]]:
+    """(line, passed) per correctness check: every loop feasible, trajectories agree within ``COM_TOLERANCE``."""
+    out = []
+    for r in rows:
+        case = (f"{r['preset']} {r['scheme']}, one instance" if r["section"] == "single"
+                else f"{r['preset']} {r['scheme']}, B = {r['B']} ({r['precision']})")
+        out.append((f"ours feasible, {case}: {_feasible(r)}", r["solved"] == 1.0 and r["failed"] == 0))
+        if "osqp_solved" in r and r["section"] == "single":
+            out.append((f"OSQP feasible, {case}: {r['osqp_solved']:.1%}", r["osqp_solved"] == 1.0))
+        for key, name, tol in (("com_diff", "vs OSQP", COM_TOLERANCE["osqp"]),
+                               ("replay_diff", "Python driver with our solver vs simulate", COM_TOLERANCE["replay"]),
+                               ("com_diff0", "instance 0 on the device vs the CPU", COM_TOLERANCE["device"])):
+            if r.get(key) is not None:
+                out.append((f"max ‖ΔCoM‖ {name}, {case}: {_sci(r[key])} m (≤ {tol:g})", r[key] <= tol))
+    return out
+
+
 def report(info: dict, settings: list[str], notes: list[str], rows: list[dict], gpu: bool) -> tuple[str, list[dict]]:
     parts = ["# IS-MPC closed loop: MPC steps per second", "", *common.header_lines(info), "", "## Settings", "",
              *settings, ""]
@@ -596,6 +621,7 @@ def report(info: dict, settings: list[str], notes: list[str], rows: list[dict], 
     if overheads:
         parts += ["## AFP overhead (automatic footstep placement vs basic, same run)", "", table, ""]
     parts += ["## Targets", "", *targets(rows, overheads, gpu), ""]
+    parts += ["## Checks", "", *[f"- {'pass' if ok else '**FAIL**'}: {line}" for line, ok in checks(rows)], ""]
     if notes:
         parts += ["## Notes", "", *[f"- {n}" for n in notes], ""]
     return "\n".join(parts), overheads
@@ -727,14 +753,16 @@ def main(argv=None) -> None:
                 save()
     if "batched" in args.sections:
         for scheme in args.schemes:
-            rows += measure_batched(scheme, args, device, cpu, notes)
-            save()
+            measure_batched(scheme, args, device, cpu, rows, save)
     info["wall time of the run"] = f"{time.perf_counter() - started:.0f} s"
     info["load average at end (1, 5, 15 min)"] = ", ".join(f"{v:.2f}" for v in os.getloadavg())
     notes += contention_notes(load_start, os.getloadavg(), cores)
     text, md, js = save()
     print(text)
     print(f"\nwrote {md} and {js}")
+    failed = [line for line, ok in checks(rows) if not ok]
+    if failed:
+        raise SystemExit("checks failed:\n  " + "\n  ".join(failed))
 
 
 if __name__ == "__main__":

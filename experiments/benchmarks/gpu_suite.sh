@@ -1,0 +1,66 @@
+#!/usr/bin/env bash
+# The GPU benchmarks of issues 2, 3, 4, 6 and 7 in one or two device calls, each step under its own time cap.
+#
+#   bash experiments/benchmarks/gpu_suite.sh a   # qp_solvers --gpu, closed_loop --gpu, prop7_sweep --gpu
+#   bash experiments/benchmarks/gpu_suite.sh b   # sweep --gpu, mjx_coupled --gpu
+#
+# Run from the repository root (of this checkout) on the device machine. Outputs go under $OUT/<phase>/ and are
+# packed into $OUT/<phase>.tar.gz at the end (the device tool returns at most 8 files); logs stay readable as
+# $OUT/<phase>.log. WHEELS (default .whl) holds wheels for osqp, mujoco, mjx, …, installed into /tmp/site.
+# BUDGET (seconds, default 540) caps the whole phase: each step gets min(its cap, what is left - 15 s).
+set -u
+phase=${1:?phase a or b}
+OUT=${OUT:-results/gpu}
+WHEELS=${WHEELS:-.whl}
+BUDGET=${BUDGET:-540}
+dir=$OUT/$phase
+mkdir -p "$dir"
+log=$OUT/$phase.log
+start=$(date +%s)
+export PYTHONUNBUFFERED=1 PYTHONPATH=/tmp/site:$PWD:${PYTHONPATH:-}
+if ls "$WHEELS"/*.whl >/dev/null 2>&1; then
+  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target /tmp/site "$WHEELS"/*.whl \
+    >>"$log" 2>&1 || echo "wheel install failed" >>"$log"
+fi
+
+step() {  # step NAME CAP_SECONDS COMMAND...
+  local name=$1 cap=$2; shift 2
+  local left=$((BUDGET - ($(date +%s) - start) - 15))
+  ((cap > left)) && cap=$left
+  if ((cap < 20)); then echo "== $name: skipped (no time left)" | tee -a "$log"; return; fi
+  echo "== $name (cap ${cap}s): $*" | tee -a "$log"
+  local t0=$(date +%s)
+  timeout --signal=INT --kill-after=10 "$cap" "$@" >"$dir/$name.out" 2>&1
+  local rc=$?
+  echo "== $name: rc $rc after $(($(date +%s) - t0))s" | tee -a "$log"
+  tail -n 25 "$dir/$name.out" >>"$log"
+}
+
+{
+  date -u; nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
+  python3 -c "import jax, jaxlib, sys; print('python', sys.version.split()[0], 'jax', jax.__version__, jax.devices())"
+  python3 -c "import osqp, scipy, mujoco; print('osqp', osqp.__version__, 'scipy', scipy.__version__, 'mujoco', mujoco.__version__)"
+} >>"$log" 2>&1
+cat "$log"
+
+case $phase in
+a)
+  step qp_solvers 150 python3 experiments/benchmarks/qp_solvers.py --gpu --C 100 --batch-sizes 1 1024 8192 32768 \
+    --batched-variants adaptive --matmul-precision default --osqp-loop-max 256 --repeats 3 --workers 8 --out "$dir/qp_solvers.md"
+  step closed_loop 300 python3 experiments/benchmarks/closed_loop.py --gpu --batch-sizes 1 1024 4096 16384 \
+    --batch-duration 2 --matmul-precision default --osqp-instances 1 --repeats 3 --budget 15 --out "$dir/closed_loop.md"
+  step prop7_sweep 100 python3 experiments/benchmarks/prop7_sweep.py --gpu --instances 100000 --chunk 25000 \
+    --out "$dir/prop7_sweep.md"
+  ;;
+b)
+  step sweep 220 python3 experiments/benchmarks/sweep.py --gpu --batches 1024,8192,32768 --horizons 0.5,2.0 \
+    --steps 100 --repeats 2 --osqp-instances 1 --out "$dir/sweep"
+  step mjx_coupled 280 python3 experiments/benchmarks/mjx_coupled.py --gpu --batch 1024 4096 64 --periods 50 \
+    --repeats 3 --out "$dir/mjx_coupled.md"
+  ;;
+*) echo "unknown phase $phase" >&2; exit 2 ;;
+esac
+tar -czf "$OUT/$phase.tar.gz" -C "$OUT" "$phase"
+echo "== phase $phase done after $(($(date +%s) - start))s" | tee -a "$log"
+# the reports' tables last, so that they are in the tool's output tail
+for f in "$dir"/*.md "$dir"/*/table.md; do [ -f "$f" ] && { echo "### $f"; grep -E '^\||^- \*\*(device|jax)|Target|target|met|missed|FAIL|OSQP|Ratio|At ' "$f" | cut -c1-400; }; done
