@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The GPU benchmarks of issues 2, 3, 4, 6 and 7 in one or two device calls, each step under its own time cap.
 #
-#   bash experiments/benchmarks/gpu_suite.sh a   # qp_solvers --gpu, closed_loop --gpu, prop7_sweep --gpu
+#   bash experiments/benchmarks/gpu_suite.sh a   # prop7_sweep --gpu, qp_solvers --gpu, closed_loop --gpu
 #   bash experiments/benchmarks/gpu_suite.sh b   # sweep --gpu, mjx_coupled --gpu
 #
 # Run from the repository root (of this checkout) on the device machine. Outputs go under $OUT/<phase>/ and are
@@ -45,12 +45,12 @@ cat "$log"
 
 case $phase in
 a)
-  step qp_solvers 150 python3 experiments/benchmarks/qp_solvers.py --gpu --C 100 --batch-sizes 1 1024 8192 32768 \
+  step prop7_sweep 90 python3 experiments/benchmarks/prop7_sweep.py --gpu --instances 100000 --chunk 25000 \
+    --out "$dir/prop7_sweep.md"
+  step qp_solvers 120 python3 experiments/benchmarks/qp_solvers.py --gpu --C 100 --batch-sizes 1 1024 8192 32768 \
     --batched-variants adaptive --matmul-precision default --osqp-loop-max 256 --repeats 3 --workers 8 --out "$dir/qp_solvers.md"
   step closed_loop 300 python3 experiments/benchmarks/closed_loop.py --gpu --batch-sizes 1 1024 4096 16384 \
     --batch-duration 2 --matmul-precision default --osqp-instances 1 --repeats 3 --budget 15 --out "$dir/closed_loop.md"
-  step prop7_sweep 100 python3 experiments/benchmarks/prop7_sweep.py --gpu --instances 100000 --chunk 25000 \
-    --out "$dir/prop7_sweep.md"
   ;;
 b)
   step sweep 220 python3 experiments/benchmarks/sweep.py --gpu --batches 1024,8192,32768 --horizons 0.5,2.0 \
