@@ -49,7 +49,7 @@ a)
     --out "$dir/prop7_sweep.md"
   step qp_solvers 120 python3 experiments/benchmarks/qp_solvers.py --gpu --C 100 --batch-sizes 1 1024 8192 32768 \
     --batched-variants adaptive --matmul-precision default --osqp-loop-max 256 --repeats 3 --workers 8 --out "$dir/qp_solvers.md"
-  step closed_loop 300 python3 experiments/benchmarks/closed_loop.py --gpu --batch-sizes 1 1024 4096 16384 \
+  step closed_loop 300 python3 experiments/benchmarks/closed_loop.py --gpu --batch-sizes 1024 16384 \
     --batch-duration 2 --matmul-precision default --osqp-instances 1 --repeats 3 --budget 15 --out "$dir/closed_loop.md"
   ;;
 b)
