@@ -332,6 +332,10 @@ class Solver(_Section):
     sigma: float = _static(1e-6, positive, "proximal weight σ on x")
     alpha: float = _static(1.6, alpha_range, "over-relaxation α")
     max_iter: int = _static(4000, positive_int, "iteration cap")
+    inaccurate_after: int = _static(0, nonnegative_int,
+                                    "from this many iterations on, stop as SOLVED_INACCURATE once both residuals are within "
+                                    "10× the tolerances (as at the cap); 0: off. Batches: a vmapped solve runs until its "
+                                    "slowest instance stops, so this trims the stragglers (experiments/benchmarks/stragglers.py)")
     check_every: int = _static(5, positive_int, "termination checked every k iterations")
     eps_abs: float = _static(1e-4, positive, "absolute tolerance (∞-norm)")
     eps_rel: float = _static(1e-4, nonnegative, "relative tolerance (∞-norm)")

@@ -3,13 +3,14 @@
 #
 #   bash experiments/benchmarks/gpu_suite.sh a   # prop7_sweep --gpu, qp_solvers --gpu, closed_loop --gpu
 #   bash experiments/benchmarks/gpu_suite.sh b   # sweep --gpu, mjx_coupled --gpu
+#   bash experiments/benchmarks/gpu_suite.sh c   # stragglers --gpu (solver.inaccurate_after at B = 16384)
 #
 # Run from the repository root (of this checkout) on the device machine. Outputs go under $OUT/<phase>/ and are
 # packed into $OUT/<phase>.tar.gz at the end (the device tool returns at most 8 files); logs stay readable as
 # $OUT/<phase>.log. WHEELS (default .whl) holds wheels for osqp, mujoco, mjx, …, installed into /tmp/site.
 # BUDGET (seconds, default 540) caps the whole phase: each step gets min(its cap, what is left - 15 s).
 set -u
-phase=${1:?phase a or b}
+phase=${1:?phase a, b or c}
 OUT=${OUT:-results/gpu}
 WHEELS=${WHEELS:-.whl}
 BUDGET=${BUDGET:-540}
@@ -57,6 +58,10 @@ b)
     --steps 100 --repeats 2 --osqp-instances 1 --out "$dir/sweep"
   step mjx_coupled 280 python3 experiments/benchmarks/mjx_coupled.py --gpu --batch 1024 4096 64 --periods 50 \
     --repeats 3 --out "$dir/mjx_coupled.md"
+  ;;
+c)
+  step stragglers 240 python3 experiments/benchmarks/stragglers.py --gpu --B 16384 --duration 2 --repeats 1 \
+    --variants default "inaccurate after 50" "inaccurate after 25" --out "$dir/stragglers.md"
   ;;
 *) echo "unknown phase $phase" >&2; exit 2 ;;
 esac

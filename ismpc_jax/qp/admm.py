@@ -139,13 +139,18 @@ def run(op, q: Array, l: Array, u: Array, settings: Solver, x0: Array, z0: Array
         solved = (prim <= eps_p) & (dual <= eps_d)
         p_inf = _primal_infeasible(op_c, l, u, y_new - y, s.eps_primal_infeasible)
         d_inf = _dual_infeasible(op_c, q, l, u, x_new - x, s.eps_dual_infeasible)
+        close = finite & (prim <= INACCURATE * eps_p) & (dual <= INACCURATE * eps_d)
+        undecided = Status.UNSOLVED
+        if s.inaccurate_after:
+            # early acceptance: what the cap would return, sooner (a batch stops waiting on its slowest instance)
+            undecided = jnp.where(close & (it.iterations + k >= s.inaccurate_after), Status.SOLVED_INACCURATE,
+                                  Status.UNSOLVED)
         status = jnp.where(~finite, Status.NON_FINITE,
                  jnp.where(solved, Status.SOLVED,
                  jnp.where(p_inf, Status.PRIMAL_INFEASIBLE,
-                 jnp.where(d_inf, Status.DUAL_INFEASIBLE, Status.UNSOLVED)))).astype(jnp.int32)
+                 jnp.where(d_inf, Status.DUAL_INFEASIBLE, undecided)))).astype(jnp.int32)
         # a non-finite chunk is discarded: keep the last finite iterate, never return NaN
         keep = lambda new, old: jnp.where(finite, new, old)  # noqa: E731
-        close = finite & (prim <= INACCURATE * eps_p) & (dual <= INACCURATE * eps_d)
         new = Iterate(keep(x_new, it.x), keep(z_new, it.z), keep(y_new, it.y), status,
                       it.iterations + k, keep(prim, it.primal_residual), keep(dual, it.dual_residual),
                       jnp.where(finite, ratio, it.rho_ratio), close)
