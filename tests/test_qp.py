@@ -354,3 +354,27 @@ def test_overflow_gives_non_finite_status_not_nan():
     sol = jax.jit(lambda *a: qp.solve(*a, Solver(scaling_iterations=0)))(P, q, A, np.full(2, -3e38, np.float32), np.full(2, 3e38, np.float32))
     assert int(sol.status) == Status.NON_FINITE
     assert np.all(np.isfinite(np.asarray(sol.x)))
+
+
+def test_inaccurate_after_stops_early_within_ten_times_the_tolerances():
+    """solver.inaccurate_after: from that iteration on, residuals within 10× the tolerances end the solve as
+    SOLVED_INACCURATE (what the cap would return); never later than the default, which it leaves unchanged."""
+    rng = np.random.default_rng(5)
+    eps = 1e-7
+    base = Solver(eps_abs=eps, eps_rel=0.0, max_iter=20000)
+    early = Solver(eps_abs=eps, eps_rel=0.0, max_iter=20000, inaccurate_after=10)
+    solve_base = jax.jit(lambda *a: qp.solve(*a, base))  # one compile each for the four problems
+    solve_early = jax.jit(lambda *a: qp.solve(*a, early))
+    inaccurate = 0
+    for _ in range(4):
+        prob = families.dense(rng, 10, 14)
+        args = [prob[k] for k in "PqAlu"]
+        ref, sol = solve_base(*args), solve_early(*args)
+        assert int(ref.status) == Status.SOLVED
+        assert int(sol.status) in (Status.SOLVED, Status.SOLVED_INACCURATE) and bool(sol.solved)
+        assert int(sol.iterations) <= int(ref.iterations)
+        if int(sol.status) == Status.SOLVED_INACCURATE:
+            inaccurate += 1
+            assert float(sol.primal_residual) <= 10 * eps and float(sol.dual_residual) <= 10 * eps
+            assert int(sol.iterations) < int(ref.iterations)
+    assert inaccurate > 0
