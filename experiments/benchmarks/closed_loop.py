@@ -7,8 +7,9 @@ What runs (issues 3 and 4):
   placement, Ch. 6, footstep positions as QP variables). Ours is ``jax.jit(ismpc.simulate)`` (one
   ``lax.scan`` over the MPC steps); steps/s = K / median wall time of one call, compile time apart.
 * ``batched``: ``jax.jit(jax.vmap(simulate))`` over B distinct instances (``config.stack``), B = 1…1024 on
-  the CPU and, with ``--gpu``, 1…16384 on the first CUDA device at both matmul precisions ("highest" and
-  JAX's default). Instance-steps/s = B·K / median wall time of one call. A vmapped while-loop runs until its
+  the CPU and, with ``--gpu``, 1…16384 on the first CUDA device. ``mpc_step`` is traced under
+  ``qp.full_precision`` (TF32 products break ADMM), so ``--matmul-precision`` only changes the code around
+  it; the default runs JAX's default once. Instance-steps/s = B·K / median wall time of one call. A vmapped while-loop runs until its
   slowest instance converges, so the iterations are reported as the mean, the mean over steps of the
   batch's largest (what the batch actually runs) and the largest.
 * OSQP drives the same closed loop in a Python loop, one MPC step at a time: a jit-compiled JAX function
@@ -25,8 +26,10 @@ What runs (issues 3 and 4):
   any driver, timed apart). The first step (OSQP setup) is left out of the per-step figures.
 * The same Python loop with our solver in place of OSQP (``--replay``, nao) checks that the driver
   reproduces ``simulate``: max |ΔCoM| replay vs simulate.
-* Checks: feasibility (every step SOLVED, ``failed_step`` = −1) of both loops and the max |ΔCoM| between
-  our trajectory and OSQP's.
+* Checks ("Checks" section; the script exits 1 after writing the report if one fails): feasibility (every
+  step solved, SOLVED or SOLVED_INACCURATE as ``mpc_step`` accepts, ``failed_step`` = −1) of both loops, and
+  max |ΔCoM| of our trajectory against OSQP's, of the replay against ``simulate`` and of instance 0 on the
+  accelerator against the CPU, within ``COM_TOLERANCE``.
 
 Batches: instance 0 is the preset; instance i ≥ 1 scales the reference v_x by U(0.8, 1.2) and the CoM
 height by U(0.95, 1.05) and offsets the initial CoM by U(±2 mm) per axis (rng seeded by (seed, i), so the
@@ -672,7 +675,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     add = p.add_argument
     add("--quick", action="store_true", help="smoke run: nao only, 1 s walks, B = 2, few repeats (~1 min)")
-    add("--gpu", action="store_true", help="batches on the first CUDA device, B up to 16384, both matmul precisions")
+    add("--gpu", action="store_true", help="batches on the first CUDA device, B up to 16384")
     add("--sections", default=None, help="comma list of single,batched (default: both; with --gpu: batched)")
     add("--presets", nargs="+", default=None, help="single-instance presets (default nao hrp4; quick nao)")
     add("--schemes", nargs="+", default=list(SCHEMES), choices=SCHEMES, help="schemes (default basic afp)")
@@ -683,7 +686,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     add("--batch-sizes", type=int, nargs="+", default=None, help="B values (default CPU 1…1024, GPU 1…16384; quick 2)")
     add("--afp-batch-max", type=int, default=None,
         help="largest B of the AFP batches (default CPU 256: B = 1024 takes minutes here; GPU and quick: no cap)")
-    add("--matmul-precision", default=None, help="comma list of default,high,highest (default CPU default; GPU highest,default)")
+    add("--matmul-precision", default=None, help="comma list of default,high,highest (default: default; mpc_step itself runs at highest)")
     add("--osqp-instances", type=int, default=None, help="batch instances OSQP's loop drives (default 2; quick 1)")
     add("--eps", type=float, default=1e-4, help="OSQP eps_abs = eps_rel (default 1e-4, ours' default)")
     add("--max-iter", type=int, default=4000, help="OSQP iteration cap (default 4000, as ours)")
@@ -706,7 +709,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     args.batch_duration = args.batch_duration or (1.0 if q or not args.gpu else 5.0)
     if args.batch_sizes is None:
         args.batch_sizes = [2] if q else ([1, 4, 16, 64, 256, 1024, 4096, 16384] if args.gpu else [1, 4, 16, 64, 256, 1024])
-    args.matmul_precision = (args.matmul_precision or ("highest,default" if args.gpu else "default")).split(",")
+    args.matmul_precision = (args.matmul_precision or "default").split(",")
     args.osqp_instances = 1 if q and args.osqp_instances is None else (2 if args.osqp_instances is None else args.osqp_instances)
     if args.afp_batch_max is None:
         args.afp_batch_max = 256 if not (q or args.gpu) else max(args.batch_sizes)
