@@ -10,7 +10,9 @@ iteration:
 Termination (checked every ``check_every`` iterations) uses OSQP's unscaled ∞-norm
 criteria; primal and dual infeasibility use OSQP's certificates on the last iterate
 differences. Under ``vmap`` each instance stops on its own: JAX's batched while-loop
-keeps a finished instance's carry unchanged.
+keeps a finished instance's carry unchanged, but runs until the slowest instance stops;
+``Solver.inaccurate_after`` (off by default) lets instances within 10× the tolerances stop
+as SOLVED_INACCURATE from that iteration on instead of only at the cap.
 """
 
 from __future__ import annotations
