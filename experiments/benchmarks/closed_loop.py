@@ -605,7 +605,7 @@ def checks(rows: list[dict]) -> list[tuple[str, bool]]:
             out.append((f"OSQP feasible, {case}: {r['osqp_solved']:.1%}", r["osqp_solved"] == 1.0))
         for key, name, tol in (("com_diff", "vs OSQP", COM_TOLERANCE["osqp"]),
                                ("replay_diff", "Python driver with our solver vs simulate", COM_TOLERANCE["replay"]),
-                               ("com_diff0", "instance 0 on the device vs the CPU", COM_TOLERANCE["device"])):
+                               ("com_diff0", "instance 0 of the batch vs one instance on the CPU", COM_TOLERANCE["device"])):
             if r.get(key) is not None:
                 out.append((f"max ‖ΔCoM‖ {name}, {case}: {_sci(r[key])} m (≤ {tol:g})", r[key] <= tol))
     return out
