@@ -2,6 +2,7 @@
 
 import dataclasses
 import math
+import tomllib
 
 import jax
 import jax.numpy as jnp
@@ -126,8 +127,13 @@ def test_every_shipped_config_loads():
     assert len(files) >= 2
     for path in files:
         if "sweeps" in path.parts:
-            continue
-        config.load(path)
+            continue  # sweep specs: tests/test_sweep.py loads them
+        if "mjx" in tomllib.loads(path.read_text()):
+            from ismpc_jax.sim import options
+
+            options.load(path)  # an MJX experiment: the core config plus its [mjx] section
+        else:
+            config.load(path)
 
 
 def test_toml_round_trip_and_extends(tmp_path):
