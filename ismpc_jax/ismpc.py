@@ -34,7 +34,7 @@ from ismpc_jax._pytree import replace as _replace
 from ismpc_jax.config import Config
 from ismpc_jax.config import cast as config_cast
 from ismpc_jax.footsteps import GaitState, Plan
-from ismpc_jax.qp import structured
+from ismpc_jax.qp import soft, structured
 from ismpc_jax.qp.problem import Status
 from ismpc_jax.swing import swing_foot
 from ismpc_jax.timeline import Timeline, timeline
@@ -97,6 +97,7 @@ class StepOutput:
     disturbance: Array  # (2,) true w on the plant over this period [m/s²]
     compensation: Array  # (2,) w used in (7.3)/(7.4): known, ŵ, or 0 [m/s²]
     prediction: Array  # (2, 3) state at t_k + period by the prediction model (7.4) with that w
+    violation: Array  # (2,) slack of the softened stability rows [m] (``slack_penalty`` > 0), else 0
 
 
 @pytree_dataclass
@@ -271,7 +272,8 @@ def _compensation(cfg: Config, model: Model, state: MpcState, known: Array | Non
 @qp.full_precision
 def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array | None = None,
              known_disturbance: Array | None = None, jump: Array | None = None,
-             differentiable: bool = False) -> tuple[MpcState, StepOutput, Plan, qp.Solution]:
+             differentiable: bool = False, slack_penalty: float = 0.0,
+             slack_quadratic: float = 0.0) -> tuple[MpcState, StepOutput, Plan, qp.Solution]:
     """One IS-MPC iteration at t_k = state.time; integrates the plant over one re-solve period.
 
     Args:
@@ -280,6 +282,11 @@ def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array
         jump: (2, 3) increment of the plant state at the end of the period (impulsive pushes); None: 0.
         differentiable: solve with ``qp.solve_factored`` (implicit differentiation in the bounds,
             so gradients reach r, disturbances and the state) instead of ``qp.solve_operator``.
+        slack_penalty: static; > 0 softens the stability rows (7.3) with an exact ℓ1 penalty of this
+            weight (``qp.soft``): the QP stays feasible, ``StepOutput.violation`` is the slack, and the
+            dense relaxed QP is solved by ``qp.solve`` (differentiable in every datum). The
+            soft surrogate of infeasibility that ``ismpc_jax.tune`` optimizes; IS-MPC without
+            automatic placement only.
     """
     C, P, delta = cfg.mpc.control_samples, cfg.mpc.preview_samples, cfg.mpc.sampling_time
     period = cfg.mpc.period
@@ -302,7 +309,13 @@ def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array
         last = jnp.concatenate([fs[:, 0], fs[:, 1]] + ([fs[:, 2]] if cfg.footstep_placement.orientations else []))
         v0 = jnp.where(state.step > 0, last, built.reference)
         warm = qp.WarmStart(jnp.concatenate([warm.x[: 2 * C], v0]), None, warm.y)
-    if differentiable:
+    violation = jnp.zeros(2, state.lip.dtype)
+    if slack_penalty > 0:
+        if automatic or cfg.mpc.scheme != "ismpc":
+            raise ValueError("slack_penalty > 0 needs mpc.scheme = 'ismpc' without automatic footstep placement")
+        sol, violation = _solve_relaxed(op, q, l, u, cfg.solver, warm, slack_penalty, slack_quadratic)
+        op_final = op
+    elif differentiable:
         sol = qp.solve_factored(op, q, l, u, cfg.solver, warm)
         op_final = op
     else:
@@ -354,9 +367,25 @@ def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array
         t, jnp.concatenate([com, jnp.asarray(cfg.robot.com_height, com.dtype)[None]]), state.lip[:, 1], state.lip[:, 2],
         applied, lip.unstable_component(state.lip, eta), sol.status, sol.iterations, sol.primal_residual,
         plan.pose[0], plan.side[0], plan.pose[1], swing, tl.center[0], tl.angle[0], tl.half_size[0], failed,
-        w, w_used, prediction,
+        w, w_used, prediction, violation.astype(state.lip.dtype),
     )
     return nxt, out, plan, sol
+
+
+def _solve_relaxed(op, q: Array, l: Array, u: Array, settings, warm: qp.WarmStart,
+                   penalty: float, quadratic: float) -> tuple[qp.Solution, Array]:
+    """The QP with its 2 stability rows softened (``qp.soft``): (solution restricted to (U, rows), slack (2,) [m])."""
+    P, A = op.dense()
+    n, m = P.shape[0], A.shape[0]
+    Ps, qs, As, ls, us = soft.soften(P, q, A, l, u, 2, penalty, quadratic)
+    # kkt_vjp scales its regularization by the largest cost entry, here the slacks' weight; keep it at the
+    # level the IS-MPC QP gets (measured: 1e3 × 1e-10 biased d/dr by 0.1 %, 1e-10 matches central differences)
+    settings = _replace(settings, diff_regularization=settings.diff_regularization / max(1.0, float(quadratic)))
+    pad = lambda v: jnp.concatenate([v, jnp.zeros(4, v.dtype)])  # noqa: E731  (slacks start at 0)
+    full = qp.solve(Ps, qs, As, ls, us, settings, qp.WarmStart(pad(warm.x), None, pad(warm.y)))
+    sol = qp.Solution(full.x[:n], full.y[:m], full.z[:m], full.status, full.iterations, full.primal_residual,
+                      full.dual_residual)
+    return sol, soft.violation(full.x, n, 2)
 
 
 DisturbanceFn = Callable[[Array, MpcState], tuple[Array, Array]]
@@ -375,7 +404,7 @@ def _disturbance_at(disturbance, state: MpcState, period: float, eta: Array) -> 
 
 
 def simulate(cfg: Config, disturbance=None, steps: int | None = None, dtype=None,
-             differentiable: bool = False) -> Trajectory:
+             differentiable: bool = False, slack_penalty: float = 0.0, slack_quadratic: float = 0.0) -> Trajectory:
     """Run the closed loop for one instance (traceable: jit and vmap it).
 
     Args:
@@ -384,6 +413,8 @@ def simulate(cfg: Config, disturbance=None, steps: int | None = None, dtype=None
         steps: number of MPC steps; default duration / period.
         dtype: floating dtype of the run; default float64 with x64 enabled, else float32.
         differentiable: static; QPs by ``qp.solve_factored`` so that the run can be differentiated.
+        slack_penalty, slack_quadratic: static; > 0 runs the slack-relaxed loop of ``mpc_step``
+            (``steps.violation`` holds the slacks), differentiable as well.
     """
     cfg = config_cast(cfg, dtype)
     model = prepare(cfg)
@@ -392,7 +423,7 @@ def simulate(cfg: Config, disturbance=None, steps: int | None = None, dtype=None
 
     def body(state, _):
         w_true, w_known, jump = _disturbance_at(disturbance, state, cfg.mpc.period, model.eta)
-        nxt, out, _, _ = mpc_step(cfg, model, state, w_true, w_known, jump, differentiable)
+        nxt, out, _, _ = mpc_step(cfg, model, state, w_true, w_known, jump, differentiable, slack_penalty, slack_quadratic)
         return nxt, out
 
     final, outs = jax.lax.scan(body, state0, None, length=K)
