@@ -763,7 +763,34 @@ def spec_from_dict(data: Mapping[str, Any], origin: Path | None = None) -> Sweep
     if spec.n_instances == 0:  # pragma: no cover - excluded by the checks above
         raise SweepError("the sweep has no instances")
     spec.groups()  # validate every static group now
+    _check_effective(spec)
     return spec
+
+
+def _check_effective(spec: SweepSpec) -> None:
+    """Reject axes that the group configs make ineffective (they would sweep nothing, silently)."""
+    names = {a.name for a in spec.axes}
+    for g in spec.groups():
+        rb = g.cfg.robust
+        where = ", ".join(f"{k} = {v!r}" for k, v in g.static.items()) or "the base config"
+        if "robust.restriction_slope" in names:
+            if rb.slope_rule != "given":
+                raise SweepError(f"axis 'robust.restriction_slope': robust.slope_rule = {rb.slope_rule!r} in {where} "
+                                 "computes r from the bounds; set robust.slope_rule = 'given' to sweep r")
+            if rb.restriction == "none":
+                raise SweepError(f"axis 'robust.restriction_slope': robust.restriction = 'none' in {where}, so r has "
+                                 "no effect; set 'linear' or 'saturated'")
+        if "robust.disturbance_range" in names and rb.slope_rule == "given":
+            raise SweepError(f"axis 'robust.disturbance_range': robust.slope_rule = 'given' in {where}, so Δ_max "
+                             "does not reach r; use 'prop7' or 'corollary1' (or sweep disturbance.random_range, the "
+                             "plant's Δ)")
+    if "push" in spec.active_families:
+        from ismpc_jax.sweep_families import TIMING_FIELDS
+
+        clash = [a.name for a in spec.axes if a.name.split("[")[0] in TIMING_FIELDS]
+        if clash:
+            raise SweepError(f"axis {clash[0]!r}: the push family places the push by the base timing; "
+                             f"do not sweep {', '.join(TIMING_FIELDS)} with push.step/push.phase")
 
 
 def loads_spec(text: str, origin: Path | None = None) -> SweepSpec:

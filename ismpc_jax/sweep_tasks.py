@@ -13,13 +13,13 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from ismpc_jax import constraints, feasibility, ismpc, lip, robust
+from ismpc_jax import constraints, disturbances, feasibility, ismpc, lip, robust
 from ismpc_jax.config import Config
 from ismpc_jax.qp.problem import Status
 from ismpc_jax.sweep_spec import Task, register_task
 from ismpc_jax.timeline import timeline
 
-__all__ = ["closed_loop", "zmp_box_margin", "region_margin", "compose_disturbances", "CLOSED_LOOP"]
+__all__ = ["closed_loop", "zmp_box_margin", "region_margin", "compose_disturbances", "CLOSED_LOOP", "DRAWS_KEY"]
 
 
 def zmp_box_margin(zmp: Array, center: Array, angle: Array, half: Array) -> Array:
@@ -53,9 +53,30 @@ def _region(cfg: Config, model: ismpc.Model, state: ismpc.MpcState, plan, w_know
     return lo, hi, jnp.max(jnp.abs(tl.angle[:C + 1]))
 
 
+DRAWS_KEY = "draws.key"  # task input of the ``draws`` family: the instance's PRNG key (2,) uint32
+
+
+def _sample(parts, state: ismpc.MpcState, period: float, eta: Array) -> tuple[Array, Array, Array]:
+    """(true w (2,), known w (2,), jump (2, 3)) summed over Scenarios and DisturbanceFns (None: 0)."""
+    dtype = state.lip.dtype
+    true, known, jump = jnp.zeros(2, dtype), jnp.zeros(2, dtype), jnp.zeros((2, 3), dtype)
+    for part in parts:
+        t, k, j = ismpc._disturbance_at(part, state, period, eta)
+        true = true if t is None else true + t
+        known = known if k is None else known + k
+        jump = jump if j is None else jump + j
+    return true, known, jump
+
+
 def closed_loop(cfg: Config, inputs: Mapping[str, Array] | None = None,
                 disturbance: ismpc.DisturbanceFn | None = None) -> dict[str, Array]:
     """Run the closed loop of ``ismpc.simulate`` for one instance and reduce it to its outcome.
+
+    The plant sees the config's own disturbance, ``disturbances.from_config(cfg)`` (constant force,
+    sinusoid, slope, impulsive push as a state jump, bounded variation (7.1)/(7.2)), so that every
+    ``disturbance.*`` field is a sweep axis, plus ``disturbance``, the active families' sum. The
+    bounded variation is drawn from ``simulation.seed``, the same draw for every instance, unless
+    the ``draws`` family gives each instance its own key (``inputs["draws.key"]``).
 
     The loop is ``ismpc.mpc_step`` under ``lax.scan``, as in ``simulate`` (tests check they
     agree), with running reductions in the carry. Steps after a failure are frozen and skipped,
@@ -86,9 +107,12 @@ def closed_loop(cfg: Config, inputs: Mapping[str, Array] | None = None,
         "primal_residual_max": zero, "com_offset_max": zero, "box_angle_max": zero, "steps": jnp.asarray(0, jnp.int32),
     }
 
+    key = None if inputs is None else inputs.get(DRAWS_KEY)
+    parts = (disturbances.from_config(cfg, key), disturbance)
+
     def body(carry, _):
         state, acc = carry
-        w_true, w_known, jump = ismpc._disturbance_at(disturbance, state, cfg.mpc.period, model.eta)
+        w_true, w_known, jump = _sample(parts, state, cfg.mpc.period, model.eta)
         nxt, out, plan, sol = ismpc.mpc_step(cfg, model, state, w_true, w_known, jump)
         live = ~state.failed
         newly = nxt.failed & live
@@ -159,7 +183,7 @@ def _check(cfg: Config) -> None:
 CLOSED_LOOP = register_task(Task(
     name="closed_loop",
     fn=closed_loop,
-    version="1",
+    version="2",  # 2: the config's disturbance reaches the plant
     check=_check,
     success="feasible",
     margins=("zmp_margin", "xu_margin"),
