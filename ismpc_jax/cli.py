@@ -7,6 +7,10 @@
 * ``ismpc demo [--duration S] [--out DIR] [--dtype ...]`` does the same on the embedded HRP-4 preset
   (the Ch. 10 L-walk, 10 s); DIR defaults to results/demo.
 
+* ``ismpc tune CONFIG [--out DIR] [--steps N] [--batch B] [--seed S]`` tunes the restriction slope r
+  by gradient (``ismpc_jax.tune``; float64) and writes config.toml, tune.toml, history.npz,
+  summary.json, tune.md and tune.png under DIR (default results/<config stem>).
+
 Only what the user passes is overridden (``--duration`` sets ``simulation.duration``). Exit status: 0
 when the gait stays feasible, 1 when its QP fails during the run, 2 for a bad config or bad
 arguments (one line ``ismpc: error: ...``).
@@ -110,6 +114,33 @@ def _demo(args: argparse.Namespace) -> int:
     return walk(cfg, out, "demo (preset hrp4)", args.dtype)
 
 
+def _tune(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    import jax
+
+    jax.config.update("jax_enable_x64", True)  # the implicit gradients are checked in float64
+    from ismpc_jax import tune
+
+    spec = tune.load_spec(args.config)
+    changes = {k: getattr(args, k) for k in ("steps", "batch", "seed") if getattr(args, k) is not None}
+    if changes:
+        spec = dataclasses.replace(spec, **changes)
+        tune._check(spec)
+    out = args.out if args.out is not None else Path("results") / Path(args.config).stem
+
+    def progress(step, hist):
+        if not args.quiet:
+            theta = ", ".join(f"{p} = {v:.5g}" for p, v in zip(spec.params, hist["theta"][-1]))
+            print(f"  step {step:3d}: {theta}, J = {hist['loss'][-1]:.4g}, violating draws "
+                  f"{hist['violating_draws'][-1]}/{spec.batch} ({hist['seconds'][-1]:.1f} s)", flush=True)
+
+    summary = tune.run(spec, out, progress)
+    print(tune.table(summary), end="")
+    print(f"  wrote {out}/{{config.toml, tune.toml, history.npz, summary.json, tune.md, tune.png}}")
+    return 0
+
+
 def _common_options(p: argparse.ArgumentParser, default_out: str) -> None:
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="simulated time [s] (overrides simulation.duration)")
@@ -128,6 +159,16 @@ def build_parser() -> argparse.ArgumentParser:
     demo = sub.add_parser("demo", help="run the main job on the embedded default configuration (HRP-4 L-walk)")
     _common_options(demo, "results/demo")
     demo.set_defaults(func=_demo)
+    tune_p = sub.add_parser("tune", help="tune the ZMP restriction slope r by gradient (optax) over sampled disturbances",
+                            description="Minimize the slack surrogate of ismpc_jax.tune over a seeded batch of "
+                                        "disturbances of the class (7.1)/(7.2); report r against Prop. 7.")
+    tune_p.add_argument("config", metavar="CONFIG", help="tune TOML (e.g. configs/tune_restriction_slope.toml)")
+    tune_p.add_argument("--out", type=Path, default=None, metavar="DIR", help="output directory (default results/<stem>)")
+    tune_p.add_argument("--steps", type=int, default=None, help="Adam iterations (overrides [tune] steps)")
+    tune_p.add_argument("--batch", type=int, default=None, help="disturbance draws (overrides [tune] batch)")
+    tune_p.add_argument("--seed", type=int, default=None, help="seed of the draws (overrides [tune] seed)")
+    tune_p.add_argument("--quiet", action="store_true", help="no per-step lines")
+    tune_p.set_defaults(func=_tune)
     from ismpc_jax import sweep_cli  # sweeps and statistical verification (their imports stay lazy)
 
     sweep_cli.add_parsers(sub)
