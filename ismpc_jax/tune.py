@@ -519,7 +519,7 @@ def figure(history: Mapping[str, np.ndarray], spec: TuneSpec, summary: Mapping[s
     ax.plot(it, history["loss"], color="black", label="J")
     ax.set_xlabel("Adam iteration")
     ax.set_ylabel("loss J")
-    ax.set_yscale("symlog", linthresh=1e-3)
+    ax.set_yscale("log")
     ax.legend(loc="best")
     ax = axes.flat[1]
     r = np.asarray(history["theta"])[:, spec.params.index(SLOPE)]
