@@ -185,6 +185,13 @@ def _check(spec: TuneSpec) -> None:
     from ismpc_jax import ismpc
 
     ismpc.validate(cfg)
+    # ADMM leaves slacks of about eps_abs on draws that do not violate: their sum over 2 axes and K steps
+    # must stay well below s_ref, or surviving draws look violating (measured: eps 1e-4 fakes 1 mm in 0.5 s)
+    floor = 2 * ismpc.steps_in(cfg) * cfg.solver.eps_abs
+    if floor > 0.2 * spec.violation_scale:
+        raise TuneError(f"solver.eps_abs = {cfg.solver.eps_abs:g}: the slacks' noise floor 2·K·eps_abs = {floor:.2g} m "
+                        f"(K = {ismpc.steps_in(cfg)} steps) must be <= 0.2·violation_scale = "
+                        f"{0.2 * spec.violation_scale:.2g} m; lower solver.eps_abs (and eps_rel) or raise violation_scale")
 
 
 def _traced_scalar(cfg: Config, path: str) -> None:

@@ -89,6 +89,7 @@ def test_the_tuner_moves_r_between_the_empirical_minimum_and_the_analytic_bound(
     ({"config": {"robust.restriction": "none"}}, r"restriction = 'none': r has no effect"),
     ({"config": {"disturbance.random": "none"}}, r"disturbance.random = 'none'"),
     ({"config": {"footstep_placement.automatic": True}}, r"automatic = false"),
+    ({"config": {"solver.eps_abs": 1e-4}}, r"solver.eps_abs = 0.0001: the slacks' noise floor"),
 ])
 def test_bad_tune_configs_are_rejected_with_a_clear_error(change, match):
     data = {"tune": {**TINY["tune"], **change.get("tune", {})}, "config": {**TINY["config"], **change.get("config", {})}}
