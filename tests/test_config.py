@@ -128,10 +128,15 @@ def test_every_shipped_config_loads():
     for path in files:
         if "sweeps" in path.parts:
             continue  # sweep specs: tests/test_sweep.py loads them
-        if "mjx" in tomllib.loads(path.read_text()):
+        sections = tomllib.loads(path.read_text())
+        if "mjx" in sections:
             from ismpc_jax.sim import options
 
             options.load(path)  # an MJX experiment: the core config plus its [mjx] section
+        elif "tune" in sections:
+            from ismpc_jax import tune
+
+            tune.load_spec(path)  # a tuning spec: base config, overrides and the optimizer
         else:
             config.load(path)
 
