@@ -6,7 +6,7 @@ Wire into the main parser with ``sweep_cli.add_parsers(subparsers)``; each sub-c
     ismpc sweep CONFIG --out DIR        run a sweep (resumes DIR if it holds the same sweep)
     ismpc sweep --resume DIR            continue an interrupted sweep from its own files
     ismpc sweep --summary DIR           print the summary of a results folder
-    ismpc verify regions|preview|all [--config TOML] [--out DIR] [--quick]
+    ismpc verify regions|preview|prop7|all [--config TOML] [--out DIR] [--quick]
 """
 
 from __future__ import annotations
@@ -86,7 +86,7 @@ def _verify(args: argparse.Namespace) -> int:
     jax.config.update("jax_enable_x64", True)  # the checks run in float64 (their configs say so)
     from ismpc_jax import verify
 
-    checks = ["regions", "preview"] if args.check == "all" else [args.check]
+    checks = ["regions", "preview", "prop7"] if args.check == "all" else [args.check]
     status = 0
     for check in checks:
         spec_path = Path(args.config) if args.config else Path(verify.DEFAULT_SPECS[check])
@@ -95,12 +95,14 @@ def _verify(args: argparse.Namespace) -> int:
             changes = verify.QUICK[check]
         spec = verify.load_spec_with(spec_path, changes)
         out = Path(args.out) / check if args.out else Path("results") / f"verify_{check}{'_quick' if args.quick else ''}"
-        fn = verify.regions if check == "regions" else verify.preview
+        fn = {"regions": verify.regions, "preview": verify.preview, "prop7": verify.prop7}[check]
         report, _ = fn(spec, out, devices=args.devices, progress=not args.quiet)
         print(report.table())
         print(f"report and figure in {out}")
         if check == "preview" and report.above.k > 0:
             status = 1  # a failure above the (5.48) bound contradicts Prop. 5
+        if check == "prop7" and report.inside.k > 0:
+            status = 1  # a failure with the analytic r within the hypotheses contradicts Prop. 7 / Corollary 1
     return status
 
 
@@ -119,10 +121,12 @@ def add_parsers(subparsers) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_sweep)
 
-    v = subparsers.add_parser("verify", help="statistical verification of Props. 4 and 5 (Clopper-Pearson rates)",
+    v = subparsers.add_parser("verify", help="statistical verification of Props. 4, 5 and 7 (Clopper-Pearson rates)",
                               description="Check 'regions': QP feasibility against the Prop. 4 region at sampled "
-                                          "states. Check 'preview': recursive feasibility against T_p - T_p,min (5.48).")
-    v.add_argument("check", choices=["regions", "preview", "all"])
+                                          "states. Check 'preview': recursive feasibility against T_p - T_p,min (5.48). "
+                                          "Check 'prop7': the empirical minimal restriction slope r against (7.11)/(7.21) "
+                                          "over eta, delta, T_c and Delta_max.")
+    v.add_argument("check", choices=["regions", "preview", "prop7", "all"])
     v.add_argument("--config", help="sweep TOML of the check (default configs/sweeps/verify_<check>.toml)")
     v.add_argument("--out", help="results folder (default results/verify_<check>)")
     v.add_argument("--quick", action="store_true", help="reduced size (what the tests run)")

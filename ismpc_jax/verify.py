@@ -1,4 +1,4 @@
-"""Statistical verification of the basic scheme (Sect. 5.6), on top of the sweep engine.
+"""Statistical verification of the basic and the robust scheme (Sects. 5.6, 7.4), on top of the sweep engine.
 
 Each check is a sweep (configs/sweeps/verify_*.toml), an analysis with Clopper–Pearson
 intervals, a Markdown/JSON report and a figure:
@@ -12,9 +12,17 @@ intervals, a Markdown/JSON report and a figure:
    anticipative tail for T_p from below to above T_p,min = T_c + log(2 v_max/(η d))/η.
    Reports the failure rate against T_p − T_p,min with its one-sided upper confidence bound,
    whether any failure occurs above the bound, and where failures begin.
+3. ``prop7`` (Prop. 7 and Corollary 1): draws of the class (7.1)/(7.2) (family ``prop7``: its own
+   PRNG key per instance) over a grid of η, δ, T_c, Δ_max and the mid-range kind (constant:
+   (7.21); random walk: (7.11)). Per draw: failure at r = 0 and at the analytic r, and the critical
+   slope by bisection (``slope_bisection``, shared with experiments/prop7_check.py). Reports, per
+   cell, the empirical minimal r (the largest critical slope) against the analytic bound, and the
+   failure rate at the analytic r with its one-sided upper bound, inside and outside the
+   proposition's hypotheses (a linear R within (7.7)).
 
 Families and tasks registered here: ``footseq`` (random given footstep sequences, and their
-tail-velocity bound), ``probe`` (the sampled state of a region probe), task ``region_probe``.
+tail-velocity bound), ``probe`` (the sampled state of a region probe), ``prop7`` (draws of
+(7.1)/(7.2)); tasks ``region_probe`` and ``prop7_slope``.
 """
 
 from __future__ import annotations
@@ -31,12 +39,12 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from ismpc_jax import config, feasibility, footsteps, ismpc, lip, qp, stats, sweep
+from ismpc_jax import config, disturbances, feasibility, footsteps, ismpc, lip, qp, robust, stats, sweep
 from ismpc_jax._pytree import replace
 from ismpc_jax.config import Config
 from ismpc_jax.qp.problem import Status
 from ismpc_jax.sweep_spec import Family, FamilyBatch, FamilyOutput, SweepError, Task, register_family, register_task
-from ismpc_jax.sweep_spec import spec_from_dict, uniforms
+from ismpc_jax.sweep_spec import random_words, spec_from_dict, uniforms
 from ismpc_jax.sweep_tasks import region_margin, task_inputs
 from ismpc_jax.timeline import timeline
 
@@ -52,6 +60,16 @@ __all__ = [
     "analyze_preview",
     "regions",
     "preview",
+    "PROP7",
+    "PROP7_SLOPE",
+    "prop7_bounds",
+    "restriction_failure",
+    "slope_bisection",
+    "prop7_slope",
+    "Prop7Report",
+    "analyze_prop7",
+    "prop7_figure",
+    "prop7",
     "load_spec_with",
     "QUICK",
     "DEFAULT_SPECS",
@@ -572,15 +590,322 @@ def preview_figure(results: sweep.Results, report: PreviewReport, path: str | Pa
 
 
 # --------------------------------------------------------------------------------------
+# check 3: Proposition 7 and Corollary 1, the empirical minimal r against the analytic bound
+# --------------------------------------------------------------------------------------
+def prop7_bounds(cfg: Config, eta: Array) -> dict[str, Array]:
+    """The analytic slopes of a Prop. 7 config [m/s] (traceable).
+
+    analytic: (7.21) for a constant mid-range (``disturbance.random = "constant"``, Corollary 1),
+    (7.11) for a random walk, with Δ_max = robust.disturbance_range and 𝒯_max (7.19);
+    discrete: the same condition for the discrete QP (``robust.min_discrete_restriction_slope``,
+    with the saturation the restriction of the config applies: d/2, or d/2 − margin);
+    linear_max: (7.7), d/(2T_c) for the smaller box side; tail: 𝒯_max [m].
+    """
+    m, rb = cfg.mpc, cfg.robust
+    constant = cfg.disturbance.random == "constant"
+    tail = robust.tail_error_bound(eta, m.sampling_time, m.preview_horizon, rb.tail_velocity_max)
+    analytic = robust.min_restriction_slope(eta, m.sampling_time, m.control_horizon, rb.disturbance_range, tail, constant)
+    half = jnp.minimum(cfg.robot.zmp_box_x, cfg.robot.zmp_box_y) / 2
+    # constraints.restriction clamps a linear R at d/2 and a saturated one at d/2 − margin
+    saturation = half - (rb.restriction_margin if rb.restriction == "saturated" else 0.0)
+    discrete = robust.min_discrete_restriction_slope(eta, m.sampling_time, m.control_samples, rb.disturbance_range,
+                                                     tail, constant, saturation)
+    linear_max = robust.max_restriction_slope(2 * half, m.control_horizon)
+    return {"analytic": analytic, "discrete": discrete, "linear_max": linear_max, "tail": tail}
+
+
+def restriction_failure(cfg: Config, scenario, slope: Array) -> tuple[Array, Array]:
+    """One closed loop (``ismpc.mpc_step`` under ``lax.scan``) with the restriction slope r = ``slope`` [m/s].
+
+    Returns (failed_step, status): the first infeasible step (−1: feasible throughout) and its
+    QP status (−1: none). ``cfg.robust.restriction`` picks the shape of R; its slope rule is ignored.
+    """
+    dtype = jnp.result_type(cfg.robust.restriction_margin)
+    cfg = replace(cfg, robust=replace(cfg.robust, slope_rule="given", restriction_slope=jnp.asarray(slope, dtype)))
+    model = ismpc.prepare(cfg)
+    state0 = ismpc.initial_state(cfg)
+
+    def body(carry, _):
+        state, status = carry
+        w_true, w_known, jump = ismpc._disturbance_at(scenario, state, cfg.mpc.period, model.eta)
+        nxt, _, _, sol = ismpc.mpc_step(cfg, model, state, w_true, w_known, jump)
+        newly = nxt.failed & ~state.failed
+        return (nxt, jnp.where(newly, sol.status.astype(jnp.int32), status)), None
+
+    (final, status), _ = jax.lax.scan(body, (state0, jnp.asarray(-1, jnp.int32)), None, length=ismpc.steps_in(cfg))
+    return final.failed_step, status
+
+
+def slope_bisection(cfg: Config, scenario, probes: Array, top: Array, iterations: Array) -> dict[str, Array]:
+    """Closed-loop failures at the probe slopes, then a bisection for the draw's critical slope on [0, top] (one instance).
+
+    One loop of ``len(probes) + iterations`` closed loops (``restriction_failure``), so that a
+    single closed loop is traced. The bisection keeps ``low`` failing and ``high`` feasible; it
+    is meaningful when the draw fails at r = 0 and not at ``top`` (the caller checks, e.g. with
+    probes 0 and ``top``): then ``high`` is a slope that keeps the draw feasible, within
+    top/2^iterations of where it turns feasible (a crossing: feasibility need not be monotone in r).
+
+    Args:
+        probes: (n,) slopes [m/s] (n static, may be 0); top: upper end [m/s]; iterations: bisection steps (traced).
+    Returns: failed (n,) bool and status (n,) int32 at the probes, low and high [m/s].
+    """
+    probes = jnp.asarray(probes, jnp.result_type(cfg.robust.restriction_margin))
+    n = probes.shape[0]
+    zero = jnp.zeros((), probes.dtype)
+
+    def body(i, carry):
+        lo, hi, failed, status = carry
+        if n:
+            probing = i < n
+            j = jnp.minimum(i, n - 1)
+            r = jnp.where(probing, probes[j], 0.5 * (lo + hi))
+        else:
+            probing, j, r = jnp.asarray(False), 0, 0.5 * (lo + hi)
+        k, st = restriction_failure(cfg, scenario, r)
+        fails = k >= 0
+        if n:
+            failed = jnp.where(probing, failed.at[j].set(fails), failed)
+            status = jnp.where(probing, status.at[j].set(st), status)
+        bisect = ~probing
+        lo = jnp.where(bisect & fails, r, lo)
+        hi = jnp.where(bisect & ~fails, r, hi)
+        return lo, hi, failed, status
+
+    init = (zero, jnp.asarray(top, probes.dtype), jnp.zeros(n, bool), jnp.full(n, -1, jnp.int32))
+    lo, hi, failed, status = jax.lax.fori_loop(0, n + jnp.asarray(iterations, jnp.int32), body, init)
+    return {"failed": failed, "status": status, "low": lo, "high": hi}
+
+
+def _prop7_apply(b: FamilyBatch) -> FamilyOutput:
+    cfg = b.cfg
+    why = []
+    if cfg.disturbance.random == "none":
+        why.append("disturbance.random = 'constant' (Corollary 1) or 'walk' (Prop. 7)")
+    if cfg.robust.restriction == "none":
+        why.append("robust.restriction = 'linear' or 'saturated'")
+    if cfg.robust.compensation != "known" or cfg.disturbance.seen != "midrange":
+        why.append("robust.compensation = 'known' with disturbance.seen = 'midrange' (w_m^k in (7.3))")
+    if cfg.footsteps.mode != "given" or cfg.footstep_placement.automatic or cfg.mpc.tail != "anticipative":
+        why.append("pre-assigned footsteps (footsteps.mode = 'given') and mpc.tail = 'anticipative'")
+    if abs(cfg.mpc.period - cfg.mpc.sampling_time) > 1e-12:
+        why.append("the QP re-solved every δ (mpc.resolve_period = 0 or = mpc.sampling_time)")
+    if why:
+        raise SweepError("family prop7: Prop. 7's setting needs " + "; ".join(why))
+    iterations = int(b.settings["iterations"])
+    if iterations < 0:
+        raise SweepError(f"[family.prop7] iterations = {iterations}: must be >= 0")
+    dmax, top = b.params["delta_max"], b.params["top"]
+    if np.any(dmax < 0) or np.any(top <= 0):
+        raise SweepError("family prop7: delta_max must be >= 0 and top > 0")
+    B = b.index.shape[0]
+    return FamilyOutput(
+        changes={"robust.disturbance_range": dmax, "disturbance.random_range": dmax},
+        inputs={"prop7.key": random_words(b.seed, "prop7", b.index, 2), "prop7.top": top,
+                "prop7.iterations": np.full(B, iterations, np.int32)},
+    )
+
+
+PROP7 = register_family(Family(
+    name="prop7",
+    params={"delta_max": 0.1, "top": 2.0},
+    settings={"iterations": 7},
+    apply=_prop7_apply,
+    version="1",
+    doc="a draw of the class (7.1)/(7.2) with Δ_max = delta_max per instance (its own PRNG key); the critical "
+        "slope is bisected on [0, top · analytic bound] in `iterations` steps",
+))
+
+
+def prop7_slope(cfg: Config, inputs: Mapping[str, Array], disturbance=None) -> dict[str, Array]:
+    """One draw of (7.1)/(7.2): failures at r = 0 and at the analytic r, and the draw's critical slope.
+
+    The draw is ``disturbances.from_config(cfg, key)`` (mid-range and Δ_max from the config, the
+    key from the ``prop7`` family). Probes r = 0, the analytic bound of :func:`prop7_bounds` and
+    top = prop7.top × that bound, then bisects (``slope_bisection``).
+
+    Returns scalars: analytic, discrete, linear_max [m/s], hypotheses (analytic ≤ linear_max: a linear
+    R within (7.7), Prop. 7's setting), fail_zero, fail_analytic, fail_top, feasible_analytic,
+    status_zero, status_analytic (qp.Status, −1: none), critical [m/s] (0: feasible at r = 0; inf:
+    fails at top), critical_low [m/s] (a failing slope below it), top [m/s].
+    """
+    if disturbance is not None:
+        raise SweepError("task prop7_slope draws its own disturbance (family prop7); drop the other disturbance families")
+    p = task_inputs(inputs, "prop7")
+    eta = lip.eta(cfg.robot.com_height, cfg.robot.gravity)
+    b = prop7_bounds(cfg, eta)
+    scenario = disturbances.from_config(cfg, p["key"])
+    top = p["top"] * b["analytic"]
+    out = slope_bisection(cfg, scenario, jnp.stack([jnp.zeros_like(top), b["analytic"], top]), top, p["iterations"])
+    f0, fa, ft = out["failed"][0], out["failed"][1], out["failed"][2]
+    inf = jnp.asarray(jnp.inf, top.dtype)
+    return {
+        **b,
+        "hypotheses": b["analytic"] <= b["linear_max"] * (1 + 1e-12),
+        "fail_zero": f0, "fail_analytic": fa, "fail_top": ft, "feasible_analytic": ~fa,
+        "status_zero": out["status"][0], "status_analytic": out["status"][1],
+        "critical": jnp.where(f0, jnp.where(ft, inf, out["high"]), 0.0),
+        "critical_low": jnp.where(f0 & ~ft, out["low"], 0.0),
+        "top": top,
+    }
+
+
+PROP7_SLOPE = register_task(Task(
+    name="prop7_slope",
+    fn=prop7_slope,
+    version="1",
+    check=ismpc.validate,
+    success="feasible_analytic",
+    doc="Prop. 7 / Corollary 1: a draw's failures at r = 0 and the analytic r, and its critical slope by bisection",
+))
+
+
+@dataclasses.dataclass
+class Prop7Report:
+    """Per grid cell (δ, T_c, η, Δ_max, mid-range): the empirical minimal r against the analytic bound."""
+
+    name: str
+    cells: list[dict[str, Any]]
+    inside: stats.Rate  # failures at the analytic r over the cells within Prop. 7's hypotheses (one-sided upper)
+    outside: stats.Rate  # the same over the other cells (saturated R beyond (7.7))
+    n: int
+
+    def table(self) -> str:
+        lines = [f"## Prop. 7 and Corollary 1: empirical minimal r against the analytic bound (`{self.name}`)", "",
+                 f"{self.n} draws of the class (7.1)/(7.2). Failures with the analytic r in the cells within the "
+                 f"hypotheses (a linear R, r ≤ d/(2T_c) (7.7)): {self.inside}; in the others (R saturated at d/2 − "
+                 f"margin, beyond the proposition): {self.outside} (one-sided 95 % Clopper–Pearson upper bounds).",
+                 "Empirical min r: the largest critical slope of the cell's draws (bisection, with the bisection's "
+                 "last step: a slope that far below fails for some draw), i.e. the smallest r found to keep every "
+                 "draw feasible.", "",
+                 "| mid-range | δ [s] | T_c [s] | η [1/s] | Δ_max [m/s²] | R | n | r analytic | r discrete QP | "
+                 "r (7.7) max | fail r = 0 | fail analytic (95 % upper) | empirical min r | empirical / analytic |",
+                 "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for c in self.cells:
+            if not math.isfinite(c["empirical"]):
+                emp = f"> {c['top']:.3f} ({c['fail_top']} fail at top)"
+            elif c["fail_zero"].k == 0:
+                emp = "0 (no draw fails at r = 0)"
+            else:
+                emp = f"{c['empirical']:.4f} (−{c['resolution']:.4f})"
+            ratio = f"{c['empirical'] / c['analytic']:.2f}" if math.isfinite(c["empirical"]) else "—"
+            fa = c["fail_analytic"]
+            lines.append(f"| {c['midrange']} | {c['delta']:g} | {c['T_c']:g} | {c['eta']:.3f} | {c['delta_max']:g} | "
+                         f"{c['restriction']} | {c['n']} | {c['analytic']:.4f} | {_g4(c['discrete'])} | "
+                         f"{c['linear_max']:.4f} | {c['fail_zero'].k} ({c['fail_zero'].value:.0%}) | "
+                         f"{fa.k} (≤ {fa.upper:.3f}) | {emp} | {ratio} |")
+        return "\n".join(lines) + "\n"
+
+    def as_dict(self) -> dict[str, Any]:
+        conv = lambda c: {k: (v.as_dict() if isinstance(v, stats.Rate) else v) for k, v in c.items()}  # noqa: E731
+        return {"name": self.name, "cells": [conv(c) for c in self.cells], "inside": self.inside.as_dict(),
+                "outside": self.outside.as_dict(), "n": self.n}
+
+
+def _g4(x: float) -> str:
+    return f"{x:.4f}" if math.isfinite(x) else "none"
+
+
+def analyze_prop7(results: sweep.Results) -> Prop7Report:
+    o, prm = results.outcome, results.params
+    names = [a["name"] for a in results.axes]
+    coords = np.stack([results.group.astype(float)] + [prm[n] for n in names], axis=1)
+    _, cell_of = np.unique(coords, axis=0, return_inverse=True)
+    cell_of = cell_of.reshape(-1)
+    cfgs = {g["index"]: config.load(Path(results.root) / g["config"]) for g in results.manifest["groups"]}
+    hyp = o["hypotheses"].astype(bool)
+    fail_a = o["fail_analytic"].astype(bool)
+    cells = []
+    for c in range(int(cell_of.max()) + 1 if cell_of.size else 0):
+        m = cell_of == c
+        i = int(np.flatnonzero(m)[0])
+        cfg = cfgs[int(results.group[i])]
+        crit = o["critical"][m]
+        top = float(o["top"][i])
+        eta = float(lip.eta(float(prm.get("robot.com_height", np.full(m.size, cfg.robot.com_height))[i]),
+                            float(cfg.robot.gravity)))
+        dmax = float(prm["prop7.delta_max"][i]) if "prop7.delta_max" in prm else float(cfg.robust.disturbance_range)
+        empirical = float(np.max(crit)) if crit.size else float("nan")
+        bisected = m & o["fail_zero"].astype(bool) & ~o["fail_top"].astype(bool)
+        resolution = float(np.max(o["critical"][bisected] - o["critical_low"][bisected], initial=0.0))
+        cells.append({
+            "midrange": cfg.disturbance.random, "delta": cfg.mpc.sampling_time, "T_c": cfg.mpc.control_horizon,
+            "eta": eta, "delta_max": dmax, "n": int(m.sum()),
+            "restriction": "linear" if bool(hyp[i]) else f"saturated, margin {cfg.robust.restriction_margin * 1e3:g} mm",
+            "hypotheses": bool(hyp[i]), "analytic": float(o["analytic"][i]), "discrete": float(o["discrete"][i]),
+            "linear_max": float(o["linear_max"][i]), "top": top,
+            "fail_zero": stats.rate(o["fail_zero"][m]), "fail_analytic": stats.rate(fail_a[m], side="upper"),
+            "fail_top": int(o["fail_top"][m].sum()), "empirical": empirical, "resolution": resolution,
+        })
+    return Prop7Report(results.manifest["name"], cells, stats.rate(fail_a[hyp], side="upper"),
+                       stats.rate(fail_a[~hyp], side="upper"), int(fail_a.size))
+
+
+def prop7_figure(report: Prop7Report, path: str | Path) -> Path:
+    """Left: the empirical minimal r against the analytic bound per cell (y = x: the bound is tight);
+    right: their ratio against Δ_max, per (mid-range, δ, T_c)."""
+    from ismpc_jax.sweep_plots import BLACK, CYAN, MAGENTA, RED, _pyplot
+
+    plt = _pyplot()
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4.0), constrained_layout=True)
+    cells = report.cells
+    finite = [c for c in cells if math.isfinite(c["empirical"])]
+    colour = {"constant": CYAN, "walk": MAGENTA}
+    for c in finite:
+        ax1.scatter(c["analytic"], max(c["empirical"], 1e-4), s=22, color=colour.get(c["midrange"], BLACK),
+                    marker="o" if c["hypotheses"] else "^", edgecolor=RED if c["fail_analytic"].k else "none")
+    for c in cells:
+        if not math.isfinite(c["empirical"]):
+            ax1.scatter(c["analytic"], c["top"], s=30, color=BLACK, marker="x")
+    rs = [c["analytic"] for c in cells] + [c["top"] for c in cells]
+    if rs:
+        lo, hi = max(min(rs) / 2, 1e-4), max(rs) * 1.5
+        ax1.plot([lo, hi], [lo, hi], color=BLACK, lw=0.8, ls="--", label="empirical = analytic")
+    for name, col in colour.items():
+        ax1.scatter([], [], color=col, marker="o", label=f"{name} mid-range, linear R within (7.7)")
+        ax1.scatter([], [], color=col, marker="^", label=f"{name} mid-range, saturated R (beyond (7.7))")
+    ax1.scatter([], [], color=BLACK, marker="x", label="a draw fails at every r ≤ top")
+    ax1.scatter([], [], facecolor="none", edgecolor=RED, label="draws fail at the analytic r")
+    ax1.set_xscale("log")
+    ax1.set_yscale("log")
+    ax1.set_xlabel("analytic r, (7.21) constant / (7.11) walk [m/s]")
+    ax1.set_ylabel("empirical minimal r [m/s]")
+    ax1.legend(fontsize=6)
+    series: dict[tuple, list] = {}
+    for c in finite:
+        series.setdefault((c["midrange"], c["delta"], c["T_c"]), []).append(c)
+    for (mid, d, tc), cs in series.items():
+        etas = sorted({c["eta"] for c in cs})
+        for e in etas:
+            pts = sorted((c["delta_max"], c["empirical"] / c["analytic"]) for c in cs if c["eta"] == e)
+            ax2.plot(*zip(*pts), marker="o" if mid == "constant" else "^", ms=4, lw=0.8,
+                     color=colour.get(mid, BLACK), alpha=0.4 + 0.6 * (e - min(etas)) / max(max(etas) - min(etas), 1e-9),
+                     label=f"{mid}, δ {d:g}, T_c {tc:g}, η {e:.2f}")
+    ax2.axhline(1.0, color=BLACK, lw=0.8, ls="--")
+    ax2.set_xlabel("Δ_max [m/s²]")
+    ax2.set_ylabel("empirical / analytic r")
+    if series:
+        ax2.legend(fontsize=5, ncol=2)
+    path = Path(path)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+# --------------------------------------------------------------------------------------
 # entry points (CLI and experiment scripts)
 # --------------------------------------------------------------------------------------
-DEFAULT_SPECS = {"regions": "configs/sweeps/verify_regions.toml", "preview": "configs/sweeps/verify_preview.toml"}
+DEFAULT_SPECS = {"regions": "configs/sweeps/verify_regions.toml", "preview": "configs/sweeps/verify_preview.toml",
+                 "prop7": "configs/sweeps/verify_prop7.toml"}
 # reduced sizes (``ismpc verify --quick`` and the tests): one program per check group kept small
 QUICK = {
     "regions": {"sweep.samples": 96, "sweep.chunk_size": 96, 'axes."mpc.tail".values': ["anticipative"],
                 'axes."solver.eps_abs".values': [1e-7]},
     "preview": {"sweep.samples": 12, "sweep.chunk_size": 12, 'axes."mpc.preview_horizon".values': [1.0, 2.0],
                 "config.simulation.duration": 3.0},
+    "prop7": {"sweep.samples": 12, "sweep.chunk_size": 24, 'axes."disturbance.random".values': ["constant"],
+              'axes."mpc.sampling_time".values': [0.05], 'axes."mpc.control_horizon".values': [1.0],
+              'axes."robot.com_height".values': [0.33], 'axes."prop7.delta_max".values': [0.10, 0.14],
+              "config.simulation.duration": 2.0},
 }
 
 
@@ -615,3 +940,13 @@ def _write(out, report, root) -> None:
     out = Path(out)
     atomic_write_text(out / "report.md", report.table())
     atomic_write_text(out / "report.json", json.dumps(report.as_dict(), indent=1, default=float) + "\n")
+
+
+def prop7(spec: sweep.SweepSpec | str | Path = DEFAULT_SPECS["prop7"], out: str | Path = "results/verify_prop7",
+          **kwargs) -> tuple[Prop7Report, sweep.Results]:
+    """Run (or resume) check 3 and write report.md, report.json and prop7.png into ``out``."""
+    results = _run_check(spec, out, **kwargs)
+    report = analyze_prop7(results)
+    _write(out, report, results.root)
+    prop7_figure(report, Path(out) / "prop7.png")
+    return report, results

@@ -1,11 +1,11 @@
-"""`ismpc verify` at reduced size: Prop. 4 agreement away from the boundary, no failure above (5.48)."""
+"""`ismpc verify` at reduced size: Prop. 4 agreement off the boundary, no failure above (5.48), Prop. 7 / Corollary 1."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from ismpc_jax import config, feasibility, footsteps, ismpc, lip, sweep, verify
+from ismpc_jax import config, disturbances, feasibility, footsteps, ismpc, lip, robust, sweep, verify
 from ismpc_jax.sweep_spec import FamilyBatch, SweepError, materialize
 from ismpc_jax.timeline import timeline
 
@@ -93,3 +93,56 @@ def test_no_recursive_feasibility_failure_above_the_5_48_bound(tmp_path):
     assert report.onset != report.onset or report.onset < 0  # failures, if any, begin below the bound
     for name in ("report.md", "report.json", "preview.png"):
         assert (tmp_path / "preview" / name).exists()
+
+
+PROP7 = verify.DEFAULT_SPECS["prop7"]
+
+
+def test_prop7_family_needs_the_proposition_setting():
+    spec = verify.load_spec_with(PROP7, {**verify.QUICK["prop7"], "config.robust.compensation": "none",
+                                         "config.mpc.resolve_period": 0.01})
+    with pytest.raises(SweepError, match=r"family prop7: Prop. 7's setting needs robust.compensation = 'known'.*"
+                                         r"re-solved every δ"):
+        materialize(spec, spec.groups()[0], np.arange(2))
+
+
+def test_prop7_empirical_minimal_slope_against_the_analytic_bound(tmp_path):
+    """Quick check 3: constant mid-range, Δ_max 0.10 (inside Corollary 1: (7.21) r = 0.0212 ≤ 0.025) and 0.14 (beyond)."""
+    spec = verify.load_spec_with(PROP7, verify.QUICK["prop7"])
+    report, results = verify.prop7(spec, tmp_path / "prop7", progress=False)
+    o, dmax = results.outcome, results.params["prop7.delta_max"]
+    assert results.index.size == 24
+    eta = lip.eta(0.33)
+    tail = robust.tail_error_bound(eta, 0.05, 2.0, 0.5)
+    np.testing.assert_allclose(o["analytic"], [float(robust.min_restriction_slope(eta, 0.05, 1.0, d, tail, True))
+                                               for d in dmax], rtol=1e-12)
+    hyp = o["hypotheses"].astype(bool)
+    np.testing.assert_array_equal(hyp, dmax < 0.12)
+    # Corollary 1: no draw fails with the analytic r inside its hypotheses; without a restriction some do
+    assert not o["fail_analytic"][hyp].any()
+    assert report.inside.k == 0 and report.inside.n == 12 and 0 < report.inside.upper < 0.25
+    f0, ftop = o["fail_zero"].astype(bool), o["fail_top"].astype(bool)
+    assert f0.sum() >= 3, f0.sum()
+    # each draw's critical slope: 0 without a failure at r = 0, else a bisection step of top/2^7 above a failing slope
+    crit, low = o["critical"], o["critical_low"]
+    np.testing.assert_array_equal(crit[~f0], 0.0)
+    b = f0 & ~ftop
+    assert b.any() and np.all((crit[b] > 0) & (crit[b] <= o["top"][b]))
+    np.testing.assert_allclose(crit[b] - low[b], o["top"][b] / 2**7, rtol=1e-9)
+    cells = {c["delta_max"]: c for c in report.cells}
+    assert set(cells) == {0.10, 0.14} and cells[0.10]["restriction"] == "linear"
+    assert cells[0.10]["empirical"] <= cells[0.10]["analytic"]
+    assert cells[0.14]["empirical"] == pytest.approx(float(crit[dmax > 0.12].max()))
+    # the bisection's ends, re-run independently: the draw is feasible at its critical slope and fails just below
+    i = int(np.argmax(np.where(b, crit, -1.0)))
+    group = spec.groups()[0]
+    batch = materialize(spec, group, results.index[i:i + 1])
+    cfg = jax.tree.map(lambda a: jnp.asarray(a[0]), batch.cfg)
+    key = jnp.asarray(batch.inputs["prop7.key"][0])
+    run = jax.jit(jax.vmap(lambda c, r: verify.restriction_failure(c, disturbances.from_config(c, key), r)[0],
+                           in_axes=(None, 0)))
+    steps = np.asarray(run(config.cast(cfg), jnp.asarray([crit[i], low[i]])))
+    assert steps[0] == -1 and steps[1] >= 0, steps
+    for name in ("report.md", "report.json", "prop7.png"):
+        assert (tmp_path / "prop7" / name).exists()
+    assert "Corollary 1" in (tmp_path / "prop7" / "report.md").read_text()
