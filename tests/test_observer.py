@@ -86,3 +86,27 @@ def test_observer_design_jits_and_vmaps_over_poles():
     f = jax.jit(jax.vmap(lambda p: observer.design(ETA, 0.01, p).gain))
     gains = f(jnp.stack([jnp.asarray(POLES), jnp.asarray(POLES) * 2]))
     assert gains.shape == (2, 5, 2) and np.all(np.isfinite(gains))
+
+
+def test_closed_loop_at_the_sect_7_6_rates_tracks_a_ramp_force():
+    """δ = 0.05 s re-solved every 0.01 s (Sect. 7.6): the observer runs at the re-solve period and tracks a ramp.
+
+    An unknown force rising at 0.38 N/s from t = 0.5 s (w slope 0.0844 m/s³), held over each period on
+    the plant: after the transient ŵ follows w to within a few staircase steps and ŵ̇ gives the slope.
+    """
+    cfg = config.override(config.load("configs/nao_robust_observer_constant.toml"), {
+        "simulation.duration": 4.0, "disturbance.force": [0.0, 3.8], "disturbance.onset": 0.5, "disturbance.ramp": 10.0})
+    assert cfg.mpc.sampling_time == 0.05 and cfg.mpc.period == 0.01
+    model = ismpc.prepare(config.cast(cfg))
+    np.testing.assert_allclose(model.observer.a, observer.design(ETA, 0.01, POLES).a, rtol=1e-12)  # not at δ
+    traj = SIM(cfg, disturbances.from_config(cfg))  # the shapes of the constant-force test: no new compile
+    assert int(traj.final.failed_step) == -1
+    t = np.asarray(traj.steps.time)
+    np.testing.assert_allclose(np.diff(t), 0.01, atol=1e-12)
+    w, what = np.asarray(traj.steps.disturbance)[:, 1], np.asarray(traj.steps.compensation)[:, 1]
+    slope = 0.38 / 4.5
+    np.testing.assert_allclose(w[t >= 1.0], slope * (t[t >= 1.0] - 0.5), atol=1e-12)
+    late = t >= 2.0
+    assert np.abs(what[late] - w[late]).max() < 3 * slope * 0.01, np.abs(what[late] - w[late]).max()
+    assert float(np.asarray(traj.final.observer)[1, 4]) == pytest.approx(slope, rel=0.02)
+    assert np.abs(what[t < 0.5]).max() < 1e-9  # nothing to estimate before the onset
