@@ -115,7 +115,7 @@ def test_prop7_check_reduced():
     """Prop. 7 / Corollary 1 on 48 draws over 2 s (the base case of configs/nao_robust_prop7.toml).
 
     Constant mid-range, Δ_max = 0.10 m/s²: (7.21) gives r = 0.0212 ≤ d/(2T_c), a linear restriction.
-    With it every draw stays feasible, with r = 0 a clear share fails.
+    With it every draw stays feasible, with r = 0 a clear share fails (one program vmapped over draws and r).
     """
     cfg = config.override(config.load("configs/nao_robust_prop7.toml"), {"simulation.duration": 2.0,
                                                                           "robust.slope_rule": "given"})
@@ -124,10 +124,16 @@ def test_prop7_check_reduced():
     r = float(robust.min_restriction_slope(eta, DELTA, T_C, 0.10, tail, True))
     assert r == pytest.approx(0.0212, abs=5e-5) and r <= float(robust.max_restriction_slope(D, T_C))
     keys = jax.random.split(jax.random.PRNGKey(2024), 48)
-    run = jax.jit(jax.vmap(lambda c, k: ismpc.simulate(c, disturbances.from_config(c, k)).final.failed_step,
-                           in_axes=(None, 0)))
-    robust_fail = np.asarray(run(config.override(cfg, {"robust.restriction_slope": r}), keys)) >= 0
-    nominal_fail = np.asarray(run(config.override(cfg, {"robust.restriction_slope": 0.0}), keys)) >= 0
+    c = config.cast(cfg)
+
+    def failed_step(key, slope):
+        return ismpc.simulate(replace(c, robust=replace(c.robust, restriction_slope=slope)),
+                              disturbances.from_config(c, key)).final.failed_step
+
+    # vmapped over the draws and over r: (48, 2) closed loops in one program
+    run = jax.jit(jax.vmap(jax.vmap(failed_step, in_axes=(None, 0)), in_axes=(0, None)))
+    steps = np.asarray(run(keys, jnp.asarray([r, 0.0])))
+    robust_fail, nominal_fail = (steps >= 0).T
     assert not robust_fail.any(), np.flatnonzero(robust_fail)
     assert nominal_fail.mean() >= 0.05, nominal_fail.mean()
 
