@@ -841,8 +841,8 @@ def analyze_prop7(results: sweep.Results) -> Prop7Report:
 
 
 def prop7_figure(report: Prop7Report, path: str | Path) -> Path:
-    """Left: the empirical minimal r against the analytic bound per cell (y = x: the bound is tight);
-    right: their ratio against Δ_max, per (mid-range, δ, T_c)."""
+    """Left: the empirical minimal r against the analytic bound per cell (y = x: the bound is tight), with the
+    discrete-QP bound; right: their ratio against Δ_max, per (mid-range, δ, T_c, η)."""
     from ismpc_jax.sweep_plots import BLACK, CYAN, MAGENTA, RED, _pyplot
 
     plt = _pyplot()
@@ -851,35 +851,40 @@ def prop7_figure(report: Prop7Report, path: str | Path) -> Path:
     finite = [c for c in cells if math.isfinite(c["empirical"])]
     colour = {"constant": CYAN, "walk": MAGENTA}
     for c in finite:
-        ax1.scatter(c["analytic"], max(c["empirical"], 1e-4), s=22, color=colour.get(c["midrange"], BLACK),
-                    marker="o" if c["hypotheses"] else "^", edgecolor=RED if c["fail_analytic"].k else "none")
+        col = colour.get(c["midrange"], BLACK)
+        zero = c["empirical"] == 0
+        ax1.errorbar(c["analytic"], c["empirical"], yerr=[[c["resolution"]], [0.0]], fmt="o" if c["hypotheses"] else "^",
+                     ms=5, color=col, mfc="none" if zero else col, mec=RED if c["fail_analytic"].k else col, capsize=2)
     for c in cells:
+        if math.isfinite(c["discrete"]):
+            ax1.scatter(c["analytic"], c["discrete"], s=40, marker="_", color="0.5")
         if not math.isfinite(c["empirical"]):
             ax1.scatter(c["analytic"], c["top"], s=30, color=BLACK, marker="x")
-    rs = [c["analytic"] for c in cells] + [c["top"] for c in cells]
+    rs = [c["analytic"] for c in cells]
     if rs:
-        lo, hi = max(min(rs) / 2, 1e-4), max(rs) * 1.5
-        ax1.plot([lo, hi], [lo, hi], color=BLACK, lw=0.8, ls="--", label="empirical = analytic")
+        hi = max(rs) * 1.1
+        ax1.plot([0, hi], [0, hi], color=BLACK, lw=0.8, ls="--", label="empirical = analytic")
     for name, col in colour.items():
         ax1.scatter([], [], color=col, marker="o", label=f"{name} mid-range, linear R within (7.7)")
         ax1.scatter([], [], color=col, marker="^", label=f"{name} mid-range, saturated R (beyond (7.7))")
-    ax1.scatter([], [], color=BLACK, marker="x", label="a draw fails at every r ≤ top")
-    ax1.scatter([], [], facecolor="none", edgecolor=RED, label="draws fail at the analytic r")
-    ax1.set_xscale("log")
-    ax1.set_yscale("log")
-    ax1.set_xlabel("analytic r, (7.21) constant / (7.11) walk [m/s]")
-    ax1.set_ylabel("empirical minimal r [m/s]")
+    ax1.scatter([], [], facecolor="none", edgecolor=BLACK, label="hollow: no draw fails at r = 0")
+    ax1.scatter([], [], marker="_", s=40, color="0.5", label="discrete-QP bound")
+    ax1.scatter([], [], color=BLACK, marker="x", label="a draw fails at every r ≤ top (drawn at top)")
+    ax1.scatter([], [], facecolor="none", edgecolor=RED, label="red edge: draws fail at the analytic r")
+    ax1.set_xlim(left=0)
+    ax1.set_ylim(bottom=-0.002)
+    ax1.set_xlabel("analytic r, (7.21) constant / (7.11) walk mid-range [m/s]")
+    ax1.set_ylabel("empirical minimal r (bisection step as error bar) [m/s]")
     ax1.legend(fontsize=6)
     series: dict[tuple, list] = {}
     for c in finite:
-        series.setdefault((c["midrange"], c["delta"], c["T_c"]), []).append(c)
-    for (mid, d, tc), cs in series.items():
-        etas = sorted({c["eta"] for c in cs})
-        for e in etas:
-            pts = sorted((c["delta_max"], c["empirical"] / c["analytic"]) for c in cs if c["eta"] == e)
-            ax2.plot(*zip(*pts), marker="o" if mid == "constant" else "^", ms=4, lw=0.8,
-                     color=colour.get(mid, BLACK), alpha=0.4 + 0.6 * (e - min(etas)) / max(max(etas) - min(etas), 1e-9),
-                     label=f"{mid}, δ {d:g}, T_c {tc:g}, η {e:.2f}")
+        series.setdefault((c["midrange"], c["delta"], c["T_c"], c["eta"]), []).append(c)
+    etas = sorted({key[3] for key in series})
+    for (mid, d, tc, e), cs in series.items():
+        pts = sorted((c["delta_max"], c["empirical"] / c["analytic"]) for c in cs)
+        shade = 0.35 + 0.65 * (etas.index(e) + 1) / len(etas)
+        ax2.plot(*zip(*pts), marker="o" if mid == "constant" else "^", ms=4, lw=0.8, color=colour.get(mid, BLACK),
+                 alpha=shade, label=f"{mid}, δ {d:g}, T_c {tc:g}, η {e:.2f}")
     ax2.axhline(1.0, color=BLACK, lw=0.8, ls="--")
     ax2.set_xlabel("Δ_max [m/s²]")
     ax2.set_ylabel("empirical / analytic r")
