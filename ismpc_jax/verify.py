@@ -599,7 +599,9 @@ def prop7_bounds(cfg: Config, eta: Array) -> dict[str, Array]:
     (7.11) for a random walk, with Δ_max = robust.disturbance_range and 𝒯_max (7.19);
     discrete: the same condition for the discrete QP (``robust.min_discrete_restriction_slope``,
     with the saturation the restriction of the config applies: d/2, or d/2 − margin);
-    linear_max: (7.7), d/(2T_c) for the smaller box side; tail: 𝒯_max [m].
+    linear_max: (7.7), d/(2T_c) for the smaller box side; tail: 𝒯_max [m]; linear: whether R with the
+    analytic r stays linear over the horizon (it reaches its saturation at T_c or later), i.e. Prop. 7's
+    hypotheses hold ((7.7), and a saturated R coincides with the linear one).
     """
     m, rb = cfg.mpc, cfg.robust
     constant = cfg.disturbance.random == "constant"
@@ -611,7 +613,8 @@ def prop7_bounds(cfg: Config, eta: Array) -> dict[str, Array]:
     discrete = robust.min_discrete_restriction_slope(eta, m.sampling_time, m.control_samples, rb.disturbance_range,
                                                      tail, constant, saturation)
     linear_max = robust.max_restriction_slope(2 * half, m.control_horizon)
-    return {"analytic": analytic, "discrete": discrete, "linear_max": linear_max, "tail": tail}
+    return {"analytic": analytic, "discrete": discrete, "linear_max": linear_max, "tail": tail,
+            "linear": analytic * m.control_horizon <= saturation * (1 + 1e-12)}
 
 
 def restriction_failure(cfg: Config, scenario, slope: Array) -> tuple[Array, Array]:
@@ -723,8 +726,8 @@ def prop7_slope(cfg: Config, inputs: Mapping[str, Array], disturbance=None) -> d
     key from the ``prop7`` family). Probes r = 0, the analytic bound of :func:`prop7_bounds` and
     top = prop7.top × that bound, then bisects (``slope_bisection``).
 
-    Returns scalars: analytic, discrete, linear_max [m/s], hypotheses (analytic ≤ linear_max: a linear
-    R within (7.7), Prop. 7's setting), fail_zero, fail_analytic, fail_top, feasible_analytic,
+    Returns scalars: analytic, discrete, linear_max [m/s], tail [m], hypotheses (R with the analytic r is
+    linear over the horizon, within (7.7): Prop. 7's setting), fail_zero, fail_analytic, fail_top, feasible_analytic,
     status_zero, status_analytic (qp.Status, −1: none), critical [m/s] (0: feasible at r = 0; inf:
     fails at top), critical_low [m/s] (a failing slope below it), top [m/s].
     """
@@ -738,9 +741,10 @@ def prop7_slope(cfg: Config, inputs: Mapping[str, Array], disturbance=None) -> d
     out = slope_bisection(cfg, scenario, jnp.stack([jnp.zeros_like(top), b["analytic"], top]), top, p["iterations"])
     f0, fa, ft = out["failed"][0], out["failed"][1], out["failed"][2]
     inf = jnp.asarray(jnp.inf, top.dtype)
+    hypotheses = b.pop("linear")
     return {
         **b,
-        "hypotheses": b["analytic"] <= b["linear_max"] * (1 + 1e-12),
+        "hypotheses": hypotheses,
         "fail_zero": f0, "fail_analytic": fa, "fail_top": ft, "feasible_analytic": ~fa,
         "status_zero": out["status"][0], "status_analytic": out["status"][1],
         "critical": jnp.where(f0, jnp.where(ft, inf, out["high"]), 0.0),
