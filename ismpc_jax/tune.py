@@ -369,32 +369,27 @@ def analytic_bounds(cfg: Config) -> dict[str, float]:
 def empirical_min_slope(cfg: Config, keys, upper: float, iterations: int = 12):
     """Per-draw smallest r [m/s] (B,) whose hard closed loop stays feasible, by bisection on [0, upper].
 
-    Each draw keeps its own bracket (lo infeasible, hi feasible) and all draws run together, vmapped:
-    ``iterations`` batched closed loops give a resolution upper/2^iterations. A draw feasible at r = 0
-    gets 0; one infeasible at ``upper`` gets inf. The batch's empirical minimum is the max over draws.
+    ``verify.slope_bisection`` per draw (the one bisection of the package), vmapped over the draws:
+    resolution upper/2^iterations. A draw feasible at r = 0 gets 0; one infeasible at ``upper`` gets
+    inf. The batch's empirical minimum is the max over draws.
     """
     import jax
     import jax.numpy as jnp
 
-    from ismpc_jax import disturbances, ismpc
+    from ismpc_jax import disturbances, verify
 
-    def feasible(r, key):
-        c = _with(cfg, (SLOPE,), [r])
-        return ismpc.simulate(c, disturbances.from_config(c, key)).final.failed_step < 0
-
-    run = jax.jit(jax.vmap(feasible))
-    B = keys.shape[0]
     dtype = jnp.zeros(()).dtype
-    lo, hi = jnp.zeros(B, dtype), jnp.full(B, upper, dtype)
-    at_zero = np.asarray(run(lo, keys))
-    at_top = np.asarray(run(hi, keys))
-    for _ in range(iterations):
-        mid = 0.5 * (lo + hi)
-        ok = run(mid, keys)
-        lo, hi = jnp.where(ok, lo, mid), jnp.where(ok, mid, hi)
-    out = np.array(hi, float)
-    out[at_zero] = 0.0
-    out[~at_top] = np.inf
+    probes = jnp.asarray([0.0, upper], dtype)
+
+    def one(key):
+        return verify.slope_bisection(cfg, disturbances.from_config(cfg, key), probes, jnp.asarray(upper, dtype),
+                                      iterations)
+
+    res = jax.jit(jax.vmap(one))(keys)
+    out = np.array(res["high"], float)
+    failed = np.asarray(res["failed"])
+    out[~failed[:, 0]] = 0.0
+    out[failed[:, 1]] = np.inf
     return out
 
 
