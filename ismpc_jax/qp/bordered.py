@@ -80,53 +80,45 @@ class BorderedZmpOperator:
         """(2, M) scaled footstep positions (x, y)."""
         return v[: 2 * self.M].reshape(2, self.M)
 
-    def _zmp_shift(self, v: Array) -> Array:
-        """R_iᵀ(W V_f) per pair, (2, C), in the rotated layout of the base rows."""
-        centre = self._footsteps(v) @ self.W.T  # (2, C)
-        return self.base._rotate(centre)[:2]
-
     def matvec(self, x: Array) -> Array:
         u, v = x[: self.n_u], x[self.n_u:]
-        rows = self.base.matvec(u)
-        k, C = self.base.k, self.base.C
-        shift = self._zmp_shift(v).reshape(-1)
-        rows = rows.at[: 2 * C].add(-shift)
+        b = self.base
+        U = u.reshape(b.k, b.C)
+        # the footsteps shift the box centres before the rotation: R_iᵀ(L_i U − W_i V_f), one rotation for both
+        P = _cumsum(U)
+        P = jnp.concatenate([P[:2] - self._footsteps(v) @ self.W.T, P[2:]])
+        rows = b._rotate(P).reshape(-1)
+        if b.stability:
+            rows = jnp.concatenate([rows, jnp.sum(b.weights * U, axis=-1)])
         return jnp.concatenate([rows, self.extra @ v])
 
     def rmatvec(self, y: Array) -> Array:
+        b = self.base
         y_base, y_extra = y[: self.m_base], y[self.m_base:]
-        C = self.base.C
-        g_u = self.base.rmatvec(y_base)
-        G = y_base[: 2 * C].reshape(2, C)
-        back = self.base._rotate_back(jnp.concatenate([G, jnp.zeros((self.base.k - 2, C), G.dtype)]))[:2]
-        g_f = -(back @ self.W).reshape(-1)  # (2M,)
+        G, s = b._split(y_base)
+        back = b._rotate_back(G)  # shared by the u and the footstep columns
+        g_u = _rcumsum(back)
+        if b.stability:
+            g_u = g_u + b.weights * s[:, None]
+        g_f = -(back[:2] @ self.W).reshape(-1)  # (2M,)
         g_v = self.extra.T @ y_extra
         g_v = g_v.at[: 2 * self.M].add(g_f)
-        return jnp.concatenate([g_u, g_v])
+        return jnp.concatenate([g_u.reshape(-1), g_v])
 
     def pmatvec(self, x: Array) -> Array:
         u, v = x[: self.n_u], x[self.n_u:]
         return jnp.concatenate([self.base.pmatvec(u), self.cost_v * v])
 
-    def _kuv_apply(self, v: Array) -> Array:
-        """K_uv v = −ρ Lᵀ (W V_f) per axis, (kC,)."""
-        centre = self._footsteps(v) @ self.W.T  # (2, C)
-        out = -self.base.step * _rcumsum(centre)
-        pad = jnp.zeros((self.base.k - 2, self.base.C), out.dtype)
-        return jnp.concatenate([out, pad]).reshape(-1)
-
-    def _kvu_apply(self, u: Array) -> Array:
-        """K_vu u = −ρ Wᵀ L U per axis, (n_v,)."""
-        U = u.reshape(self.base.k, self.base.C)[:2]
-        f = -self.base.step * (_cumsum(U) @ self.W)  # (2, M)
-        return jnp.zeros(self.extra.shape[1], u.dtype).at[: 2 * self.M].set(f.reshape(-1))
-
     def kkt_solve(self, rhs: Array) -> Array:
         r_u, r_v = rhs[: self.n_u], rhs[self.n_u:]
-        x_u0 = self.base.kkt_solve(r_u)
-        x_v = self.S_inv @ (r_v - self._kvu_apply(x_u0))
+        b = self.base
+        x_u0 = b.kkt_solve(r_u)
+        # K_vu K_uu⁻¹ r_u = Zᵀ r_u per axis (K_uu is symmetric): a (2, C)·(C, M) product instead of one through L
+        R = r_u.reshape(b.k, b.C)[:2]
+        kvu = jnp.zeros(self.extra.shape[1], rhs.dtype).at[: 2 * self.M].set((R @ self.Z).reshape(-1))
+        x_v = self.S_inv @ (r_v - kvu)
         corr = self._footsteps(x_v) @ self.Z.T  # (2, C): Z x_v per axis
-        pad = jnp.zeros((self.base.k - 2, self.base.C), corr.dtype)
+        pad = jnp.zeros((b.k - 2, b.C), corr.dtype)
         return jnp.concatenate([x_u0 - jnp.concatenate([corr, pad]).reshape(-1), x_v])
 
     def with_rho(self, rho: Array) -> "BorderedZmpOperator":
