@@ -142,3 +142,59 @@ def test_footstep_weights_follow_5_12():
     W, w0 = placement.footstep_weights(tl, C, M)
     centre = np.asarray(w0)[:, None] * np.asarray(plan.pose[0, :2]) + np.asarray(W) @ np.asarray(plan.pose[1:M + 1, :2])
     np.testing.assert_allclose(centre, np.asarray(tl.center[1:C + 1]), atol=1e-6)
+
+
+# ---------------------------------------------------------------------------------------------
+# reactive stepping: impulsive pushes (configs/afp_push_recovery.toml, shortened to 1 s after the push)
+# ---------------------------------------------------------------------------------------------
+
+PUSH_TIME = 1.2  # start of a single support on the left foot (the right foot swings)
+# (angle [rad], Δv [m/s]): none, forward, backward, left (toward the support foot), right (outward), hard backward
+PUSHES = [(0.0, 0.0), (0.0, 0.13), (np.pi, 0.13), (np.pi / 2, 0.13), (-np.pi / 2, 0.08), (np.pi, 0.2)]
+
+
+@pytest.fixture(scope="module")
+def pushed():
+    """Both schemes under the same vmapped batch of pushes: {scheme: (failed_step (B,), next_footstep (B, K, 3))}."""
+    from ismpc_jax import disturbances
+
+    afp = config.override(config.load("configs/afp_push_recovery.toml"), {"simulation.duration": 2.2})
+    fixed = config.override(afp, {"footstep_placement.automatic": False})
+    angles, dv = (jnp.asarray(v) for v in zip(*PUSHES))
+
+    def run(cfg, angle, velocity):
+        push = disturbances.Push(jnp.asarray(PUSH_TIME, angle.dtype), angle, velocity)
+        traj = ismpc.simulate(cfg, disturbances.Scenario(push, seen="none"))
+        return traj.final.failed_step, traj.steps.next_footstep, traj.steps.support_side
+
+    batch = jax.jit(lambda a, v: {name: jax.vmap(run, in_axes=(None, 0, 0))(c, a, v)
+                                  for name, c in (("fixed", fixed), ("afp", afp))})
+    out = jax.device_get(batch(angles, dv))
+    return out, int(round(PUSH_TIME / afp.mpc.period))
+
+
+def test_a_push_that_fixed_footsteps_cannot_survive_automatic_placement_does_with_margin(pushed):
+    out, _ = pushed
+    fixed_failed, afp_failed = out["fixed"][0], out["afp"][0]
+    assert fixed_failed[0] == -1 and afp_failed[0] == -1  # both walk without a push
+    # forward and backward pushes of 0.13 m/s: fixed footsteps lose feasibility, AFP steps out of them
+    for i in (1, 2):
+        assert fixed_failed[i] >= 0 and afp_failed[i] == -1, (PUSHES[i], fixed_failed[i], afp_failed[i])
+    # margin: AFP survives a backward push 1.5 times the one that fixed footsteps already fail
+    assert PUSHES[5][1] >= 1.5 * PUSHES[2][1] and afp_failed[5] == -1
+
+
+def test_under_a_push_the_next_footstep_moves_along_it(pushed):
+    """The footstep chosen right after the push moves in the push direction (it restores feasibility): forward,
+    backward, inward within the kinematic box, and outward for a push away from the support foot."""
+    out, k = pushed
+    _, nxt, side = out["afp"]
+    assert side[0, k] == 1 and side[0, k + 1] == 1  # single support on the left foot: the right foot swings
+    for i in range(1, 5):
+        angle = PUSHES[i][0]
+        shift = nxt[i, k + 1, :2] - nxt[0, k + 1, :2]  # against the unpushed walk at the same time
+        along = shift @ np.array([np.cos(angle), np.sin(angle)])
+        across = shift @ np.array([-np.sin(angle), np.cos(angle)])
+        assert along > 5e-3 and abs(across) < 1e-3, (PUSHES[i], shift)
+        # and the choice holds until touchdown
+        np.testing.assert_allclose(nxt[i, k + 10, :2], nxt[i, k + 1, :2], atol=1e-3)
