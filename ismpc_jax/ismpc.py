@@ -336,13 +336,21 @@ def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array
     next_chosen = jnp.where(switched, jnp.concatenate([chosen[1:], plan.pose[cfg.footstep_placement.max_moving + 1:
                                                                              cfg.footstep_placement.max_moving + 2]]),
                             chosen)
+    warm_y = sol.y
+    if automatic:
+        # the duals of the per-slot rows (kinematic, |Δθ|) move down a slot with the footsteps
+        M = cfg.footstep_placement.max_moving
+        m0 = sol.y.shape[0] - placement.sizes(cfg)[1]
+        blocks = sol.y[m0:].reshape(-1, M)
+        moved = jnp.concatenate([blocks[:, 1:], jnp.zeros_like(blocks[:, :1])], axis=1).reshape(-1)
+        warm_y = sol.y.at[m0:].set(jnp.where(switched, moved, sol.y[m0:]))
     failed = state.failed | ~ok
     newly = failed & ~state.failed
     keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(failed, b, a), new, old)  # noqa: E731
     rho = op_final.step if hasattr(op_final, "step") else state.rho
     nxt = MpcState(
         keep(new_lip, state.lip), keep(new_gait, state.gait), t + period,  # time runs on; the rest freezes
-        keep(sol.x, state.warm_x), keep(sol.y, state.warm_y), keep(jnp.asarray(rho, state.rho.dtype), state.rho),
+        keep(sol.x, state.warm_x), keep(warm_y, state.warm_y), keep(jnp.asarray(rho, state.rho.dtype), state.rho),
         failed, jnp.where(newly, state.step, state.failed_step).astype(jnp.int32), state.step + 1,
         keep(next_chosen, state.footsteps),
         keep(new_observer, state.observer),
