@@ -42,6 +42,9 @@ class BorderedZmpOperator:
     D_v: Array  # (n_v,) column scaling of v
     E_extra: Array  # (m_e,) row scaling of the extra rows
     rho_extra: Array  # (m_e,) ρ of the extra rows relative to the base ρ (1, or rho_eq_scale on equalities)
+    D_all: Array | None = None  # (n,) D, E and ρ/ρ_base of all rows, concatenated once at assembly: ADMM reads them
+    E_all: Array | None = None  # every iteration, and inside its while loop they would be rebuilt each time
+    rho_rel: Array | None = None
     M: int = static_field(0)  # footstep positions per axis (the first 2M entries of v are f_x, f_y)
 
     @property
@@ -62,11 +65,11 @@ class BorderedZmpOperator:
 
     @property
     def D(self) -> Array:
-        return jnp.concatenate([self.base.D, self.D_v])
+        return self.D_all
 
     @property
     def E(self) -> Array:
-        return jnp.concatenate([self.base.E, self.E_extra])
+        return self.E_all
 
     @property
     def c(self) -> Array:
@@ -74,7 +77,7 @@ class BorderedZmpOperator:
 
     @property
     def rho(self) -> Array:
-        return jnp.concatenate([self.base.rho, self.base.step * self.rho_extra])
+        return self.base.step * self.rho_rel
 
     def _footsteps(self, v: Array) -> Array:
         """(2, M) scaled footstep positions (x, y)."""
@@ -174,6 +177,9 @@ def bordered_operator(base: ZmpOperator, W: Array, extra: Array, cost_v: Array, 
     """Assemble and factor (all arguments in scaled units; see the module docstring)."""
     n_v = extra.shape[1]
     dtype = W.dtype
-    op = BorderedZmpOperator(base, W, extra, cost_v, jnp.zeros((base.C, M), dtype),
-                             jnp.eye(n_v, dtype=dtype), D_v, E_extra, rho_extra, M=M)
+    # ρ per row relative to the base step: ZMP rows 1, stability rows rho_eq_scale (as the base's rho), extra rows rho_extra
+    stab = jnp.full((base.k if base.stability else 0,), base.rho_eq_scale, dtype)
+    rho_rel = jnp.concatenate([jnp.ones(base.k * base.C, dtype), stab, rho_extra.astype(dtype)])
+    op = BorderedZmpOperator(base, W, extra, cost_v, jnp.zeros((base.C, M), dtype), jnp.eye(n_v, dtype=dtype), D_v, E_extra,
+                             rho_extra, jnp.concatenate([base.D, D_v]), jnp.concatenate([base.E, E_extra]), rho_rel, M=M)
     return _factor(op)
