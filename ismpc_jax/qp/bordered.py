@@ -42,6 +42,9 @@ class BorderedZmpOperator:
     D_v: Array  # (n_v,) column scaling of v
     E_extra: Array  # (m_e,) row scaling of the extra rows
     rho_extra: Array  # (m_e,) ρ of the extra rows relative to the base ρ (1, or rho_eq_scale on equalities)
+    D_all: Array | None = None  # (n,) D, E and ρ/ρ_base of all rows, concatenated once at assembly: ADMM reads them
+    E_all: Array | None = None  # every iteration, and inside its while loop they would be rebuilt each time
+    rho_rel: Array | None = None
     M: int = static_field(0)  # footstep positions per axis (the first 2M entries of v are f_x, f_y)
 
     @property
@@ -62,11 +65,11 @@ class BorderedZmpOperator:
 
     @property
     def D(self) -> Array:
-        return jnp.concatenate([self.base.D, self.D_v])
+        return self.D_all
 
     @property
     def E(self) -> Array:
-        return jnp.concatenate([self.base.E, self.E_extra])
+        return self.E_all
 
     @property
     def c(self) -> Array:
@@ -74,59 +77,51 @@ class BorderedZmpOperator:
 
     @property
     def rho(self) -> Array:
-        return jnp.concatenate([self.base.rho, self.base.step * self.rho_extra])
+        return self.base.step * self.rho_rel
 
     def _footsteps(self, v: Array) -> Array:
         """(2, M) scaled footstep positions (x, y)."""
         return v[: 2 * self.M].reshape(2, self.M)
 
-    def _zmp_shift(self, v: Array) -> Array:
-        """R_iᵀ(W V_f) per pair, (2, C), in the rotated layout of the base rows."""
-        centre = self._footsteps(v) @ self.W.T  # (2, C)
-        return self.base._rotate(centre)[:2]
-
     def matvec(self, x: Array) -> Array:
         u, v = x[: self.n_u], x[self.n_u:]
-        rows = self.base.matvec(u)
-        k, C = self.base.k, self.base.C
-        shift = self._zmp_shift(v).reshape(-1)
-        rows = rows.at[: 2 * C].add(-shift)
+        b = self.base
+        U = u.reshape(b.k, b.C)
+        # the footsteps shift the box centres before the rotation: R_iᵀ(L_i U − W_i V_f), one rotation for both
+        P = _cumsum(U)
+        P = jnp.concatenate([P[:2] - self._footsteps(v) @ self.W.T, P[2:]])
+        rows = b._rotate(P).reshape(-1)
+        if b.stability:
+            rows = jnp.concatenate([rows, jnp.sum(b.weights * U, axis=-1)])
         return jnp.concatenate([rows, self.extra @ v])
 
     def rmatvec(self, y: Array) -> Array:
+        b = self.base
         y_base, y_extra = y[: self.m_base], y[self.m_base:]
-        C = self.base.C
-        g_u = self.base.rmatvec(y_base)
-        G = y_base[: 2 * C].reshape(2, C)
-        back = self.base._rotate_back(jnp.concatenate([G, jnp.zeros((self.base.k - 2, C), G.dtype)]))[:2]
-        g_f = -(back @ self.W).reshape(-1)  # (2M,)
+        G, s = b._split(y_base)
+        back = b._rotate_back(G)  # shared by the u and the footstep columns
+        g_u = _rcumsum(back)
+        if b.stability:
+            g_u = g_u + b.weights * s[:, None]
+        g_f = -(back[:2] @ self.W).reshape(-1)  # (2M,)
         g_v = self.extra.T @ y_extra
         g_v = g_v.at[: 2 * self.M].add(g_f)
-        return jnp.concatenate([g_u, g_v])
+        return jnp.concatenate([g_u.reshape(-1), g_v])
 
     def pmatvec(self, x: Array) -> Array:
         u, v = x[: self.n_u], x[self.n_u:]
         return jnp.concatenate([self.base.pmatvec(u), self.cost_v * v])
 
-    def _kuv_apply(self, v: Array) -> Array:
-        """K_uv v = −ρ Lᵀ (W V_f) per axis, (kC,)."""
-        centre = self._footsteps(v) @ self.W.T  # (2, C)
-        out = -self.base.step * _rcumsum(centre)
-        pad = jnp.zeros((self.base.k - 2, self.base.C), out.dtype)
-        return jnp.concatenate([out, pad]).reshape(-1)
-
-    def _kvu_apply(self, u: Array) -> Array:
-        """K_vu u = −ρ Wᵀ L U per axis, (n_v,)."""
-        U = u.reshape(self.base.k, self.base.C)[:2]
-        f = -self.base.step * (_cumsum(U) @ self.W)  # (2, M)
-        return jnp.zeros(self.extra.shape[1], u.dtype).at[: 2 * self.M].set(f.reshape(-1))
-
     def kkt_solve(self, rhs: Array) -> Array:
         r_u, r_v = rhs[: self.n_u], rhs[self.n_u:]
-        x_u0 = self.base.kkt_solve(r_u)
-        x_v = self.S_inv @ (r_v - self._kvu_apply(x_u0))
+        b = self.base
+        x_u0 = b.kkt_solve(r_u)
+        # K_vu K_uu⁻¹ r_u = Zᵀ r_u per axis (K_uu is symmetric): a (2, C)·(C, M) product instead of one through L
+        R = r_u.reshape(b.k, b.C)[:2]
+        kvu = jnp.zeros(self.extra.shape[1], rhs.dtype).at[: 2 * self.M].set((R @ self.Z).reshape(-1))
+        x_v = self.S_inv @ (r_v - kvu)
         corr = self._footsteps(x_v) @ self.Z.T  # (2, C): Z x_v per axis
-        pad = jnp.zeros((self.base.k - 2, self.base.C), corr.dtype)
+        pad = jnp.zeros((b.k - 2, b.C), corr.dtype)
         return jnp.concatenate([x_u0 - jnp.concatenate([corr, pad]).reshape(-1), x_v])
 
     def with_rho(self, rho: Array) -> "BorderedZmpOperator":
@@ -182,6 +177,9 @@ def bordered_operator(base: ZmpOperator, W: Array, extra: Array, cost_v: Array, 
     """Assemble and factor (all arguments in scaled units; see the module docstring)."""
     n_v = extra.shape[1]
     dtype = W.dtype
-    op = BorderedZmpOperator(base, W, extra, cost_v, jnp.zeros((base.C, M), dtype),
-                             jnp.eye(n_v, dtype=dtype), D_v, E_extra, rho_extra, M=M)
+    # ρ per row relative to the base step: ZMP rows 1, stability rows rho_eq_scale (as the base's rho), extra rows rho_extra
+    stab = jnp.full((base.k if base.stability else 0,), base.rho_eq_scale, dtype)
+    rho_rel = jnp.concatenate([jnp.ones(base.k * base.C, dtype), stab, rho_extra.astype(dtype)])
+    op = BorderedZmpOperator(base, W, extra, cost_v, jnp.zeros((base.C, M), dtype), jnp.eye(n_v, dtype=dtype), D_v, E_extra,
+                             rho_extra, jnp.concatenate([base.D, D_v]), jnp.concatenate([base.E, E_extra]), rho_rel, M=M)
     return _factor(op)
