@@ -252,12 +252,14 @@ def _warm_start(cfg: Config, state: MpcState) -> qp.WarmStart:
     return qp.WarmStart(jnp.concatenate([x_u, x[2 * C:]]), None, jnp.concatenate([y_zmp, y[2 * C:]]))
 
 
-def _compensation(cfg: Config, model: Model, state: MpcState, known: Array | None) -> tuple[Array | None, Array | None]:
+def _compensation(cfg: Config, model: Model, state: MpcState, known: Array | None,
+                  measured: Array | None = None) -> tuple[Array | None, Array | None]:
     """(w for (7.3)/(7.4) or None, corrected observer estimate x̂_{k|k} (2, 5) or None), per robust.compensation."""
     kind = cfg.robust.compensation
     if kind == "observer":
         obs = model.observer
-        y = disturbance_observer.measure(state.lip)  # the plant's x_c and x_z at t_k
+        # the measured x_c and x_z at t_k: the plant's (state.lip) unless a measurement is given
+        y = disturbance_observer.measure(state.lip if measured is None else jnp.asarray(measured, state.lip.dtype))
         est = jax.vmap(lambda e, yi: disturbance_observer.correct(obs, e, yi))(state.observer, y)
         if cfg.robust.observer_rate:
             # the observer's exosystem is a ramp: −(1/η)∫e^{−ητ}(ŵ + ŵ̇τ)dτ = −(ŵ + ŵ̇/η)/η²
@@ -271,7 +273,7 @@ def _compensation(cfg: Config, model: Model, state: MpcState, known: Array | Non
 @qp.full_precision
 def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array | None = None,
              known_disturbance: Array | None = None, jump: Array | None = None,
-             differentiable: bool = False) -> tuple[MpcState, StepOutput, Plan, qp.Solution]:
+             differentiable: bool = False, measured: Array | None = None) -> tuple[MpcState, StepOutput, Plan, qp.Solution]:
     """One IS-MPC iteration at t_k = state.time; integrates the plant over one re-solve period.
 
     Args:
@@ -280,13 +282,15 @@ def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array
         jump: (2, 3) increment of the plant state at the end of the period (impulsive pushes); None: 0.
         differentiable: solve with ``qp.solve_factored`` (implicit differentiation in the bounds,
             so gradients reach r, disturbances and the state) instead of ``qp.solve_operator``.
+        measured: (2, 3) measured (x_c, ẋ_c, x_z) per axis that the observer corrects from (its x_c and
+            x_z; e.g. a physics simulator's measurements); None: ``state.lip``.
     """
     C, P, delta = cfg.mpc.control_samples, cfg.mpc.preview_samples, cfg.mpc.sampling_time
     period = cfg.mpc.period
     t = state.time
     plan = footsteps.plan(cfg, state.gait, t, given=_given(cfg, model))
     tl = timeline(plan, t, delta, P)
-    w_comp, estimate = _compensation(cfg, model, state, known_disturbance)
+    w_comp, estimate = _compensation(cfg, model, state, known_disturbance, measured)
     ref = reference_velocities(tl, state.lip[:, 2], delta, C)
     automatic = cfg.footstep_placement.automatic
     if automatic:

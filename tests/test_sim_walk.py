@@ -123,15 +123,10 @@ def test_the_single_instance_rollout_compiled_once(setup, walk, pushed):
     assert len(TRACES) == 1
 
 
-def test_rollout_rejects_a_batch_and_an_observer_without_estimator(setup):
+def test_rollout_rejects_a_batch(setup):
     rb, cfg, opts = setup
     with pytest.raises(ValueError, match="vmap"):
         rollout.rollout(rb, cfg, options.stack([opts, opts]), steps=1)
-    from ismpc_jax import config
-
-    observed = config.override(cfg, {"robust.compensation": "observer"})
-    with pytest.raises(config.ConfigError, match="estimator"):
-        rollout.rollout(rb, observed, opts, steps=1)
 
 
 ZMP_INSIDE = 0.9

@@ -4,8 +4,13 @@ Per MPC period [t_k, t_k + period):
 
 1. read the latest measurements (CoM, CoM velocity, CoP) and, with ``mjx.feedback``, blend them into
    the MPC's initial state (Sect. 5.5: "one may either use measured data or the current model
-   prediction");
-2. one IS-MPC step (``ismpc.mpc_step``) at t_k; an instance that has fallen skips its QP;
+   prediction"); the robust scheme's observer (``robust.compensation = "observer"``, run inside
+   ``ismpc.mpc_step``) corrects its estimate from the measured x_c and x_z whatever the feedback
+   (Sect. 7.5: they are the measured quantities);
+2. one IS-MPC step (``ismpc.mpc_step``) at t_k; an instance that has fallen skips its QP. The MPC's
+   own model state for the next period is its prediction (7.4) with the w it compensated (0, the known
+   w, or the observer's ŵ). With ``footstep_placement.automatic`` the step's plan carries the footsteps
+   the MPC chose, and the swing foot follows them (``controller.tick`` takes ``out.next_footstep``);
 3. an inner ``lax.scan`` over the ``period / mjx.timestep`` physics steps: the controller's references
    at each step's time (plus ``mjx.reference_lead``), the whole-body IK, joint targets to the position
    servos, the disturbance force on the torso through ``xfrc_applied``, ``mjx.step``, and the
@@ -23,7 +28,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from typing import Any, Protocol
 
 import jax
 import jax.numpy as jnp
@@ -34,12 +38,12 @@ from mujoco import mjx
 
 from ismpc_jax import config, footsteps, ismpc, lip
 from ismpc_jax._pytree import pytree_dataclass, replace, static_field
-from ismpc_jax.config import Config, ConfigError
+from ismpc_jax.config import Config
 from ismpc_jax.sim import controller, measure, model, variations, zmp
 from ismpc_jax.sim.model import LegGeometry, SensorLayout
 from ismpc_jax.sim.options import Mjx, substeps, validate
 
-__all__ = ["Robot", "robot", "from_mj_model", "instance_model", "disturbance_force", "Estimator", "Stats", "Summary", "Record",
+__all__ = ["Robot", "robot", "from_mj_model", "instance_model", "disturbance_force", "Stats", "Summary", "Record",
            "Rollout", "rollout", "simulate", "step_schedule", "push_time", "to_numpy"]
 
 
@@ -115,18 +119,6 @@ def disturbance_force(opts: Mjx, t: Array) -> Array:
     return jnp.concatenate([xy, jnp.zeros(1, xy.dtype)]).astype(t.dtype)
 
 
-class Estimator(Protocol):
-    """Disturbance estimate for ``robust.compensation = "observer"`` (the robust scheme's observer plugs in here).
-
-    ``init(cfg, mpc_state) -> est`` and ``update(est, cfg, mpc_state, measured) -> (est, w_hat (2,))``, where
-    ``measured`` is the (2, 3) LIP state (x_c, ẋ_c, x_z) per axis from the measurements. Both traceable.
-    """
-
-    def init(self, cfg: Config, mpc_state: ismpc.MpcState) -> Any: ...
-
-    def update(self, est: Any, cfg: Config, mpc_state: ismpc.MpcState, measured: Array) -> tuple[Any, Array]: ...
-
-
 @pytree_dataclass
 class Stats:
     """Accumulators over the physics steps before a fall (each count or sum is a float scalar)."""
@@ -187,9 +179,11 @@ class Record:
     box_angle: Array
     box_half: Array  # (2,)
     foot_force: Array  # (2,) normal force on each sole [N]
+    soles: Array  # (2, 3) measured sole positions (left, right) [m]
     pelvis_height: Array  # above the floor [m]
     tilt: Array  # pelvis tilt [rad]
     force: Array  # (3,) disturbance force on the torso [N]
+    compensation: Array  # (2,) w the MPC compensated in (7.3)/(7.4): 0, the known w, or the observer's ŵ [m/s²]
     qpos: Array  # (nq,)
     valid: Array  # bool: measured before any fall
     mpc_status: Array  # int32 qp.Status
@@ -210,7 +204,6 @@ class _Carry:
     fallen: Array
     fall_time: Array
     stats: Stats
-    estimator: Any
 
 
 def _measured_lip(rb: Robot, m: mjx.Model, data: mjx.Data, dt: float, fallback: Array) -> Array:
@@ -229,7 +222,7 @@ INITIAL_DEPTH = 1e-4  # [m], below the static contact penetration of both robots
 _FEEDBACK_COLUMNS = {"none": (0.0, 0.0, 0.0), "com": (1.0, 1.0, 0.0), "com_zmp": (1.0, 1.0, 1.0)}
 
 
-def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, estimator: Estimator | None = None) -> Rollout:
+def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Rollout:
     """One coupled IS-MPC + IK + MJX rollout (traceable: jit it, vmap it over ``opts`` and/or ``cfg``).
 
     Args:
@@ -237,7 +230,6 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, estimat
         cfg: the IS-MPC configuration (validated; its traced leaves may be tracers).
         opts: the MJX options (one instance: scalar traced fields).
         steps: number of MPC periods; default ``simulation.duration / period``.
-        estimator: the disturbance observer for ``robust.compensation = "observer"``.
     """
     shapes = {jnp.shape(leaf) for leaf in jax.tree.leaves(opts)} - {()}
     if shapes - {(2,)} or any(jnp.ndim(x) != 1 for x in (opts.force_constant, opts.force_amplitude)):
@@ -247,9 +239,6 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, estimat
     cfg = config.cast(cfg, dtype)
     opts = jax.tree.map(lambda v: jnp.asarray(v, dtype), opts)
     compensation = cfg.robust.compensation
-    if compensation == "observer" and estimator is None:
-        raise ConfigError("robust.compensation = 'observer' needs an estimator (the robust scheme's observer, "
-                          "ismpc_jax.observer, is not merged yet); use 'none' or 'known'")
     period, dt = cfg.mpc.period, opts.timestep
     n_sub = substeps(cfg, opts)
     K = ismpc.steps_in(cfg) if steps is None else steps
@@ -274,7 +263,6 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, estimat
     posture0 = controller.joint_targets(geometry, ref0, floor, None, 8)
     data0 = mjx.make_data(m).replace(qpos=posture0.qpos.astype(dtype), ctrl=posture0.joints.astype(dtype))
     height0 = posture0.qpos[2] - floor.height(posture0.qpos[:2])
-    est0 = estimator.init(cfg, state0) if compensation == "observer" else None
 
     def known_disturbance(t: Array) -> Array:
         """w (2,) [m/s²] of the LIP (3.13) from the true force and gravity slope (compensation = 'known')."""
@@ -289,17 +277,14 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, estimat
         # at t_0 nothing has been measured yet (the robot stands at the MPC's initial state)
         measured = jnp.where(k == 0, c.mpc.lip, _measured_lip(rb, m, c.data, dt, c.mpc.lip))
         state = replace(c.mpc, lip=c.mpc.lip + columns * (measured - c.mpc.lip))
-        est = c.estimator
-        if compensation == "known":
-            w_true = w_known = known_disturbance(t_k)
-        elif compensation == "observer":
-            est, w_known = estimator.update(est, cfg, state, measured)
-            w_true = w_known
-        else:
-            w_true = w_known = None
+        # "known": the true w of the force and the gravity slope; "observer": mpc_step's observer supplies ŵ
+        w_known = known_disturbance(t_k) if compensation == "known" else None
         # a fallen instance skips its QP (the batch does not wait on it) and keeps its MPC state
-        nxt, out, plan, _ = ismpc.mpc_step(cfg, mpc_model, replace(state, failed=state.failed | c.fallen), w_true, w_known)
-        nxt = replace(nxt, failed=jnp.where(c.fallen, state.failed, nxt.failed),
+        nxt, out, plan, _ = ismpc.mpc_step(cfg, mpc_model, replace(state, failed=state.failed | c.fallen), None, w_known,
+                                           measured=measured)
+        # the plant is MJX: the MPC's model state moves on by its prediction (7.4) with the w it compensated
+        nxt = replace(nxt, lip=jnp.where(nxt.failed, nxt.lip, out.prediction),
+                      failed=jnp.where(c.fallen, state.failed, nxt.failed),
                       failed_step=jnp.where(c.fallen, state.failed_step, nxt.failed_step))
         tk = controller.tick(state, out, plan, eta, height, cfg.gait.step_height)
 
@@ -343,7 +328,8 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, estimat
                 vel = measure.com_velocity(m, data)
                 sample = dict(com_reference=ref.com, com=com, com_velocity=vel, zmp_reference=ref.zmp, zmp=readout.zmp,
                               zmp_margin=margin, zmp_inside=inside, double_support=ref.double_support,
-                              foot_force=readout.foot_force, pelvis_height=pelvis_height, tilt=tilt, force=force,
+                              foot_force=readout.foot_force, soles=data.site_xpos[jnp.asarray(ids.soles)],
+                              pelvis_height=pelvis_height, tilt=tilt, force=force,
                               valid=use)
             return (data, posture.pelvis_position, fallen, fall_time, stats), sample
 
@@ -361,13 +347,13 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, estimat
             record = Record(
                 time=t_k, support=out.support, support_side=out.support_side, next_footstep=out.next_footstep,
                 box_center=out.box_center, box_angle=out.box_angle, box_half=out.box_half, qpos=data.qpos,
-                mpc_status=out.status, mpc_failed=nxt.failed, **first,
+                mpc_status=out.status, mpc_failed=nxt.failed, compensation=out.compensation, **first,
             )
-        nc = _Carry(nxt, data, pelvis, fallen, fall_time, stats, est)
+        nc = _Carry(nxt, data, pelvis, fallen, fall_time, stats)
         return nc, record
 
     carry0 = _Carry(state0, data0, posture0.pelvis_position, jnp.asarray(False), jnp.asarray(-1.0, dtype),
-                    Stats.zeros(dtype), est0)
+                    Stats.zeros(dtype))
     final, record = jax.lax.scan(period_step, carry0, jnp.arange(K))
     s = final.stats
     ss_n, ds_n = jnp.maximum(s.ss[0], 1.0), jnp.maximum(s.ds[0], 1.0)
