@@ -6,6 +6,8 @@
   results/<config file stem>.
 * ``ismpc demo [--duration S] [--out DIR] [--dtype ...]`` does the same on the embedded HRP-4 preset
   (the Ch. 10 L-walk, 10 s); DIR defaults to results/demo.
+* ``ismpc simulate --config FILE --out DIR`` and ``ismpc render --out FILE.gif|.mp4`` couple IS-MPC to an MJX
+  humanoid and render a rollout (``ismpc_jax.sim.cli``).
 
 Only what the user passes is overridden (``--duration`` sets ``simulation.duration``). Exit status: 0
 when the gait stays feasible, 1 when its QP fails during the run, 2 for a bad config or bad
@@ -131,6 +133,9 @@ def build_parser() -> argparse.ArgumentParser:
     from ismpc_jax import sweep_cli  # sweeps and statistical verification (their imports stay lazy)
 
     sweep_cli.add_parsers(sub)
+    from ismpc_jax.sim import cli as sim_cli  # MJX rollouts; mujoco is imported only when one runs
+
+    sim_cli.add_parsers(sub)
     return parser
 
 
@@ -142,7 +147,12 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # noqa: BLE001 - the CLI reports errors in one line
         from ismpc_jax.config import ConfigError
 
-        if isinstance(exc, (ConfigError, FileNotFoundError, ValueError)):
+        render_error = ()
+        if getattr(args, "command", None) == "render":
+            from ismpc_jax.sim.render import RenderError  # no GL backend: the message names OSMesa/EGL
+
+            render_error = (RenderError,)
+        if isinstance(exc, (ConfigError, FileNotFoundError, ValueError) + render_error):
             print(f"ismpc: error: {exc}", file=sys.stderr)
             return 2
         raise

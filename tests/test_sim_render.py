@@ -28,7 +28,7 @@ def _render(trajectory, out, gl):
     env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
     if gl is not None:
         env["MUJOCO_GL"] = gl
-    code = "import sys; from ismpc_jax.sim import cli; sys.exit(cli.main(sys.argv[1:]))"
+    code = "import sys; from ismpc_jax import cli; sys.exit(cli.main(sys.argv[1:]))"  # the main `ismpc` CLI
     return subprocess.run([sys.executable, "-c", code, "render", "--trajectory", str(trajectory), "--robot", "nao",
                            "--out", str(out), "--fps", "20", "--width", "64", "--height", "48"],
                           env=env, capture_output=True, text=True, timeout=120)
@@ -78,3 +78,21 @@ def test_cli_parsers_and_overrides():
         cli._changes(["push_force=3"])
     args = parser.parse_args(["render", "--out", "x.gif", "--trajectory", "t.npz"])
     assert args.func is cli.render and args.fps == 30.0
+
+
+def test_ismpc_simulate_writes_trajectories_and_plots(tmp_path, capsys):
+    # through the main `ismpc` CLI: 0.1 s of the NAO walk, in process (float64 from conftest)
+    from ismpc_jax import cli as main_cli
+
+    out = tmp_path / "run"
+    assert main_cli.main(["simulate", "--config", "configs/mjx_nao_walk.toml", "--out", str(out), "--duration", "0.1",
+                          "--dtype", "float64"]) == 0
+    for name in ("config.toml", "trajectory.npz", "summary.json", "top_view.png", "time_series.png"):
+        assert (out / name).stat().st_size > 0, name
+    data = np.load(out / "trajectory.npz")
+    assert data["record_qpos"].shape == (10, 19) and not bool(data["fallen"])
+    assert "zmp_inside_fraction" in capsys.readouterr().out
+    # a bad override is one line and exit status 2
+    assert main_cli.main(["simulate", "--config", "configs/mjx_nao_walk.toml", "--out", str(out), "--set",
+                          "mjx.timestep=0.003"]) == 2
+    assert "mjx.timestep" in capsys.readouterr().err

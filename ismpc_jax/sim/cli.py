@@ -132,7 +132,7 @@ def add_parsers(subparsers) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Stand-alone entry point (``python -m ismpc_jax.sim.cli simulate ...``) until the main CLI wires these in."""
+    """Stand-alone entry point (``python -m ismpc_jax.sim.cli simulate ...``); ``ismpc simulate|render`` is the same."""
     parser = argparse.ArgumentParser(prog="ismpc")
     add_parsers(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(argv)
