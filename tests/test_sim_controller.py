@@ -175,3 +175,15 @@ def test_references_on_a_tilted_floor_and_their_ik():
     # warm-started from the answer, two iterations keep it there
     again = controller.joint_targets(rb.geometry, ref, floor, posture.pelvis_position, 2)
     np.testing.assert_allclose(again.com, ref.com, atol=2e-6)
+
+
+def test_persistent_forces_fade_in_from_their_onset():
+    opts = options.Mjx(force_constant=[2.0, -4.0], force_amplitude=[1.0, 0.0], force_frequency=0.5 * np.pi,
+                       force_onset=1.0, force_ramp=2.0)
+    f = lambda t: np.asarray(rollout.disturbance_force(opts, jnp.asarray(t)))  # noqa: E731
+    np.testing.assert_allclose(f(0.9), [0.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(f(2.0), [0.5 * (2.0 + np.sin(np.pi)), -2.0, 0.0], atol=1e-9)  # half way up the ramp
+    np.testing.assert_allclose(f(3.5), [2.0 + np.sin(1.75 * np.pi), -4.0, 0.0], atol=1e-9)
+    step = options.Mjx(force_constant=[3.0, 0.0], force_onset=1.0)  # no ramp: a step at the onset
+    np.testing.assert_allclose(np.asarray(rollout.disturbance_force(step, jnp.asarray(1.0))), [3.0, 0.0, 0.0])
+    np.testing.assert_allclose(np.asarray(rollout.disturbance_force(step, jnp.asarray(0.99))), [0.0, 0.0, 0.0])

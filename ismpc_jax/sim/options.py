@@ -86,9 +86,11 @@ class Mjx(_Section):
     push_direction: float = _traced(0.0, finite, "push azimuth [rad]")
     push_start: float = _traced(0.0, nonnegative, "push start time [s]")
     push_duration: float = _traced(0.1, nonnegative, "push duration [s]")
-    force_constant: np.ndarray = _traced([0.0, 0.0], vector(2), "constant world force (x, y) [N] from t = 0")
+    force_constant: np.ndarray = _traced([0.0, 0.0], vector(2), "constant world force (x, y) [N] from force_onset")
     force_amplitude: np.ndarray = _traced([0.0, 0.0], vector(2), "sinusoidal force amplitude (x, y) [N]: A sin(ω t)")
     force_frequency: float = _traced(0.0, nonnegative, "ω of the sinusoidal force [rad/s]")
+    force_onset: float = _traced(0.0, nonnegative, "time the constant and the sinusoidal force start [s]")
+    force_ramp: float = _traced(0.0, nonnegative, "time over which they fade in linearly after the onset [s]; 0: a step")
     slope: float = _traced(0.0, _quarter_turn, "ground slope [rad], downhill towards slope_direction")
     slope_direction: float = _traced(0.0, finite, "azimuth of the downhill direction [rad]")
     # --- model errors (traced): the controller keeps its nominal model

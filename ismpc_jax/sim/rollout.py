@@ -111,11 +111,15 @@ def _floor(opts: Mjx, dtype) -> controller.Floor:
 
 
 def disturbance_force(opts: Mjx, t: Array) -> Array:
-    """World force (3,) [N] on the torso at time t: the push pulse, the constant force and the sinusoid."""
+    """World force (3,) [N] on the torso at time t: the push pulse, and the constant force and sinusoid (faded in)."""
     t = jnp.asarray(t)
     on = (t >= opts.push_start) & (t < opts.push_start + opts.push_duration)
     push = jnp.where(on, opts.push_force, 0.0) * jnp.stack([jnp.cos(opts.push_direction), jnp.sin(opts.push_direction)])
-    xy = push + jnp.asarray(opts.force_constant) + jnp.asarray(opts.force_amplitude) * jnp.sin(opts.force_frequency * t)
+    # the persistent forces fade in over force_ramp from force_onset (as disturbances.from_config's onset and ramp)
+    since = t - opts.force_onset
+    fade = jnp.where(since < 0, 0.0, jnp.where(since >= opts.force_ramp, 1.0, since / jnp.maximum(opts.force_ramp, 1e-12)))
+    persistent = jnp.asarray(opts.force_constant) + jnp.asarray(opts.force_amplitude) * jnp.sin(opts.force_frequency * t)
+    xy = push + fade * persistent
     return jnp.concatenate([xy, jnp.zeros(1, xy.dtype)]).astype(t.dtype)
 
 
