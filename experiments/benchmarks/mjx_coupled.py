@@ -8,10 +8,15 @@ compile); the steady state is the median of ``--repeats`` runs. Target (issue 7)
 coupled >= 50 % of raw (the MPC and IK cost at most 1x raw stepping).
 
     python experiments/benchmarks/mjx_coupled.py                      # CPU, B = 1, 8, 64
-    python experiments/benchmarks/mjx_coupled.py --gpu                # CUDA, B = 1 … 4096
+    python experiments/benchmarks/mjx_coupled.py --gpu                # CUDA, B = 1024, 4096, 64, 1 (in that order)
     python experiments/benchmarks/mjx_coupled.py --robot hrp4 --batch 1 16
 
-Writes the Markdown table to stdout and to results/benchmarks/mjx_coupled[_gpu].md.
+Each batch size is compiled twice (raw, coupled), so compile time dominates short runs: the GPU
+defaults (4 batch sizes, 50 MPC periods, 3 repeats) and ``--budget`` (default 240 s on the GPU) keep
+the whole run within about 5 minutes; a batch size that would not fit in what is left of the budget
+is skipped and listed as such. Rows are printed as they complete, and the Markdown table
+(results/benchmarks/mjx_coupled[_gpu].md) is rewritten after every row, so an interrupted run keeps
+what it measured.
 """
 
 from __future__ import annotations
@@ -32,9 +37,11 @@ def parse(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--gpu", action="store_true", help="run on a CUDA GPU (JAX with CUDA); default CPU")
     p.add_argument("--robot", choices=tuple(CONFIGS), default="nao")
-    p.add_argument("--batch", type=int, nargs="+", help="batch sizes (default CPU: 1 8 64; GPU: 1 16 64 256 1024 4096)")
-    p.add_argument("--periods", type=int, default=None, help="MPC periods per run (default CPU 20, GPU 100)")
-    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--batch", type=int, nargs="+", help="batch sizes (default CPU: 1 8 64; GPU: 1 64 1024 4096)")
+    p.add_argument("--periods", type=int, default=None, help="MPC periods per run (default CPU 20, GPU 50)")
+    p.add_argument("--repeats", type=int, default=None, help="timed runs per batch size (default CPU 5, GPU 3)")
+    p.add_argument("--budget", type=float, default=None,
+                   help="wall-time budget [s] for all batch sizes (default: none on the CPU, 240 on the GPU)")
     p.add_argument("--out", type=Path, default=None, help="Markdown file (default results/benchmarks/mjx_coupled[_gpu].md)")
     return p.parse_args(argv)
 
@@ -61,7 +68,7 @@ def main(argv=None) -> int:
     jax.config.update("jax_platforms", "cuda" if args.gpu else "cpu")
     try:
         device = jax.devices()[0]
-    except RuntimeError as exc:
+    except Exception as exc:  # noqa: BLE001 - RuntimeError, or an AssertionError from JAX when no backend initialised
         print(f"mjx_coupled: no {'CUDA GPU' if args.gpu else 'CPU'} device for JAX ({exc}); for --gpu install "
               "jax[cuda12] on a machine with an NVIDIA GPU", file=sys.stderr)
         return 2
@@ -69,10 +76,16 @@ def main(argv=None) -> int:
     import numpy as np
     from mujoco import mjx
 
+    from ismpc_jax._pytree import replace
     from ismpc_jax.sim import controller, options, rollout
 
-    batches = args.batch or ([1, 16, 64, 256, 1024, 4096] if args.gpu else [1, 8, 64])
-    periods = args.periods or (100 if args.gpu else 20)
+    # on the GPU the target sizes (B >= 1024) come first, so that the budget never skips them
+    batches = args.batch or ([1024, 4096, 64, 1] if args.gpu else [1, 8, 64])
+    periods = args.periods or (50 if args.gpu else 20)
+    repeats = args.repeats or (3 if args.gpu else 5)
+    budget = args.budget if args.budget is not None else (240.0 if args.gpu else float("inf"))
+    out_path = args.out or ROOT / "results" / "benchmarks" / f"mjx_coupled{'_gpu' if args.gpu else ''}.md"
+    out_path.parent.mkdir(parents=True, exist_ok=True)
     cfg, opts = options.load(CONFIGS[args.robot])
     opts = options.from_dict({"record": False}, base=opts)
     rb = rollout.robot(cfg.robot.name)
@@ -101,14 +114,43 @@ def main(argv=None) -> int:
 
         return jax.vmap(one)(opts_b)
 
-    rows = []
+    def table(rows, skipped) -> str:
+        lines = [
+            f"# MJX coupled loop vs raw MJX ({'GPU' if args.gpu else 'CPU'})",
+            "",
+            machine(jax, device),
+            "",
+            f"Robot {cfg.robot.name} ({CONFIGS[args.robot].name}): MPC period {cfg.mpc.period} s, C = {cfg.mpc.control_samples}, "
+            f"physics timestep {opts.timestep} s ({n_sub} substeps), {periods} MPC periods = {env_steps} env-steps per instance "
+            f"per run, dtype {jnp.dtype(dtype).name}, IK iterations {opts.ik_iterations}. Median of {repeats} runs; "
+            "compile (lower + compile) timed separately. Coupled/raw is the throughput ratio (target >= 50 % at B >= 1024 on a GPU).",
+            "",
+            "| B | raw env-steps/s | coupled env-steps/s | coupled/raw | raw run [ms] | coupled run [ms] | raw compile [s] | coupled compile [s] | MPC failed / fallen |",
+            "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        ]
+        for r in sorted(rows, key=lambda r: r["B"]):
+            lines.append(f"| {r['B']} | {r['raw']:.3g} | {r['coupled']:.3g} | {r['ratio']:.1%} | {r['raw_ms']:.1f} | "
+                         f"{r['coupled_ms']:.1f} | {r['raw_compile']:.1f} | {r['coupled_compile']:.1f} | {r['failed']} / {r['fallen']} |")
+        if skipped:
+            lines += ["", f"Skipped for the time budget ({budget:.0f} s): B = {', '.join(map(str, skipped))}."]
+        return "\n".join(lines) + "\n"
+
+    rows, skipped = [], []
+    began, last_cost = time.perf_counter(), 0.0
     for B in batches:
+        elapsed = time.perf_counter() - began
+        # the next batch costs at least what the last one did (compiles dominate; runs grow with B)
+        if rows and elapsed + 1.5 * last_cost > budget:
+            skipped.append(B)
+            print(f"B={B}: skipped (budget {budget:.0f} s, {elapsed:.0f} s used)", file=sys.stderr, flush=True)
+            continue
+        batch_began = time.perf_counter()
         # instances differ (small pushes at different times), so the batch is not B copies of one problem
         rng = np.random.default_rng(B)
-        batch = options.stack([options.from_dict({"push_force": float(f), "push_start": float(s), "push_direction": float(d)},
-                                                 base=opts)
-                               for f, s, d in zip(rng.uniform(0, 2, B), rng.uniform(0, 0.1, B), rng.uniform(-np.pi, np.pi, B))])
-        batch = jax.device_put(jax.tree.map(lambda x: jnp.asarray(x, dtype), batch), device)
+        batch = jax.tree.map(lambda x: np.broadcast_to(np.asarray(x, dtype), (B,) + np.shape(x)), opts)
+        batch = replace(batch, push_force=rng.uniform(0, 2, B).astype(dtype), push_start=rng.uniform(0, 0.1, B).astype(dtype),
+                        push_direction=rng.uniform(-np.pi, np.pi, B).astype(dtype))
+        batch = jax.device_put(batch, device)
         result = {}
         for name, fn in (("raw", raw), ("coupled", coupled)):
             t0 = time.perf_counter()
@@ -116,7 +158,7 @@ def main(argv=None) -> int:
             compile_s = time.perf_counter() - t0
             jax.block_until_ready(compiled(batch))  # warm-up
             times = []
-            for _ in range(args.repeats):
+            for _ in range(repeats):
                 t0 = time.perf_counter()
                 out = jax.block_until_ready(compiled(batch))
                 times.append(time.perf_counter() - t0)
@@ -129,29 +171,15 @@ def main(argv=None) -> int:
                          raw_compile=result["raw"]["compile"], coupled_compile=result["coupled"]["compile"],
                          failed=int(np.sum(np.asarray(summary.mpc_failed))), fallen=int(np.sum(np.asarray(summary.fallen)))))
         r = rows[-1]
-        print(f"B={B}: raw {r['raw']:.3g} env-steps/s, coupled {r['coupled']:.3g} ({r['ratio']:.1%})", file=sys.stderr, flush=True)
+        last_cost = time.perf_counter() - batch_began
+        print(f"B={B}: raw {r['raw']:.3g} env-steps/s, coupled {r['coupled']:.3g} ({r['ratio']:.1%}); "
+              f"compile raw {r['raw_compile']:.0f} s, coupled {r['coupled_compile']:.0f} s; {last_cost:.0f} s for this B",
+              file=sys.stderr, flush=True)
+        out_path.write_text(table(rows, skipped))
 
-    lines = [
-        f"# MJX coupled loop vs raw MJX ({'GPU' if args.gpu else 'CPU'})",
-        "",
-        machine(jax, device),
-        "",
-        f"Robot {cfg.robot.name} ({CONFIGS[args.robot].name}): MPC period {cfg.mpc.period} s, C = {cfg.mpc.control_samples}, "
-        f"physics timestep {opts.timestep} s ({n_sub} substeps), {periods} MPC periods = {env_steps} env-steps per instance "
-        f"per run, dtype {jnp.dtype(dtype).name}, IK iterations {opts.ik_iterations}. Median of {args.repeats} runs; "
-        "compile (lower + compile) timed separately. Coupled/raw is the throughput ratio (target >= 50 % at B >= 1024 on a GPU).",
-        "",
-        "| B | raw env-steps/s | coupled env-steps/s | coupled/raw | raw run [ms] | coupled run [ms] | raw compile [s] | coupled compile [s] | MPC failed / fallen |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    for r in rows:
-        lines.append(f"| {r['B']} | {r['raw']:.3g} | {r['coupled']:.3g} | {r['ratio']:.1%} | {r['raw_ms']:.1f} | "
-                     f"{r['coupled_ms']:.1f} | {r['raw_compile']:.1f} | {r['coupled_compile']:.1f} | {r['failed']} / {r['fallen']} |")
-    text = "\n".join(lines) + "\n"
+    text = table(rows, skipped)
     print(text)
-    out = args.out or ROOT / "results" / "benchmarks" / f"mjx_coupled{'_gpu' if args.gpu else ''}.md"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(text)
+    out_path.write_text(text)
     return 0
 
 
