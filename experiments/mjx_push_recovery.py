@@ -1,14 +1,19 @@
 """Push-recovery map: the largest survivable push against its direction and the gait phase, per scheme.
 
 Each scheme is an MJX experiment config (``--scheme NAME=FILE``, repeatable; default: fixed footsteps,
-configs/mjx_nao_push_recovery.toml). All (direction, phase) instances of a scheme run in one vmapped
-rollout; the push force is bisected per instance between a survived and a fallen value (``--iterations``
-rounds). Survival: no fall and no MPC failure until the end of the run. The push lasts
-``mjx.push_duration``; the map reports the impulse F × duration [N s].
+configs/mjx_nao_push_recovery.toml, against automatic footstep placement, configs/mjx_nao_push_recovery_afp.toml;
+both open loop with the observer of Sect. 7.5, so that the MPC learns of the push from the measured CoM and
+ZMP). All (direction, phase) instances of a scheme run in one compiled, vmapped rollout; the push force is
+bisected per instance between a survived and a fallen value (``--iterations`` rounds). Survival: no fall
+and no MPC failure until the end of the run. The push lasts ``mjx.push_duration``; the map reports the
+impulse F × duration [N s]. The default grid (4 directions × 2 phases, 5 rounds) is reduced to fit a
+loaded 2-core CPU (about 15 min); ``--directions 8 --phases 0 0.25 0.5 0.75 --iterations 6`` is the full one.
 
-Writes results/mjx_push_recovery/{push_map.png, push_map.md, push_map.npz, config_<scheme>.toml}.
+Writes results/mjx_push_recovery/{push_map.png, push_map.md, push_map.npz, config_<scheme>.toml}. Exit 1
+when some instance survives the upper bracket or the unpushed walk does not survive (the map would be
+meaningless), else 0.
 
-    python experiments/mjx_push_recovery.py [--directions 8] [--phases 0 0.25 0.5 0.75] [--iterations 6]
+    python experiments/mjx_push_recovery.py [--directions 4] [--phases 0.25 0.75] [--iterations 5]
 """
 
 from __future__ import annotations
@@ -25,12 +30,12 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scheme", action="append", metavar="NAME=FILE",
                    help="scheme name and its config (default: 'fixed footsteps'=configs/mjx_nao_push_recovery.toml)")
-    p.add_argument("--directions", type=int, default=8, help="push azimuths, evenly spaced from 0 (forward)")
-    p.add_argument("--phases", type=float, nargs="+", default=[0.0, 0.25, 0.5, 0.75],
+    p.add_argument("--directions", type=int, default=4, help="push azimuths, evenly spaced from 0 (forward)")
+    p.add_argument("--phases", type=float, nargs="+", default=[0.25, 0.75],
                    help="phases of the pushed step (0: its single support starts; ds_end: 1)")
     p.add_argument("--step", type=int, default=3, help="index of the pushed support phase (0: initial double support)")
     p.add_argument("--max-force", type=float, default=None, help="upper bracket [N] (default: 2 m g)")
-    p.add_argument("--iterations", type=int, default=6, help="bisection rounds")
+    p.add_argument("--iterations", type=int, default=5, help="bisection rounds")
     p.add_argument("--out", type=Path, default=ROOT / "results")
     args = p.parse_args(argv)
 
@@ -39,12 +44,14 @@ def main(argv=None) -> int:
 
     from ismpc_jax.sim import options, plots, rollout
 
-    schemes = [s.split("=", 1) for s in (args.scheme or [f"fixed footsteps={ROOT / 'configs' / 'mjx_nao_push_recovery.toml'}"])]
+    default = [f"fixed footsteps={ROOT / 'configs' / 'mjx_nao_push_recovery.toml'}",
+               f"automatic placement={ROOT / 'configs' / 'mjx_nao_push_recovery_afp.toml'}"]
+    schemes = [s.split("=", 1) for s in (args.scheme or default)]
     out = args.out / "mjx_push_recovery"
     out.mkdir(parents=True, exist_ok=True)
     directions = 2 * np.pi * np.arange(args.directions) / args.directions
     phases = np.asarray(args.phases)
-    largest, log = {}, []
+    largest, log, problems = {}, [], []
     for name, path in schemes:
         cfg, opts = options.load(path)
         slug = "".join(c if c.isalnum() else "_" for c in name)
@@ -59,20 +66,24 @@ def main(argv=None) -> int:
         grid_dir = np.broadcast_to(directions[None, :], lo.shape)
 
         def survives(force):
-            batch = options.stack([
-                options.from_dict({"push_force": float(f), "push_direction": float(d), "push_start": float(s)}, base=opts)
-                for f, d, s in zip(force.ravel(), grid_dir.ravel(), grid_start.ravel())])
-            summary = run(batch)
-            return np.asarray(summary.survived).reshape(force.shape)
+            # one more instance, unpushed: the map is meaningless unless the plain walk survives
+            rows = [(float(f), float(d), float(s)) for f, d, s in zip(force.ravel(), grid_dir.ravel(), grid_start.ravel())]
+            batch = options.stack([options.from_dict({"push_force": f, "push_direction": d, "push_start": s}, base=opts)
+                                   for f, d, s in rows + [(0.0, 0.0, 0.0)]])
+            survived = np.asarray(run(batch).survived)
+            return survived[:-1].reshape(force.shape), bool(survived[-1])
 
         t0 = time.perf_counter()
-        top = survives(hi)
+        top, unpushed = survives(hi)
         if top.any():
-            print(f"{name}: {int(top.sum())} instances survive the upper bracket {hi.max():.0f} N; raise --max-force", file=sys.stderr)
+            problems.append(f"{name}: {int(top.sum())} instances survive the upper bracket {hi.max():.0f} N; raise --max-force")
         for _ in range(args.iterations):
             mid = (lo + hi) / 2
-            ok = survives(mid)
+            ok, walked = survives(mid)
+            unpushed &= walked
             lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+        if not unpushed:
+            problems.append(f"{name}: the unpushed walk did not survive")
         wall = time.perf_counter() - t0
         duration = float(opts.push_duration)
         largest[name] = lo * duration
@@ -95,10 +106,13 @@ def main(argv=None) -> int:
         for k, phase in enumerate(phases):
             lines.append(f"| {phase:g} | " + " | ".join(f"{v:.2f}" for v in largest[name][k]) + " |")
         lines.append("")
-    text = "\n".join(lines)
+    lines += [f"Problem: {p}" for p in problems]
+    text = "\n".join(lines) + "\n"
     (out / "push_map.md").write_text(text)
     print(text)
-    return 0
+    for p in problems:
+        print(p, file=sys.stderr)
+    return 1 if problems else 0
 
 
 if __name__ == "__main__":
