@@ -61,7 +61,8 @@ def main(argv=None) -> int:
         mass = float(cfg.robot.mass)
         lo = np.zeros((phases.size, directions.size))
         hi = np.full_like(lo, args.max_force or 2 * mass * 9.81)
-        run = jax.jit(jax.vmap(lambda o: rollout.rollout(rollout.robot(cfg.robot.name), cfg, o).summary))
+        rb = rollout.robot(cfg.robot.name)  # loaded outside the trace (it is cached)
+        run = jax.jit(jax.vmap(lambda o, cfg=cfg: rollout.rollout(rb, cfg, o).summary))
         grid_start = np.broadcast_to(starts[:, None], lo.shape)
         grid_dir = np.broadcast_to(directions[None, :], lo.shape)
 
