@@ -88,20 +88,20 @@ def main(argv=None) -> int:
         wall = time.perf_counter() - t0
         duration = float(opts.push_duration)
         largest[name] = lo * duration
-        log.append((name, path, wall, duration, starts))
+        log.append((name, path, wall, duration, starts, float(args.max_force or 2 * mass * 9.81)))
         print(f"{name}: {lo.size} instances × {args.iterations + 1} rollouts in {wall:.0f} s", file=sys.stderr)
 
     np.savez(out / "push_map.npz", directions=directions, phases=phases,
              **{f"impulse_{''.join(c if c.isalnum() else '_' for c in k)}": v for k, v in largest.items()})
     plots.save(plots.push_map(directions, phases, largest), out / "push_map.png")
     lines = ["# Push-recovery map: largest survivable push impulse [N s]", ""]
-    for name, path, wall, duration, starts in log:
+    for name, path, wall, duration, starts, bracket in log:
         cfg, _ = options.load(path)
         lines += [f"## {name} ({Path(path).name})", "",
                   f"Robot {cfg.robot.name}, push of {duration} s on the torso in support phase {args.step} "
                   f"(starts {', '.join(f'{s:.3f}' for s in starts)} s for phases {', '.join(f'{p:g}' for p in phases)}); "
-                  f"bisection, {args.iterations} rounds (resolution {2 * float(cfg.robot.mass) * 9.81 * duration / 2 ** args.iterations:.3g} N s "
-                  f"with the default bracket); {wall:.0f} s wall.", "",
+                  f"bisection in [0, {bracket:.0f}] N, {args.iterations} rounds (resolution {bracket * duration / 2 ** args.iterations:.3g} N s); "
+                  f"{wall:.0f} s wall.", "",
                   "| phase \\ direction [deg] | " + " | ".join(f"{np.degrees(d):.0f}" for d in directions) + " |",
                   "|---|" + "---:|" * directions.size]
         for k, phase in enumerate(phases):
