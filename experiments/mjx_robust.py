@@ -16,7 +16,9 @@ with the same restriction), and observer_unrestricted (as in the thesis, no rest
 asserted; in MJX its MPC fails as ŵ rises, see results). Each scheme is one compiled rollout vmapped over the four
 scenarios. Outcome (exit 1 otherwise), as in the thesis: nominal loses balance or its MPC in every scenario;
 robust survives push and slope; observer survives the constant and the sinusoidal force, and its ŵ tracks
-the true w of the constant force (mean over the last 2 s within 25 %).
+the constant force's LIP-equivalent w (mean over the last 2 s within 25 %): the force acts at the torso's
+centre of mass, h_torso above the floor, so its moment moves the ZMP as w = (F/m) h_torso / z̄_c would
+(h_torso / z̄_c ≈ 1.43 for the MJX NAO).
 
 Writes results/mjx_robust/{mjx_robust.png, mjx_robust.npz, mjx_robust.md, config_<scheme>.toml}.
 
@@ -102,7 +104,10 @@ def main(argv=None) -> int:
     t = np.asarray(rec.time)[k_const]
     late = t >= t[-1] - 2.0
     w_hat = np.asarray(rec.compensation)[k_const][late].mean(axis=0)
-    w_true = np.asarray(SCENARIOS["constant"]["force_constant"]) / mass
+    # the force acts at the torso's centre of mass, above the robot's: its moment shifts the ZMP as a LIP
+    # disturbance w = (F/m) h_torso / z_c would (the observer sees that); h from the run's own posture
+    lever = _lever_ratio(base_cfg.robot.name, np.asarray(rec.qpos)[k_const][len(t) // 2])
+    w_true = lever * np.asarray(SCENARIOS["constant"]["force_constant"]) / mass
     tracking = float(np.linalg.norm(w_hat - w_true) / np.linalg.norm(w_true))
 
     checks = []
@@ -111,7 +116,7 @@ def main(argv=None) -> int:
     for scheme, must in MUST_SURVIVE.items():
         for n in must:
             checks.append((f"{scheme} survives ({n})", outcome(scheme, names.index(n))["survived"]))
-    checks.append((f"observer's ŵ tracks the constant force's w within 25 % ({tracking:.1%})", tracking <= 0.25))
+    checks.append((f"observer's ŵ tracks the constant force's LIP-equivalent w within 25 % ({tracking:.1%})", tracking <= 0.25))
 
     poles = ", ".join(f"{p:g}" for p in np.asarray(base_cfg.robust.observer_poles))
     lines = ["# MJX analogues of Figs 7.4–7.7 (NAO-like, 6 s, open loop)", "",
@@ -124,7 +129,8 @@ def main(argv=None) -> int:
             lines.append(f"| {n} | {scheme} | {'yes' if o['survived'] else 'no'} | "
                          f"{o['fall_time']:.2f} | {o['mpc_failed_time']:.2f} | {o['inside']:.3f} |".replace("-1.00", "–"))
     lines += ["", f"Observer, constant force: mean ŵ over the last 2 s = ({w_hat[0]:.3f}, {w_hat[1]:.3f}) m/s², "
-              f"true w = ({w_true[0]:.3f}, {w_true[1]:.3f}) m/s².", ""]
+              f"LIP-equivalent w of the torso force = ({w_true[0]:.3f}, {w_true[1]:.3f}) m/s² "
+              f"(F/m × h_torso/z_c, lever ratio {lever:.3f}).", ""]
     lines += [f"- {'met' if ok else 'NOT met'}: {text}" for text, ok in checks]
     lines += [""] + [f"- {x}" for x in log]
     text = "\n".join(lines) + "\n"
@@ -135,6 +141,21 @@ def main(argv=None) -> int:
     ok = all(c for _, c in checks)
     print("outcome:", "met" if ok else "NOT met")
     return 0 if ok else 1
+
+
+def _lever_ratio(robot: str, qpos: np.ndarray) -> float:
+    """Height of the torso's (pelvis body's) centre of mass over the whole-body CoM height at posture qpos."""
+    import mujoco
+
+    from ismpc_jax.sim import model
+
+    m = model.load_mj_model(robot)
+    d = mujoco.MjData(m)
+    d.qpos[:] = qpos
+    mujoco.mj_kinematics(m, d)
+    mujoco.mj_comPos(m, d)
+    pelvis = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "pelvis")
+    return float(d.xipos[pelvis][2] / d.subtree_com[0][2])
 
 
 def _figure(results, names, mass):

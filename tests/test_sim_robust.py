@@ -47,8 +47,8 @@ def test_the_observer_estimates_an_unknown_force_from_the_measurements(fixed):
     w_hat = np.stack([rec.compensation[i, window[i]].mean(axis=0) for i in range(2)])  # (instance, axis)
     assert np.all(np.abs(w_hat[0]) < 0.15)
     assert abs(w_hat[1, 0]) < 0.15
-    # the right sign and size: the measured ZMP of the position-controlled robot moves more than w / η² under
-    # a torso force (measured: ŵ ≈ 1.45 F/m at 4.5 N), dynamics the LIP lacks (Sect. 7.6 notes the same)
+    # the right sign and size: the force acts at the torso's centre of mass, 1.43 times higher than the robot's,
+    # so its moment moves the measured ZMP as w ≈ 1.43 F/m would (measured: ŵ ≈ 1.45 F/m at 4.5 N)
     assert 0.7 < w_hat[1, 1] / (FORCE / mass) < 2.0
 
 
