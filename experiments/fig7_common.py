@@ -18,6 +18,9 @@ ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
 TOL = 1e-6  # [m] x_u inside/outside the feasibility region
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import load, results_dir, write_config  # noqa: E402,F401  (shared with the Ch. 5 scripts)
+
 
 def parse_args(description: str, argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=description)
@@ -27,26 +30,6 @@ def parse_args(description: str, argv: list[str] | None = None) -> argparse.Name
 
     jax.config.update("jax_enable_x64", True)
     return args
-
-
-def results_dir(out: Path, name: str) -> Path:
-    path = Path(out) / name
-    path.mkdir(parents=True, exist_ok=True)
-    return path
-
-
-def load(name: str, changes: Mapping[str, Any] | None = None):
-    """configs/<name>.toml with dotted-key overrides."""
-    from ismpc_jax import config
-
-    cfg = config.load(CONFIGS / f"{name}.toml")
-    return config.override(cfg, dict(changes)) if changes else cfg
-
-
-def write_config(path: Path, cfg) -> None:
-    from ismpc_jax import config
-
-    Path(path).write_text(config.to_toml(cfg))
 
 
 _SIM = None
