@@ -128,7 +128,7 @@ def test_every_shipped_config_loads():
     for path in files:
         if "sweeps" in path.parts:
             continue  # sweep specs: tests/test_sweep.py loads them
-        sections = tomllib.loads(path.read_text())
+        sections = _sections(path)
         if "mjx" in sections:
             from ismpc_jax.sim import options
 
@@ -139,6 +139,15 @@ def test_every_shipped_config_loads():
             tune.load_spec(path)  # a tuning spec: base config, overrides and the optimizer
         else:
             config.load(path)
+
+
+def _sections(path):
+    """Top-level keys of a config file and of the files it extends (a preset parent adds none)."""
+    data = tomllib.loads(path.read_text())
+    parent = data.get("extends")
+    if isinstance(parent, str) and parent.endswith(".toml"):
+        return set(data) | _sections(path.parent / parent)
+    return set(data)
 
 
 def test_toml_round_trip_and_extends(tmp_path):
