@@ -309,9 +309,7 @@ def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array
     warm = _warm_start(cfg, state)
     if automatic:
         # footstep part: the footsteps chosen last time (already moved down a slot if the support changed)
-        fs = state.footsteps
-        last = jnp.concatenate([fs[:, 0], fs[:, 1]] + ([fs[:, 2]] if cfg.footstep_placement.orientations else []))
-        v0 = jnp.where(state.step > 0, last, built.reference)
+        v0 = jnp.where(state.step > 0, placement.variables(cfg, state.footsteps), built.reference)
         warm = qp.WarmStart(jnp.concatenate([warm.x[: 2 * C], v0]), None, warm.y)
     violation = jnp.zeros(2, state.lip.dtype)
     if slack_penalty > 0:

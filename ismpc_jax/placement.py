@@ -10,7 +10,7 @@ ZMP boxes shrink to d/√2 and keep the current support's orientation, the kinem
 is linearized with the ℓθ term, and |θ^j − θ^{j−1}| ≤ θ_max enters the QP. ``objective = "goal"``
 replaces the candidate tracking by the distance of the footsteps to a goal pose (walk-to).
 
-Variables v = (f_x (M), f_y (M)[, θ (M)]) for footstep slots 1…M of the plan (M static,
+Variables v = (f_x/δ (M), f_y/δ (M)[, θ (M)]) for footstep slots 1…M of the plan (M static,
 ``footstep_placement.max_moving``). A slot is fixed when its foot is already on the ground: the
 first support foot during the initial double support, and the landing foot of the current step
 after touchdown. Fixed slots are eliminated (their terms move into the bounds), not held by
@@ -31,7 +31,8 @@ from ismpc_jax.qp import structured
 from ismpc_jax.qp.bordered import BorderedZmpOperator, bordered_operator
 from ismpc_jax.timeline import Timeline, wrap_angle
 
-__all__ = ["PlacementQP", "footstep_weights", "build", "chosen_footsteps", "fixed_slots", "goal_heading", "sizes"]
+__all__ = ["PlacementQP", "footstep_weights", "build", "chosen_footsteps", "variables", "variable_units", "fixed_slots",
+           "goal_heading", "sizes"]
 
 _LOOSE = 1e-6  # relative ρ of rows that are switched off (infinite bounds)
 
@@ -44,7 +45,7 @@ class PlacementQP:
     q: Array
     l: Array
     u: Array
-    reference: Array  # x_ref: candidate footsteps and the midpoint ZMP velocities
+    reference: Array  # (n_v,) the footstep part of x_ref (the candidates, in the QP's units: ``variables``)
 
 
 def footstep_weights(tl: Timeline, C: int, M: int) -> tuple[Array, Array]:
@@ -170,10 +171,15 @@ def build(cfg: Config, plan: Plan, tl: Timeline, zmp: Array, weights: Array, sta
     lo_e, hi_e = lo_e - known, hi_e - known
     A_e = A_e * (~fixed_v)[None, :]
     E_e = jnp.concatenate(scale)
-    # column scaling: positions in units of δ (ZMP rows then have O(1) entries); orientations so that their
-    # scaled cost weight is 1, which keeps ADMM balanced for any orientation weight
+    # the QP's footstep variables are f/δ (``variable_units``); below, A_e, the costs and the reference are in
+    # those units. Column scaling in metres: positions in units of δ (ZMP rows then have O(1) entries), which
+    # in the QP's units is 1; orientations so that their scaled cost weight is 1, which keeps ADMM balanced for
+    # any orientation weight
+    unit = variable_units(cfg, dtype)
+    A_e = A_e * unit[None, :]
     theta_scale = 1.0 / jnp.sqrt(jnp.maximum(fp.orientation_weight, 1.0))
     D_v = jnp.concatenate([jnp.full((2 * M,), delta, dtype)] + ([jnp.full((M,), theta_scale, dtype)] if orient else []))
+    D_v = D_v / unit
     extra = E_e[:, None] * A_e * D_v[None, :]
     # costs: ½β‖f − f̂‖² (candidates) or ½β‖f − goal‖² (walk-to), ½β_θ‖θ − θ̂‖²
     beta = fp.weight
@@ -199,13 +205,13 @@ def build(cfg: Config, plan: Plan, tl: Timeline, zmp: Array, weights: Array, sta
         q_v = jnp.concatenate([q_f, -fp.orientation_weight * target_theta])
     else:
         cost_v, q_v = cost_f, q_f
+    cost_v, q_v = cost_v * unit**2, q_v * unit
     cost_scaled = base.c * D_v * cost_v * D_v
     op = bordered_operator(base, W_var, extra, cost_scaled, M, D_v, E_e, jnp.concatenate(rel_rho))
     q = jnp.concatenate([jnp.zeros(2 * C, dtype), q_v])
     l = jnp.concatenate([l_zmp, stability_rhs, lo_e])
     u = jnp.concatenate([u_zmp, stability_rhs, hi_e])
-    ref_v = jnp.concatenate([fixed_pose[:, 0], fixed_pose[:, 1]] + ([fixed_pose[:, 2]] if orient else []))
-    return PlacementQP(op, q, l, u, ref_v)
+    return PlacementQP(op, q, l, u, variables(cfg, fixed_pose))
 
 
 def sizes(cfg: Config) -> tuple[int, int]:
@@ -214,10 +220,31 @@ def sizes(cfg: Config) -> tuple[int, int]:
     return (3 * M, 3 * M) if cfg.footstep_placement.orientations else (2 * M, 2 * M)
 
 
+def variable_units(cfg: Config, dtype) -> Array:
+    """(n_v,) unit of each footstep variable of the QP: δ [s] for positions (they enter as f/δ [m/s]), 1 for θ.
+
+    In these units a footstep moved by δε shifts the ZMP rows as a ZMP velocity changed by ε over one sample
+    does, so the solver's unscaled tolerances (one ε for every entry of the dual residual) weigh the two
+    kinds of variable alike. In metres the footstep entries of the dual residual, β(f − f̂) + Aᵀy, would be
+    held 1/δ times tighter than the ZMP velocities' (an accuracy of ε/β m in f, far below what the ZMP rows
+    resolve): configs/nao.toml took 42.9 ADMM iterations per MPC step so (float32), 21.7 in these units (basic: 19.5).
+    """
+    M = cfg.footstep_placement.max_moving
+    delta = cfg.mpc.sampling_time
+    theta = [jnp.ones((M,), dtype)] if cfg.footstep_placement.orientations else []
+    return jnp.concatenate([jnp.full((2 * M,), delta, dtype)] + theta)
+
+
+def variables(cfg: Config, poses: Array) -> Array:
+    """The QP's footstep variables (n_v,) for footstep poses (M, 3) of slots 1…M (inverse of ``chosen_footsteps``)."""
+    parts = [poses[:, 0], poses[:, 1]] + ([poses[:, 2]] if cfg.footstep_placement.orientations else [])
+    return jnp.concatenate(parts) / variable_units(cfg, poses.dtype)
+
+
 def chosen_footsteps(cfg: Config, plan: Plan, x: Array) -> Array:
     """Footstep poses (M, 3) of slots 1…M from a solution x = (u, v)."""
     C, M = cfg.mpc.control_samples, cfg.footstep_placement.max_moving
-    v = x[2 * C:]
+    v = x[2 * C:] * variable_units(cfg, x.dtype)
     xy = v[: 2 * M].reshape(2, M).T
     theta = v[2 * M:3 * M] if cfg.footstep_placement.orientations else plan.pose[1:M + 1, 2]
     return jnp.concatenate([xy, theta[:, None]], axis=-1)

@@ -201,9 +201,7 @@ def _qp_and_warm(cfg, model, state):
     warm = ismpc._warm_start(cfg, state)
     if cfg.footstep_placement.automatic:
         built = ismpc.build_placement_qp(cfg, model, state, plan, tl)
-        fs = state.footsteps
-        last = jnp.concatenate([fs[:, 0], fs[:, 1]] + ([fs[:, 2]] if cfg.footstep_placement.orientations else []))
-        v0 = jnp.where(state.step > 0, last, built.reference)
+        v0 = jnp.where(state.step > 0, placement.variables(cfg, state.footsteps), built.reference)
         warm = qp.WarmStart(jnp.concatenate([warm.x[: 2 * C], v0]), None, warm.y)
         return built.op, built.q, built.l, built.u, jnp.concatenate([ref, built.reference]), warm
     op, q, l, u = ismpc.build_qp(cfg, model, state, tl)

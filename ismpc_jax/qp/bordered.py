@@ -134,9 +134,9 @@ class BorderedZmpOperator:
         n_u, n_v = self.n_u, self.extra.shape[1]
         C = self.base.C
         D_v = self.D_v
-        # ZMP rows on f: unscaled the footsteps enter as −R_iᵀ W_i f (scaled: E = 1/δ and D_f = δ cancel)
+        # ZMP rows on f: the scaled entries −R_iᵀ W_i, unscaled by the ZMP rows' E and the footstep columns' D
         cos, sin = self.base.cos, self.base.sin
-        Wd = self.W
+        Wd = self.W / (self.base.E[:C, None] * D_v[None, : self.M])
         A_f = jnp.zeros((self.m_base, n_v), A_u.dtype)
         A_f = A_f.at[:C, : self.M].set(-cos[:, None] * Wd).at[:C, self.M:2 * self.M].set(-sin[:, None] * Wd)
         A_f = A_f.at[C:2 * C, : self.M].set(sin[:, None] * Wd).at[C:2 * C, self.M:2 * self.M].set(-cos[:, None] * Wd)
