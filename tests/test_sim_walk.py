@@ -68,6 +68,18 @@ def test_short_walk_does_not_fall_and_its_zmp_stays_in_the_support_polygon(setup
     assert all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(walk))
 
 
+def test_the_record_holds_the_state_the_mpc_solved_from_and_the_measured_one(walk):
+    r = walk.record
+    mpc, measured = np.asarray(r.mpc_state), np.asarray(r.measured_state)
+    assert mpc.shape == measured.shape == (300, 2, 3)
+    # open loop: p_c*(t_k) starts from the MPC's own state; at t_0 the measurement is that state
+    np.testing.assert_allclose(np.asarray(r.com_reference)[:, :2], mpc[:, :, 0], atol=1e-12)
+    np.testing.assert_array_equal(measured[0], mpc[0])
+    # the measured CoM is the sensor CoM at t_k (one timestep old, moved on by its velocity)
+    np.testing.assert_allclose(measured[1:, :, 0], np.asarray(r.com)[1:, :2], atol=5e-4)
+    np.testing.assert_allclose(measured[1:, :, 1], np.asarray(r.com_velocity)[1:, :2], atol=0.05)
+
+
 def test_a_strong_push_makes_it_fall_and_the_fall_is_detected(pushed):
     s, r = pushed.summary, pushed.record
     assert bool(s.fallen) and not bool(s.survived)

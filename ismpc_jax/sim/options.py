@@ -67,9 +67,17 @@ class Mjx(_Section):
     section = "mjx"
     # --- physics and controller (static)
     timestep: float = _static(0.002, positive, "physics timestep [s]; must divide mpc period (substeps = period / timestep)")
+    # feedback: what replaces the MPC's own model state (x_c, ẋ_c, x_z) at t_k, blended by feedback_gain g:
+    # x ← x_model + g (x_measured − x_model). x_c is the sensor CoM one timestep old moved on by its velocity,
+    # ẋ_c the whole-body CoM velocity from cvel (not differenced, not filtered), x_z the CoP of the sole contacts.
+    # 'com' keeps x_z from the model (the MPC's input integral). Known limitation (measured, NAO walk, issue 7):
+    # both feedback modes make the QP infeasible within 0.2–1 s. The position servos lag the CoM reference by
+    # about kv/kp = 24 ms, more than the MPC period (10 ms): restarting p_c* from the lagging measurement every
+    # period loses that lag each time, and x_u drifts by ~0.5 mm per period out of the region of Prop. 4, whose
+    # margin in open loop is itself only 2.5 mm (y) / 6.6 mm (x) at times (record.mpc_state / measured_state).
     feedback: str = _static("none", choice(*FEEDBACK_MODES),
                             "MPC initial state: 'none' (open loop, the MPC's own LIP), 'com' (measured CoM position and "
-                            "velocity), 'com_zmp' (measured CoM and ZMP)")
+                            "velocity, the model's ZMP), 'com_zmp' (measured CoM and ZMP); see the comment above")
     ik_iterations: int = _static(2, positive_int, "CoM fixed-point iterations of the whole-body IK per physics step (warm started)")
     slope_mode: str = _static("gravity", choice(*SLOPE_MODES),
                               "how slope is made: 'gravity' tilts gravity over a flat floor; 'floor' tilts the floor and "

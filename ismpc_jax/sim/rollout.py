@@ -188,6 +188,8 @@ class Record:
     tilt: Array  # pelvis tilt [rad]
     force: Array  # (3,) disturbance force on the torso [N]
     compensation: Array  # (2,) w the MPC compensated in (7.3)/(7.4): 0, the known w, or the observer's ŵ [m/s²]
+    mpc_state: Array  # (2, 3) (x_c, ẋ_c, x_z) per axis the MPC solved from at t_k (after ``mjx.feedback``)
+    measured_state: Array  # (2, 3) the measured (x_c, ẋ_c, x_z) at t_k (the MPC's own state at t_0)
     qpos: Array  # (nq,)
     valid: Array  # bool: measured before any fall
     mpc_status: Array  # int32 qp.Status
@@ -351,7 +353,8 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
             record = Record(
                 time=t_k, support=out.support, support_side=out.support_side, next_footstep=out.next_footstep,
                 box_center=out.box_center, box_angle=out.box_angle, box_half=out.box_half, qpos=data.qpos,
-                mpc_status=out.status, mpc_failed=nxt.failed, compensation=out.compensation, **first,
+                mpc_status=out.status, mpc_failed=nxt.failed, compensation=out.compensation, mpc_state=state.lip,
+                measured_state=measured, **first,
             )
         nc = _Carry(nxt, data, pelvis, fallen, fall_time, stats)
         return nc, record
