@@ -69,12 +69,13 @@ class Mjx(_Section):
     timestep: float = _static(0.002, positive, "physics timestep [s]; must divide mpc period (substeps = period / timestep)")
     # feedback: what replaces the MPC's own model state (x_c, ẋ_c, x_z) at t_k, blended by feedback_gain g:
     # x ← x_model + g (x_measured − x_model). x_c is the sensor CoM one timestep old moved on by its velocity,
-    # ẋ_c the whole-body CoM velocity from cvel (not differenced, not filtered), x_z the CoP of the sole contacts.
-    # 'com' keeps x_z from the model (the MPC's input integral). Known limitation (measured, NAO walk, issue 7):
-    # both feedback modes make the QP infeasible within 0.2–1 s. The position servos lag the CoM reference by
-    # about kv/kp = 24 ms, more than the MPC period (10 ms): restarting p_c* from the lagging measurement every
-    # period loses that lag each time, and x_u drifts by ~0.5 mm per period out of the region of Prop. 4, whose
-    # margin in open loop is itself only 2.5 mm (y) / 6.6 mm (x) at times (record.mpc_state / measured_state).
+    # ẋ_c the whole-body CoM velocity from cvel (not differenced, not filtered), x_z the CoP of the sole contacts;
+    # 'com' keeps x_z from the model (the MPC's input integral). Known limitation (issue 7, measured on the NAO
+    # walk, experiments/results/mjx_feedback_diagnosis.md): both modes make the QP infeasible within 0.1–1 s at
+    # the gains tried (0.05–1). The position servos lag the CoM reference by about kv/kp = 24 ms, more than the MPC period
+    # (10 ms); restarting p_c* from the lagging measurement every period drops that lag each time, and x_u drifts
+    # ~0.5 mm per period out of the region of Prop. 4, whose margin is only 2.5 mm (y) / 6.6 mm (x) at times even
+    # in open loop. Record.mpc_state and Record.measured_state hold both states per step.
     feedback: str = _static("none", choice(*FEEDBACK_MODES),
                             "MPC initial state: 'none' (open loop, the MPC's own LIP), 'com' (measured CoM position and "
                             "velocity, the model's ZMP), 'com_zmp' (measured CoM and ZMP); see the comment above")
