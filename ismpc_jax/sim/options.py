@@ -71,11 +71,12 @@ class Mjx(_Section):
     # x ← x_model + g (x_measured − x_model). x_c is the sensor CoM one timestep old moved on by its velocity,
     # ẋ_c the whole-body CoM velocity from cvel (not differenced, not filtered), x_z the CoP of the sole contacts;
     # 'com' keeps x_z from the model (the MPC's input integral). Known limitation (issue 7, measured on the NAO
-    # walk, experiments/results/mjx_feedback_diagnosis.md): both modes make the QP infeasible within 0.1–1 s at
-    # the gains tried (0.05–1). The position servos lag the CoM reference by about kv/kp = 24 ms, more than the MPC period
-    # (10 ms); restarting p_c* from the lagging measurement every period drops that lag each time, and x_u drifts
-    # ~0.5 mm per period out of the region of Prop. 4, whose margin is only 2.5 mm (y) / 6.6 mm (x) at times even
-    # in open loop. Record.mpc_state and Record.measured_state hold both states per step.
+    # walk, experiments/results/mjx_feedback_diagnosis.md): both modes make the QP infeasible within 0.1–1 s at the
+    # gains tried (0.05–1). p_c* restarts from the measurement every period, and a position-controlled robot
+    # accelerates its CoM only through the tracking error that builds up against p_c*: the restart discards it, the
+    # measured ẋ_c misses the LIP's η²(x_c − x_z)δ each period, x_u drifts ~0.5 mm per period, the MPC moves its ZMP
+    # further back (positive feedback) and x_u leaves the region of Prop. 4 (its margin is only 2.5 mm (y) / 6.6 mm
+    # (x) at times even in open loop). Record.mpc_state and Record.measured_state hold both states per step.
     feedback: str = _static("none", choice(*FEEDBACK_MODES),
                             "MPC initial state: 'none' (open loop, the MPC's own LIP), 'com' (measured CoM position and "
                             "velocity, the model's ZMP), 'com_zmp' (measured CoM and ZMP); see the comment above")
