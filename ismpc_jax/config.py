@@ -776,16 +776,16 @@ def override(cfg: Config, changes: Mapping[str, Any]) -> Config:
     return from_dict(data, base=cfg)
 
 
-def stack(configs: list[Config]) -> Config:
-    """Stack configs that share every static field into one batched config (leading axis)."""
+def stack(configs: list[Config], what: str = "config") -> Config:
+    """Stack configs (or any config-like pytrees, named ``what`` in errors) that share every static field (leading axis)."""
     import jax
 
     if not configs:
-        raise ConfigError("stack: need at least one config")
+        raise ConfigError(f"stack: need at least one {what}")
     structure = jax.tree_util.tree_structure(configs[0])
     for i, c in enumerate(configs[1:], start=1):
         if jax.tree_util.tree_structure(c) != structure:
-            raise ConfigError(f"stack: config {i} differs from config 0 in a static field; batch only traced fields")
+            raise ConfigError(f"stack: {what} {i} differs from {what} 0 in a static field; batch only traced fields")
     return jax.tree.map(lambda *xs: np.stack([np.asarray(x, dtype=float) for x in xs]), *configs)
 
 

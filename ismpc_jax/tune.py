@@ -79,6 +79,7 @@ import numpy as np
 
 from ismpc_jax import config
 from ismpc_jax._pytree import is_static
+from ismpc_jax.sweep_spec import _flatten
 from ismpc_jax.config import Config, ConfigError
 
 __all__ = ["TuneError", "TuneSpec", "load_spec", "spec_from_dict", "conservativeness", "objective", "value_and_grad_fn",
@@ -210,17 +211,6 @@ def _traced_scalar(cfg: Config, path: str) -> None:
         raise _fail("params", path, "is a static field (it fixes shapes or the program); only traced fields can be tuned")
     if np.shape(getattr(sec, key)) != ():
         raise _fail("params", path, "is a vector; only scalar fields can be tuned")
-
-
-def _flatten(prefix: str, table: Mapping) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in table.items():
-        key = f"{prefix}.{k}" if prefix else k
-        if isinstance(v, Mapping):
-            out.update(_flatten(key, v))
-        else:
-            out[key] = v
-    return out
 
 
 def spec_from_dict(data: Mapping[str, Any], origin: Path | None = None) -> TuneSpec:

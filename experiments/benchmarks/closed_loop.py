@@ -658,14 +658,6 @@ def _osqp_version() -> str:
         return "(not installed)"
 
 
-def contention_notes(start: tuple, end: tuple, cores: int) -> list[str]:
-    if start[0] <= 0.5 * cores and end[0] <= 0.5 * cores + 1:
-        return []
-    return [f"Other processes shared the CPU: 1-minute load average {start[0]:.2f} at the start and {end[0]:.2f} at the "
-            f"end on {cores} cores (this run alone accounts for about 1–2). Timings carry that noise; compare ratios "
-            "within a run."]
-
-
 # ----------------------------------------------------------------------------------------
 # main
 # ----------------------------------------------------------------------------------------
@@ -723,13 +715,7 @@ def main(argv=None) -> None:
         jax.config.update("jax_enable_x64", True)
     dtype = jnp.float64 if args.x64 else jnp.float32
     cpu = jax.devices("cpu")[0]
-    if args.gpu:
-        try:
-            device = jax.devices("gpu")[0]
-        except RuntimeError as e:
-            raise SystemExit(f"--gpu: no CUDA device visible to JAX ({e})") from e
-    else:
-        device = cpu
+    device = common.bench_device(args.gpu)
     notes: list[str] = []
     if not osqp_available():
         notes.append("OSQP (or SciPy) is not installed: the OSQP columns are '–'.")
@@ -757,7 +743,7 @@ def main(argv=None) -> None:
             measure_batched(scheme, args, device, cpu, rows, save)
     info["wall time of the run"] = f"{time.perf_counter() - started:.0f} s"
     info["load average at end (1, 5, 15 min)"] = ", ".join(f"{v:.2f}" for v in os.getloadavg())
-    notes += contention_notes(load_start, os.getloadavg(), cores)
+    notes += common.contention_notes(load_start, os.getloadavg(), cores)
     text, md, js = save()
     print(text)
     print(f"\nwrote {md} and {js}")

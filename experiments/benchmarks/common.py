@@ -140,3 +140,21 @@ def write_report(path: Path, markdown: str, data: dict) -> tuple[Path, Path]:
     json_path = path.with_suffix(".json")
     json_path.write_text(json.dumps(_jsonable(data), indent=1))
     return path, json_path
+
+
+def bench_device(gpu: bool) -> jax.Device:
+    """The first CUDA device with ``--gpu`` (a clear exit without one), else the CPU."""
+    if not gpu:
+        return jax.devices("cpu")[0]
+    try:
+        return jax.devices("gpu")[0]
+    except RuntimeError as e:
+        raise SystemExit(f"--gpu: no CUDA device visible to JAX ({e})") from e
+
+
+def contention_notes(start: tuple, end: tuple, cores: int = 1) -> list[str]:
+    """A warning when other work shared the CPU (this run itself keeps the 1-minute load near ``cores``/2)."""
+    if start[0] <= 0.5 * cores and end[0] <= 0.5 * cores + 1:
+        return []
+    return [f"Other processes shared the CPU: 1-minute load average {start[0]:.2f} at the start and {end[0]:.2f} at the "
+            f"end on {cores} core(s) in use. Timings carry that noise; compare ratios within a run."]

@@ -929,27 +929,13 @@ def settings_notes(args, variants: list[Variant]) -> list[str]:
     return lines
 
 
-def contention_notes(start: tuple, end: tuple) -> list[str]:
-    """A warning when other work shared the CPU: this run itself keeps the 1-minute load near 1."""
-    if start[0] <= 0.5 and end[0] <= 1.5:
-        return []
-    return [f"Other processes shared the CPU: 1-minute load average {start[0]:.2f} at the start and {end[0]:.2f} at "
-            f"the end (this run alone accounts for about 1). Timings carry that noise; compare ratios within a run."]
-
-
 def main(argv=None) -> None:
     args = parse_args(argv)
     if args.x64:
         jax.config.update("jax_enable_x64", True)
     dtype = jnp.float64 if args.x64 else jnp.float32
     cpu = jax.devices("cpu")[0]
-    if args.gpu:
-        try:
-            batch_device = jax.devices("gpu")[0]
-        except RuntimeError as e:
-            raise SystemExit(f"--gpu: no CUDA device visible to JAX ({e})") from e
-    else:
-        batch_device = cpu
+    batch_device = common.bench_device(args.gpu)
     variants = our_variants(args)
     peers, notes = available_peers(args.eps)
     if not Osqp.available():
@@ -986,7 +972,7 @@ def main(argv=None) -> None:
             save()
     info["wall time of the run"] = f"{time.perf_counter() - started:.0f} s"
     info["load average at end (1, 5, 15 min)"] = ", ".join(f"{v:.2f}" for v in os.getloadavg())
-    notes += contention_notes(load_start, os.getloadavg())
+    notes += common.contention_notes(load_start, os.getloadavg())
     text, md, js = save()
     print(text)
     print(f"\nwrote {md} and {js}")

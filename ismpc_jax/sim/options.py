@@ -252,13 +252,6 @@ def override(cfg: Config, opts: Mjx, changes: Mapping[str, Any]) -> tuple[Config
 
 def stack(options: list[Mjx]) -> Mjx:
     """Stack options that share every static field into one batched Mjx (leading axis on traced leaves)."""
-    import jax
+    return config.stack(options, what="Mjx")
 
-    if not options:
-        raise ConfigError("stack: need at least one Mjx")
-    structure = jax.tree_util.tree_structure(options[0])
-    for i, o in enumerate(options[1:], start=1):
-        if jax.tree_util.tree_structure(o) != structure:
-            raise ConfigError(f"stack: Mjx {i} differs from Mjx 0 in a static field; batch only traced fields")
-    return jax.tree.map(lambda *xs: np.stack([np.asarray(x, dtype=float) for x in xs]), *options)
 
