@@ -43,6 +43,27 @@ def test_soft_rows_are_exact_when_feasible_and_measure_the_violation_when_not():
         assert float(soft.violation(sol.x, 1, 1)[0]) == pytest.approx(s_star, abs=1e-7)
 
 
+def test_soft_qp_vmaps_and_its_violation_has_the_finite_difference_gradient():
+    """The softened QP under vmap equals one solve per b, and d s / d b (implicit differentiation) matches central differences."""
+    P, q, A = jnp.eye(1), jnp.zeros(1), jnp.array([[1.0], [1.0]])
+    settings = Solver(eps_abs=1e-10, eps_rel=1e-10, max_iter=20000)
+
+    def slack(b):
+        sol = qp.solve(*soft.soften(P, q, A, jnp.stack([0.0, b]), jnp.stack([1.0, b]), 1, 10.0, 1.0), settings)
+        return soft.violation(sol.x, 1, 1)[0]
+
+    bs = jnp.array([0.5, 1.5, 2.0])
+    batched = jax.jit(jax.vmap(slack))(bs)
+    one = jax.jit(slack)
+    np.testing.assert_allclose(batched, [float(one(b)) for b in bs], atol=1e-9)
+    grad = jax.jit(jax.grad(slack))
+    h = 1e-5
+    for b in (1.5, 2.0):  # violating: the slack moves one-for-one with b
+        fd = (float(one(b + h)) - float(one(b - h))) / (2 * h)
+        assert float(grad(b)) == pytest.approx(fd, abs=1e-4)
+        assert abs(fd) == pytest.approx(1.0, abs=1e-4)
+
+
 def test_gradient_in_r_matches_central_differences(problem):
     """d J / d r through the slack-relaxed loop (implicit differentiation of each QP), float64, at an r where draws violate."""
     spec, cfg, keys, vg = problem
