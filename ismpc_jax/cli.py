@@ -128,7 +128,7 @@ def _tune(args: argparse.Namespace) -> int:
     changes = {k: getattr(args, k) for k in ("steps", "batch", "seed") if getattr(args, k) is not None}
     if changes:
         spec = dataclasses.replace(spec, **changes)
-        tune._check(spec)
+        tune.check_spec(spec)
     out = args.out if args.out is not None else Path("results") / Path(args.config).stem
 
     def progress(step, hist):
@@ -171,7 +171,7 @@ def build_parser() -> argparse.ArgumentParser:
     tune_p.add_argument("--seed", type=int, default=None, help="seed of the draws (overrides [tune] seed)")
     tune_p.add_argument("--quiet", action="store_true", help="no per-step lines")
     tune_p.set_defaults(func=_tune)
-    from ismpc_jax import sweep_cli  # sweeps and statistical verification (their imports stay lazy)
+    from ismpc_jax.sweep import cli as sweep_cli  # sweeps and statistical verification
 
     sweep_cli.add_parsers(sub)
     from ismpc_jax.sim import cli as sim_cli  # MJX rollouts; mujoco is imported only when one runs

@@ -47,6 +47,8 @@ __all__ = [
     "override",
     "stack",
     "cast",
+    "SECTIONS",
+    "toml_value",
 ]
 
 
@@ -218,6 +220,15 @@ def _show(value: Any) -> str:
 def _is_multiple(value: float, step: float, tol: float = 1e-9) -> bool:
     ratio = value / step
     return abs(ratio - round(ratio)) <= tol * max(1.0, abs(ratio))
+
+
+# Public names of the section-building helpers for modules that declare config sections of their own
+# (sim/options); this module keeps its private spellings so that its many definitions stay unchanged.
+Section = _Section
+traced_param = _traced
+static_param = _static
+numeric_rule = _numeric
+is_multiple = _is_multiple
 
 
 # --------------------------------------------------------------------------------------
@@ -515,7 +526,7 @@ class TwoMass(_Section):
     swing_apex: float = _traced(0.02, nonnegative, "z_m^max [m]")
 
 
-_SECTIONS: dict[str, type] = {
+SECTIONS: dict[str, type] = {
     "robot": Robot,
     "gait": Gait,
     "mpc": Mpc,
@@ -549,7 +560,7 @@ class Config:
     disturbance: Disturbance = field(default_factory=Disturbance)
 
     def __post_init__(self) -> None:
-        for name, cls in _SECTIONS.items():
+        for name, cls in SECTIONS.items():
             if not isinstance(getattr(self, name), cls):
                 raise ConfigError(f"{name}: must be a {cls.__name__} section")
         self._check()
@@ -617,6 +628,9 @@ def _unknown(kind: str, key: str, valid: list[str]) -> ConfigError:
     return ConfigError(f"unknown {kind} {key!r}{hint} Valid: {', '.join(valid)}")
 
 
+unknown_key = _unknown  # public name (sim/options reports its unknown keys the same way)
+
+
 def from_dict(data: Mapping[str, Any], *, base: Config | None = None) -> Config:
     """Build a validated Config from nested dicts (as parsed from TOML), over ``base``."""
     base = base or Config()
@@ -624,11 +638,11 @@ def from_dict(data: Mapping[str, Any], *, base: Config | None = None) -> Config:
     for key in data:
         if key == "extends":
             continue
-        if key not in _SECTIONS:
-            raise _unknown("section", key, list(_SECTIONS))
+        if key not in SECTIONS:
+            raise _unknown("section", key, list(SECTIONS))
         if not isinstance(data[key], Mapping):
             raise ConfigError(f"{key}: must be a table of settings, got {_show(data[key])}")
-    for name, cls in _SECTIONS.items():
+    for name, cls in SECTIONS.items():
         current = getattr(base, name)
         values = {f: getattr(current, f) for f in _field_names(cls)}
         given = data.get(name, {})
@@ -649,7 +663,7 @@ def _from_toml_value(value: Any) -> Any:
 def to_dict(cfg: Config) -> dict[str, dict[str, Any]]:
     """Nested plain-Python dict of every setting (arrays become lists)."""
     out: dict[str, dict[str, Any]] = {}
-    for name in _SECTIONS:
+    for name in SECTIONS:
         section = getattr(cfg, name)
         entries = {}
         for f in dataclasses.fields(section):
@@ -662,7 +676,8 @@ def to_dict(cfg: Config) -> dict[str, dict[str, Any]]:
     return out
 
 
-def _toml_value(value: Any) -> str:
+def toml_value(value: Any) -> str:
+    """One value in TOML syntax (bool, int, float, str, or a list of them)."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, (int, np.integer)):
@@ -677,7 +692,7 @@ def _toml_value(value: Any) -> str:
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
     raise TypeError(f"cannot write {value!r} to TOML")
 
 
@@ -688,7 +703,7 @@ def to_toml(cfg: Config) -> str:
         lines.append("")
         lines.append(f"[{name}]")
         for key, value in entries.items():
-            lines.append(f"{key} = {_toml_value(value)}")
+            lines.append(f"{key} = {toml_value(value)}")
     return "\n".join(lines) + "\n"
 
 

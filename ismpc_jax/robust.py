@@ -189,6 +189,20 @@ def min_discrete_restriction_slope(eta: ArrayLike, delta: float, C: int, delta_m
     return saturating
 
 
+def given_slope_unused(rb) -> str | None:
+    """Why the given r (``robust.restriction_slope``) does not reach the closed loop; None when it does.
+
+    r matters only with ``robust.slope_rule = "given"`` (the other rules compute it from the bounds)
+    and a restriction (``robust.restriction`` other than "none"). ``rb``: the [robust] section.
+    """
+    if rb.slope_rule != "given":
+        return (f"robust.slope_rule = {rb.slope_rule!r} computes r from the bounds, so the given r is unused; "
+                "set robust.slope_rule = 'given'")
+    if rb.restriction == "none":
+        return "robust.restriction = 'none': r has no effect; set 'linear' or 'saturated'"
+    return None
+
+
 def restriction_slope(cfg: Config, eta: ArrayLike) -> Array:
     """The slope r [m/s] the closed loop uses, per ``robust.slope_rule`` ("given", "prop7" (7.11), "corollary1" (7.21)).
 

@@ -77,12 +77,12 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ismpc_jax import config
+from ismpc_jax import config, robust
 from ismpc_jax._pytree import is_static
-from ismpc_jax.sweep_spec import _flatten
 from ismpc_jax.config import Config, ConfigError
+from ismpc_jax.sweep.spec import flatten_table
 
-__all__ = ["TuneError", "TuneSpec", "load_spec", "spec_from_dict", "conservativeness", "objective", "value_and_grad_fn",
+__all__ = ["TuneError", "TuneSpec", "load_spec", "spec_from_dict", "check_spec", "conservativeness", "objective", "value_and_grad_fn",
            "draw_keys",
            "empirical_min_slope", "analytic_bounds", "tune", "run", "write_results", "SLOPE"]
 
@@ -136,7 +136,7 @@ def _fail(key: str, value: Any, allowed: str) -> TuneError:
     return TuneError(f"[tune] {key} = {value!r}: {allowed}")
 
 
-def _check(spec: TuneSpec) -> None:
+def check_spec(spec: TuneSpec) -> None:
     """Every rule of a tune declaration, before any tracing (raises TuneError)."""
     cfg = spec.base
     for key, minimum in (("batch", 1), ("steps", 1), ("bisection_iterations", 1)):
@@ -169,12 +169,9 @@ def _check(spec: TuneSpec) -> None:
         raise _fail("initial", list(spec.initial), f"must give one value per params entry ({len(spec.params)})")
     if any(not np.isfinite(v) for v in spec.initial):
         raise _fail("initial", list(spec.initial), "must be finite")
-    rb = cfg.robust
-    if rb.slope_rule != "given":
-        raise TuneError(f"robust.slope_rule = {rb.slope_rule!r}: the tuner needs 'given' (r is the traced "
-                        "robust.restriction_slope, not a bound)")
-    if rb.restriction == "none":
-        raise TuneError("robust.restriction = 'none': r has no effect; set 'linear' or 'saturated'")
+    reason = robust.given_slope_unused(cfg.robust)
+    if reason is not None:
+        raise TuneError(f"{reason} (the tuner tunes the given r, robust.restriction_slope)")
     if cfg.mpc.scheme != "ismpc" or cfg.footstep_placement.automatic:
         raise TuneError("the tuner's slack-relaxed QP needs mpc.scheme = 'ismpc' and footstep_placement.automatic = false")
     if cfg.disturbance.random == "none":
@@ -197,8 +194,8 @@ def _check(spec: TuneSpec) -> None:
 
 def _traced_scalar(cfg: Config, path: str) -> None:
     section, _, key = path.partition(".")
-    if section not in config._SECTIONS or not key:
-        near = difflib.get_close_matches(section, list(config._SECTIONS), n=1)
+    if section not in config.SECTIONS or not key:
+        near = difflib.get_close_matches(section, list(config.SECTIONS), n=1)
         hint = f" (did you mean {near[0]!r}?)" if near else ""
         raise _fail("params", path, f"expected 'section.field' with a config section{hint}")
     sec = getattr(cfg, section)
@@ -242,7 +239,7 @@ def spec_from_dict(data: Mapping[str, Any], origin: Path | None = None) -> TuneS
     if not isinstance(overrides, Mapping):
         raise TuneError("[config]: must be a table of config overrides")
     if overrides:
-        cfg = config.override(cfg, _flatten("", overrides))
+        cfg = config.override(cfg, flatten_table("", overrides))
     kwargs = {k: table[k] for k in _TUNE_KEYS if k in table and k != "base"}
     for key in ("params", "initial"):
         if key in kwargs:
@@ -252,7 +249,7 @@ def spec_from_dict(data: Mapping[str, Any], origin: Path | None = None) -> TuneS
     if "initial" in kwargs and not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in kwargs["initial"]):
         raise _fail("initial", list(kwargs["initial"]), "must be a list of numbers")
     spec = TuneSpec(base=cfg, base_source=source, **kwargs)
-    _check(spec)
+    check_spec(spec)
     return spec
 
 
@@ -339,7 +336,7 @@ def analytic_bounds(cfg: Config) -> dict[str, float]:
     Δ_max = disturbance.random_range (the class the draws come from), 𝒯_max from (7.19) with
     robust.tail_velocity_max and T_p; also r_max = d/(2T_c) of (7.7), d the smaller box side.
     """
-    from ismpc_jax import lip, robust
+    from ismpc_jax import lip
 
     eta = float(lip.eta(cfg.robot.com_height, cfg.robot.gravity))
     m = cfg.mpc
@@ -359,20 +356,20 @@ def analytic_bounds(cfg: Config) -> dict[str, float]:
 def empirical_min_slope(cfg: Config, keys, upper: float, iterations: int = 12):
     """Per-draw smallest r [m/s] (B,) whose hard closed loop stays feasible, by bisection on [0, upper].
 
-    ``verify.slope_bisection`` per draw (the one bisection of the package), vmapped over the draws:
+    ``restriction_search.slope_bisection`` per draw (the one bisection of the package), vmapped over the draws:
     resolution upper/2^iterations. A draw feasible at r = 0 gets 0; one infeasible at ``upper`` gets
     inf. The batch's empirical minimum is the max over draws.
     """
     import jax
     import jax.numpy as jnp
 
-    from ismpc_jax import disturbances, verify
+    from ismpc_jax import disturbances, restriction_search
 
     dtype = jnp.zeros(()).dtype
     probes = jnp.asarray([0.0, upper], dtype)
 
     def one(key):
-        return verify.slope_bisection(cfg, disturbances.from_config(cfg, key), probes, jnp.asarray(upper, dtype),
+        return restriction_search.slope_bisection(cfg, disturbances.from_config(cfg, key), probes, jnp.asarray(upper, dtype),
                                       iterations)
 
     res = jax.jit(jax.vmap(one))(keys)

@@ -34,8 +34,8 @@ import numpy as np
 
 from ismpc_jax import config, footsteps, ismpc, lip, sweep
 from ismpc_jax._pytree import replace
-from ismpc_jax.sweep import _put
-from ismpc_jax.sweep_spec import materialize
+from ismpc_jax.sweep import put_batch as _put
+from ismpc_jax.sweep import materialize
 
 SPEC = """
 [sweep]
@@ -270,7 +270,7 @@ def main(argv=None) -> int:
 
 
 def _plot(rows, peer, path, dev):
-    from ismpc_jax.sweep_plots import BLACK, CYAN, MAGENTA, _pyplot
+    from ismpc_jax.sweep.plots import BLACK, CYAN, MAGENTA, pyplot as _pyplot
 
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)

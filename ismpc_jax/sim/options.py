@@ -31,16 +31,16 @@ from ismpc_jax._pytree import pytree_dataclass
 from ismpc_jax.config import (
     Config,
     ConfigError,
-    _is_multiple,
-    _Section,
-    _static,
-    _traced,
+    Section,
     boolean,
     choice,
     finite,
+    is_multiple,
     nonnegative,
     positive,
     positive_int,
+    static_param,
+    traced_param,
     unit_closed,
     vector,
 )
@@ -51,12 +51,12 @@ __all__ = ["Mjx", "FEEDBACK_MODES", "SLOPE_MODES", "load", "loads", "from_dict",
 FEEDBACK_MODES = ("none", "com", "com_zmp")
 SLOPE_MODES = ("gravity", "floor")
 
-_quarter_turn = config._numeric(lambda a: np.abs(a) < math.pi / 4, "in (-pi/4, pi/4) rad", 1.0)
-_ratio = config._numeric(lambda a: (a > 0) & (a < 1), "in (0, 1)", 1.0)
+_quarter_turn = config.numeric_rule(lambda a: np.abs(a) < math.pi / 4, "in (-pi/4, pi/4) rad", 1.0)
+_ratio = config.numeric_rule(lambda a: (a > 0) & (a < 1), "in (0, 1)", 1.0)
 
 
 @pytree_dataclass
-class Mjx(_Section):
+class Mjx(Section):
     """MJX rollout options: physics, the kinematic controller, disturbances, model errors, falls.
 
     Forces are world-frame [N] on the torso (the pelvis body, which carries the lumped trunk), at its
@@ -66,7 +66,7 @@ class Mjx(_Section):
 
     section = "mjx"
     # --- physics and controller (static)
-    timestep: float = _static(0.002, positive, "physics timestep [s]; must divide mpc period (substeps = period / timestep)")
+    timestep: float = static_param(0.002, positive, "physics timestep [s]; must divide mpc period (substeps = period / timestep)")
     # feedback: what replaces the MPC's own model state (x_c, ẋ_c, x_z) at t_k, blended by feedback_gain g:
     # x ← x_model + g (x_measured − x_model). x_c is the sensor CoM one timestep old moved on by its velocity,
     # ẋ_c the whole-body CoM velocity from cvel (not differenced, not filtered), x_z the CoP of the sole contacts;
@@ -77,43 +77,43 @@ class Mjx(_Section):
     # measured ẋ_c misses the LIP's η²(x_c − x_z)δ each period, x_u drifts ~0.5 mm per period, the MPC moves its ZMP
     # further back (positive feedback) and x_u leaves the region of Prop. 4 (its margin is only 2.5 mm (y) / 6.6 mm
     # (x) at times even in open loop). Record.mpc_state and Record.measured_state hold both states per step.
-    feedback: str = _static("none", choice(*FEEDBACK_MODES),
+    feedback: str = static_param("none", choice(*FEEDBACK_MODES),
                             "MPC initial state: 'none' (open loop, the MPC's own LIP), 'com' (measured CoM position and "
                             "velocity, the model's ZMP), 'com_zmp' (measured CoM and ZMP); see the comment above")
-    ik_iterations: int = _static(2, positive_int, "CoM fixed-point iterations of the whole-body IK per physics step (warm started)")
-    slope_mode: str = _static("gravity", choice(*SLOPE_MODES),
+    ik_iterations: int = static_param(2, positive_int, "CoM fixed-point iterations of the whole-body IK per physics step (warm started)")
+    slope_mode: str = static_param("gravity", choice(*SLOPE_MODES),
                               "how slope is made: 'gravity' tilts gravity over a flat floor; 'floor' tilts the floor and "
                               "orients the feet to it")
-    freeze_on_fall: bool = _static(True, boolean, "stop the physics of an instance once it has fallen (its state stays finite)")
-    record: bool = _static(True, boolean, "record per-MPC-step trajectories; false: the summary only (benchmarks, sweeps)")
+    freeze_on_fall: bool = static_param(True, boolean, "stop the physics of an instance once it has fallen (its state stays finite)")
+    record: bool = static_param(True, boolean, "record per-MPC-step trajectories; false: the summary only (benchmarks, sweeps)")
     # --- controller (traced)
-    feedback_gain: float = _traced(1.0, unit_closed, "blend of the measurement into the MPC state, 0 (model) … 1 (measured)")
-    reference_lead: float = _traced(0.0, nonnegative,
+    feedback_gain: float = traced_param(1.0, unit_closed, "blend of the measurement into the MPC state, 0 (model) … 1 (measured)")
+    reference_lead: float = traced_param(0.0, nonnegative,
                                     "the joint targets are the IK of the references this far ahead [s]; kv/kp cancels "
                                     "the position servos' ramp lag")
     # --- disturbances (traced)
-    push_force: float = _traced(0.0, nonnegative, "push magnitude [N]")
-    push_direction: float = _traced(0.0, finite, "push azimuth [rad]")
-    push_start: float = _traced(0.0, nonnegative, "push start time [s]")
-    push_duration: float = _traced(0.1, nonnegative, "push duration [s]")
-    force_constant: np.ndarray = _traced([0.0, 0.0], vector(2), "constant world force (x, y) [N] from force_onset")
-    force_amplitude: np.ndarray = _traced([0.0, 0.0], vector(2), "sinusoidal force amplitude (x, y) [N]: A sin(ω t)")
-    force_frequency: float = _traced(0.0, nonnegative, "ω of the sinusoidal force [rad/s]")
-    force_onset: float = _traced(0.0, nonnegative, "time the constant and the sinusoidal force start [s]")
-    force_ramp: float = _traced(0.0, nonnegative, "time over which they fade in linearly after the onset [s]; 0: a step")
-    slope: float = _traced(0.0, _quarter_turn, "ground slope [rad], downhill towards slope_direction")
-    slope_direction: float = _traced(0.0, finite, "azimuth of the downhill direction [rad]")
+    push_force: float = traced_param(0.0, nonnegative, "push magnitude [N]")
+    push_direction: float = traced_param(0.0, finite, "push azimuth [rad]")
+    push_start: float = traced_param(0.0, nonnegative, "push start time [s]")
+    push_duration: float = traced_param(0.1, nonnegative, "push duration [s]")
+    force_constant: np.ndarray = traced_param([0.0, 0.0], vector(2), "constant world force (x, y) [N] from force_onset")
+    force_amplitude: np.ndarray = traced_param([0.0, 0.0], vector(2), "sinusoidal force amplitude (x, y) [N]: A sin(ω t)")
+    force_frequency: float = traced_param(0.0, nonnegative, "ω of the sinusoidal force [rad/s]")
+    force_onset: float = traced_param(0.0, nonnegative, "time the constant and the sinusoidal force start [s]")
+    force_ramp: float = traced_param(0.0, nonnegative, "time over which they fade in linearly after the onset [s]; 0: a step")
+    slope: float = traced_param(0.0, _quarter_turn, "ground slope [rad], downhill towards slope_direction")
+    slope_direction: float = traced_param(0.0, finite, "azimuth of the downhill direction [rad]")
     # --- model errors (traced): the controller keeps its nominal model
-    mass_scale: float = _traced(1.0, positive, "every body's mass and inertia ×")
-    com_height_error: float = _traced(0.0, finite, "true CoM height − the MPC's z̄_c [m]: the IK tracks z̄_c + this")
-    friction_scale: float = _traced(1.0, positive, "sole friction ×")
-    kp_scale: float = _traced(1.0, positive, "servo stiffness ×")
-    kv_scale: float = _traced(1.0, positive, "servo damping ×")
+    mass_scale: float = traced_param(1.0, positive, "every body's mass and inertia ×")
+    com_height_error: float = traced_param(0.0, finite, "true CoM height − the MPC's z̄_c [m]: the IK tracks z̄_c + this")
+    friction_scale: float = traced_param(1.0, positive, "sole friction ×")
+    kp_scale: float = traced_param(1.0, positive, "servo stiffness ×")
+    kv_scale: float = traced_param(1.0, positive, "servo damping ×")
     # --- measurements (traced)
-    fall_height: float = _traced(0.6, _ratio, "fallen when the pelvis is below this fraction of its initial height above the floor")
-    fall_tilt: float = _traced(0.6, positive, "fallen when the pelvis tilts more than this [rad]")
-    polygon_tolerance: float = _traced(1e-3, nonnegative, "the measured ZMP counts as inside up to this far outside the polygon [m]")
-    min_foot_force: float = _traced(1.0, nonnegative, "a sole is loaded above this normal force [N]")
+    fall_height: float = traced_param(0.6, _ratio, "fallen when the pelvis is below this fraction of its initial height above the floor")
+    fall_tilt: float = traced_param(0.6, positive, "fallen when the pelvis tilts more than this [rad]")
+    polygon_tolerance: float = traced_param(1e-3, nonnegative, "the measured ZMP counts as inside up to this far outside the polygon [m]")
+    min_foot_force: float = traced_param(1.0, nonnegative, "a sole is loaded above this normal force [N]")
 
     def _check(self) -> None:
         if self.timestep > 0.01 + 1e-12:
@@ -129,7 +129,7 @@ def validate(cfg: Config, opts: Mjx) -> None:
     """Cross-checks of an MJX run before tracing (raises ConfigError)."""
     from ismpc_jax.sim import model
 
-    if not _is_multiple(cfg.mpc.period, opts.timestep, 1e-6):
+    if not is_multiple(cfg.mpc.period, opts.timestep, 1e-6):
         n = max(1, round(cfg.mpc.period / opts.timestep))
         fits = sorted({cfg.mpc.period / k for k in (n, n + 1, max(1, n - 1))})
         raise ConfigError(f"mjx.timestep = {opts.timestep!r}: must divide the MPC period {cfg.mpc.period} s "
@@ -152,17 +152,17 @@ def from_dict(data: Mapping[str, Any], *, base: Mjx | None = None) -> Mjx:
     values = {n: getattr(base, n) for n in names}
     for key, value in data.items():
         if key not in names:
-            raise config._unknown("key in [mjx]:", key, names)
+            raise config.unknown_key("key in [mjx]:", key, names)
         values[key] = np.asarray(value, dtype=float) if isinstance(value, list) else value
     return Mjx(**values)
 
 
 def _dumps(data: Mapping[str, Any]) -> str:
     """TOML text of a config dict: top-level keys, then one table per section."""
-    lines = [f"{k} = {config._toml_value(v)}" for k, v in data.items() if not isinstance(v, Mapping)]
+    lines = [f"{k} = {config.toml_value(v)}" for k, v in data.items() if not isinstance(v, Mapping)]
     for name, table in data.items():
         if isinstance(table, Mapping):
-            lines += ["", f"[{name}]"] + [f"{k} = {config._toml_value(v)}" for k, v in table.items()]
+            lines += ["", f"[{name}]"] + [f"{k} = {config.toml_value(v)}" for k, v in table.items()]
     return "\n".join(lines) + "\n"
 
 
@@ -237,7 +237,7 @@ def to_dict(opts: Mjx) -> dict[str, Any]:
 
 def to_toml(cfg: Config, opts: Mjx) -> str:
     """The resolved config with its ``[mjx]`` table; :func:`loads` rebuilds both."""
-    return config.to_toml(cfg) + "\n[mjx]\n" + "".join(f"{k} = {config._toml_value(v)}\n" for k, v in to_dict(opts).items())
+    return config.to_toml(cfg) + "\n[mjx]\n" + "".join(f"{k} = {config.toml_value(v)}\n" for k, v in to_dict(opts).items())
 
 
 def override(cfg: Config, opts: Mjx, changes: Mapping[str, Any]) -> tuple[Config, Mjx]:

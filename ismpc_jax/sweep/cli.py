@@ -1,6 +1,6 @@
 """`ismpc sweep` and `ismpc verify`: argument parsing only; the work is in ``sweep`` and ``verify``.
 
-Wire into the main parser with ``sweep_cli.add_parsers(subparsers)``; each sub-command sets
+Wire into the main parser with ``sweep.cli.add_parsers(subparsers)``; each sub-command sets
 ``func``, which returns an exit status.
 
     ismpc sweep CONFIG --out DIR        run a sweep (resumes DIR if it holds the same sweep)
@@ -99,17 +99,20 @@ def _verify(args: argparse.Namespace) -> int:
         report, _ = fn(spec, out, devices=args.devices, progress=not args.quiet)
         print(report.table())
         print(f"report and figure in {out}")
-        if check == "preview" and report.above.k > 0:
-            status = 1  # a failure above the (5.48) bound contradicts Prop. 5
-        if check == "prop7" and report.inside.k > 0:
-            status = 1  # a failure with the analytic r within the hypotheses contradicts Prop. 7 / Corollary 1
+        # preview: a failure above (5.48), or none below it (vacuous); prop7: a failure with the analytic r
+        # within the hypotheses, or no informative draw
+        problems = report.problems() if check in ("preview", "prop7") else []
+        for problem in problems:
+            print(f"ismpc: verify {check}: FAILED: {problem}", file=sys.stderr)
+        if problems:
+            status = 1
     return status
 
 
 def add_parsers(subparsers) -> None:
     """Add the ``sweep`` and ``verify`` sub-commands to an argparse sub-parser group."""
     p = subparsers.add_parser("sweep", help="run, resume or summarize a sweep of closed-loop instances",
-                              description="Run a sweep declared in TOML (see ismpc_jax.sweep_spec) into a results "
+                              description="Run a sweep declared in TOML (see ismpc_jax.sweep.spec) into a results "
                                           "folder, chunk by chunk, sharded over every device; resumable.")
     p.add_argument("config", nargs="?", help="sweep TOML (configs/sweeps/*.toml)")
     p.add_argument("--out", help="results folder (created; a folder of the same sweep is resumed)")
@@ -136,7 +139,7 @@ def add_parsers(subparsers) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Stand-alone entry point (``python -m ismpc_jax.sweep_cli``) until ``ismpc`` wires these in."""
+    """Stand-alone entry point (``python -m ismpc_jax.sweep.cli``) until ``ismpc`` wires these in."""
     parser = argparse.ArgumentParser(prog="ismpc")
     sub = parser.add_subparsers(dest="command", required=True)
     add_parsers(sub)

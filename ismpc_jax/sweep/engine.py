@@ -4,7 +4,7 @@
     results = sweep.run(spec, "results/nao_height_speed")     # or sweep.resume("results/...")
     print(sweep.summarize(results))
 
-* **Declaration** (``sweep_spec``): a base config, axes over any config field or family
+* **Declaration** (``sweep.spec``): a base config, axes over any config field or family
   parameter (grid or random), a seed. Instances are numbered; a random value depends only on
   (seed, axis, instance number).
 * **Groups**: static axes (T_c, T_p, tail, solver settings…) fix the program, so the instances
@@ -20,7 +20,7 @@
   P("batch"))``. The same code runs on one CPU, one GPU or several: the chunk is padded to a
   multiple of the device count. ``XLA_FLAGS=--xla_force_host_platform_device_count=2``
   emulates two CPU devices.
-* **Storage and resume** (``sweep_store``): one ``.npz`` per chunk written atomically, a
+* **Storage and resume** (``sweep.store``): one ``.npz`` per chunk written atomically, a
   manifest, the resolved spec and config, the versions and devices; an interrupted sweep
   resumes from the chunk files, computing exactly the missing ones.
 
@@ -30,7 +30,6 @@ floating-point round-off in the batched kernels (tests compare them).
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import platform
 import socket
@@ -41,62 +40,19 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ismpc_jax import config, stats
+from ismpc_jax import config
 from ismpc_jax.config import Config
-from ismpc_jax.qp.problem import Status
-from ismpc_jax.sweep_spec import (
-    FORMAT,
-    Axis,
-    Family,
-    FamilyBatch,
-    FamilyOutput,
-    Group,
-    SweepError,
-    SweepSpec,
-    Task,
-    families,
-    load_spec,
-    loads_spec,
-    Batch,
-    materialize,
-    random_words,
-    register_family,
-    register_task,
-    spec_from_dict,
-    tasks,
-    uniforms,
-)
-from ismpc_jax.sweep_store import Store, atomic_write_text, chunk_name, read_chunk
+from ismpc_jax.sweep.base import FORMAT, SweepError
+from ismpc_jax.sweep.batch import materialize
+from ismpc_jax.sweep.registry import families, tasks
+from ismpc_jax.sweep.results import Results, load
+from ismpc_jax.sweep.spec import Group, SweepSpec, load_spec
+from ismpc_jax.sweep.store import Store, atomic_write_text, chunk_name
+from ismpc_jax.sweep.summary import summarize
+from ismpc_jax.sweep.tasks import compose_disturbances, task_inputs
 
-__all__ = [
-    "SweepError",
-    "SweepSpec",
-    "Axis",
-    "Family",
-    "FamilyBatch",
-    "FamilyOutput",
-    "Task",
-    "Group",
-    "Results",
-    "register_family",
-    "register_task",
-    "families",
-    "tasks",
-    "load_spec",
-    "loads_spec",
-    "spec_from_dict",
-    "random_words",
-    "uniforms",
-    "run",
-    "resume",
-    "load",
-    "summarize",
-    "device_description",
-    "make_program",
-    "instance_function",
-    "materialize",
-    "Batch",
-]
+__all__ = ["run", "resume", "device_description", "instance_function", "make_program", "put_batch", "Progress",
+           "CHUNK_DELAY_ENV"]
 
 CHUNK_DELAY_ENV = "ISMPC_SWEEP_CHUNK_DELAY"  # seconds to sleep after each chunk (tests: a window to kill in)
 
@@ -146,8 +102,6 @@ def instance_function(spec: SweepSpec):
     """
     import jax.numpy as jnp
 
-    from ismpc_jax.sweep_tasks import compose_disturbances, task_inputs
-
     task = tasks()[spec.task]
     fams = [families()[n] for n in spec.active_families]
     dtype = jnp.dtype(spec.dtype)
@@ -195,7 +149,8 @@ def _input_dtype(value: np.ndarray, dtype) -> Any:
     return dtype if np.issubdtype(value.dtype, np.floating) else value.dtype
 
 
-def _put(batch, sharding, dtype):
+def put_batch(batch, sharding, dtype):
+    """A Batch's config and inputs cast to ``dtype`` (float leaves) and placed on the devices with ``sharding``."""
     import jax
 
     cfg = jax.tree.map(lambda a: np.asarray(a, dtype=dtype), batch.cfg)
@@ -388,7 +343,7 @@ def _open(out: Path, spec: SweepSpec | None) -> tuple[Store, SweepSpec]:
 # running
 # --------------------------------------------------------------------------------------
 def run(spec: SweepSpec | str | Path, out: str | Path, *, devices: Any = None, progress: bool = True,
-        stream=None, plots: bool = True, max_chunks: int | None = None) -> "Results":
+        stream=None, plots: bool = True, max_chunks: int | None = None) -> Results:
     """Run (or continue) a sweep into the folder ``out``; returns its results.
 
     ``spec``: a SweepSpec or the path of a sweep TOML. An existing folder of the same sweep
@@ -403,14 +358,14 @@ def run(spec: SweepSpec | str | Path, out: str | Path, *, devices: Any = None, p
     return _run(store, spec, devices=devices, progress=progress, stream=stream, plots=plots, max_chunks=max_chunks)
 
 
-def resume(out: str | Path, **kwargs) -> "Results":
+def resume(out: str | Path, **kwargs) -> Results:
     """Continue the sweep stored in ``out`` (its own sweep.toml and config.toml); see ``run``."""
     store, spec = _open(Path(out), None)
     return _run(store, spec, **kwargs)
 
 
 def _run(store: Store, spec: SweepSpec, *, devices=None, progress=True, stream=None, plots=True,
-         max_chunks=None) -> "Results":
+         max_chunks=None) -> Results:
     import jax
 
     _check_dtype(spec)
@@ -475,7 +430,7 @@ def _run(store: Store, spec: SweepSpec, *, devices=None, progress=True, stream=N
                     bar.compiled(secs)
                     bar.note(f"group {g.index}: compiled in {secs:.1f} s")
                     bar.start_clock()
-                args = _put(batch, sharding, dtype)
+                args = put_batch(batch, sharding, dtype)
                 outputs = program(*args)  # asynchronous: the device starts while we write the previous chunk
                 if inflight is not None:
                     _finish(store, spec, bar, run_info, *inflight, delay=delay)
@@ -494,7 +449,7 @@ def _run(store: Store, spec: SweepSpec, *, devices=None, progress=True, stream=N
         atomic_write_text(store.root / "summary.md", summarize(results))
         if plots:
             try:
-                from ismpc_jax import sweep_plots
+                from ismpc_jax.sweep import plots as sweep_plots  # matplotlib only when plotting
 
                 sweep_plots.default_plots(results, store.root)
             except ImportError as exc:  # pragma: no cover - matplotlib missing
@@ -520,190 +475,3 @@ def _finish(store: Store, spec: SweepSpec, bar: Progress, run_info: dict, g: Gro
     bar.update(n)
     if delay > 0:
         time.sleep(delay)
-
-
-# --------------------------------------------------------------------------------------
-# results
-# --------------------------------------------------------------------------------------
-@dataclasses.dataclass
-class Results:
-    """Everything stored in a results folder, one row per instance (sorted by instance number)."""
-
-    root: Path
-    manifest: dict[str, Any]
-    index: np.ndarray
-    group: np.ndarray
-    params: dict[str, np.ndarray]
-    derived: dict[str, np.ndarray]
-    outcome: dict[str, np.ndarray]
-    missing: list[str]
-
-    @property
-    def complete(self) -> bool:
-        return not self.missing
-
-    @property
-    def axes(self) -> list[dict[str, Any]]:
-        return self.manifest["axes"]
-
-    def axis(self, name: str) -> dict[str, Any]:
-        for a in self.axes:
-            if a["name"] == name:
-                return a
-        raise KeyError(f"no axis {name!r}; axes: {', '.join(a['name'] for a in self.axes)}")
-
-    @property
-    def success(self) -> str:
-        return self.manifest["task"]["success"]
-
-    def values(self, name: str) -> np.ndarray:
-        """A column by name: an axis, a derived value or an outcome."""
-        for table in (self.params, self.derived, self.outcome):
-            if name in table:
-                return table[name]
-        raise KeyError(f"no column {name!r}")
-
-    def rate(self, name: str | None = None, mask=None, confidence: float = 0.95, side: str = "two") -> stats.Rate:
-        """Rate of a boolean outcome (default: the task's success flag) with a Clopper–Pearson interval."""
-        col = np.asarray(self.values(name or self.success), dtype=bool)
-        if mask is not None:
-            col = col[np.asarray(mask, dtype=bool)]
-        return stats.rate(col, confidence=confidence, side=side)
-
-    def label(self, name: str, value: float) -> str:
-        """Display form of an axis value (static choice axes store the position in their values)."""
-        try:
-            a = self.axis(name)
-        except KeyError:
-            return f"{value:.4g}"
-        vals = a["values"]
-        if a["static"] and vals and any(isinstance(v, (str, bool)) for v in vals):
-            return str(vals[int(value)])
-        return f"{value:.4g}"
-
-    def as_dict(self) -> dict[str, np.ndarray]:
-        out = {"index": self.index, "group": self.group}
-        out.update(self.params)
-        out.update(self.derived)
-        out.update(self.outcome)
-        return out
-
-
-def load(out: str | Path) -> Results:
-    """Read a results folder (complete or not)."""
-    store = Store(out)
-    manifest = store.read_manifest()
-    parts: list[dict[str, np.ndarray]] = []
-    groups: list[np.ndarray] = []
-    missing = []
-    for g in manifest["groups"]:
-        for c in range(g["chunks"]):
-            path = store.chunk_path(g["index"], c)
-            if not path.exists():
-                missing.append(chunk_name(g["index"], c))
-                continue
-            data = read_chunk(path)
-            if data["meta"].get("hash") != manifest["hash"]:
-                raise SweepError(f"{path}: belongs to another sweep (hash {data['meta'].get('hash')})")
-            parts.append(data)
-            groups.append(np.full(data["index"].shape, g["index"], np.int32))
-    if not parts:
-        empty = np.zeros(0)
-        return Results(store.root, manifest, empty.astype(np.int64), empty.astype(np.int32), {}, {}, {}, missing)
-    keys = [k for k in parts[0] if k != "meta"]
-    cat = {k: np.concatenate([p[k] for p in parts]) for k in keys}
-    order = np.argsort(cat["index"], kind="stable")
-    cat = {k: v[order] for k, v in cat.items()}
-    group = np.concatenate(groups)[order]
-    if np.any(np.diff(cat["index"]) <= 0):
-        raise SweepError(f"{out}: an instance appears twice in the chunk files")
-    params = {k[6:]: v for k, v in cat.items() if k.startswith("param:")}
-    derived = {k[8:]: v for k, v in cat.items() if k.startswith("derived:")}
-    outcome = {k[4:]: v for k, v in cat.items() if k.startswith("out:")}
-    return Results(store.root, manifest, cat["index"], group, params, derived, outcome, missing)
-
-
-# --------------------------------------------------------------------------------------
-# summary
-# --------------------------------------------------------------------------------------
-def _fmt(x: float) -> str:
-    if x != x:
-        return "—"
-    if x == 0 or 1e-3 <= abs(x) < 1e4:
-        return f"{x:.4g}"
-    return f"{x:.3e}"
-
-
-def _median(values: np.ndarray) -> float:
-    v = np.asarray(values, dtype=float)
-    v = v[np.isfinite(v)]
-    return float(np.median(v)) if v.size else float("nan")
-
-
-def _min(values: np.ndarray) -> float:
-    v = np.asarray(values, dtype=float)
-    v = v[np.isfinite(v)]
-    return float(np.min(v)) if v.size else float("nan")
-
-
-def summarize(results: Results, max_values: int = 12) -> str:
-    """Markdown summary: success rate with Clopper–Pearson intervals overall, per group and per grid
-    value, failure causes, margins and solver statistics."""
-    m = results.manifest
-    succ = results.success
-    margins = [k for k in m["task"]["margins"] if k in results.outcome]
-    lines = [f"## Sweep `{m['name']}` ({m['hash']})", ""]
-    lines.append(f"{results.index.size} of {m['instances']} instances ({m['chunks'] - len(results.missing)}/"
-                 f"{m['chunks']} chunks), seed {m['seed']}, {m['dtype']}, task `{m['task']['name']}`.")
-    if results.index.size == 0:
-        return "\n".join(lines) + "\n"
-    r = results.rate()
-    lines.append(f"**{succ}: {r}** (95 % Clopper–Pearson).")
-    lines.append("")
-    head = ["group", "static", "n", f"{succ} rate [95 % CI]"] + [f"{k} median / min" for k in margins]
-    has_it = "iterations_mean" in results.outcome
-    if has_it:
-        head += ["iterations mean / max", "MAX_ITER steps"]
-    lines.append("| " + " | ".join(head) + " |")
-    lines.append("|" + "---|" * len(head))
-    for g in m["groups"]:
-        mask = results.group == g["index"]
-        if not mask.any():
-            continue
-        gr = results.rate(mask=mask)
-        static = ", ".join(f"{k}={v}" for k, v in g["static"].items()) or "—"
-        row = [str(g["index"]), static, str(int(mask.sum())), f"{gr.value:.4g} [{gr.lower:.3g}, {gr.upper:.3g}]"]
-        for k in margins:
-            row.append(f"{_fmt(_median(results.outcome[k][mask]))} / {_fmt(_min(results.outcome[k][mask]))}")
-        if has_it:
-            it = results.outcome["iterations_mean"][mask]
-            row.append(f"{_fmt(float(np.mean(it)))} / {int(np.max(results.outcome['iterations_max'][mask]))}")
-            row.append(str(int(np.sum(results.outcome.get("max_iter_steps", np.zeros(1))[mask]))))
-        lines.append("| " + " | ".join(row) + " |")
-    if "failed_status" in results.outcome:
-        fs = results.outcome["failed_status"]
-        failed = fs >= 0
-        if failed.any():
-            lines.append("")
-            counts = {Status(int(s)).name: int(np.sum(fs == s)) for s in np.unique(fs[failed])}
-            lines.append("Failures by QP status: " + ", ".join(f"{k} {v}" for k, v in counts.items()) + ".")
-            if "xu_margin_at_failure" in results.outcome:
-                at = results.outcome["xu_margin_at_failure"][failed]
-                outside = int(np.sum(at < 0))
-                lines.append(f"At the failing step x_u was outside the Prop. 4 region in {outside} of {int(failed.sum())} "
-                             f"failures (margin median {_fmt(_median(at))} m).")
-    for a in m["axes"]:
-        if a["static"] or a["random"] or len(a["values"]) > max_values or len(a["values"]) < 2:
-            continue
-        lines.append("")
-        lines.append(f"By `{a['name']}`:")
-        lines.append("")
-        lines.append(f"| {a['name']} | n | {succ} rate [95 % CI] |" + "".join(f" {k} median |" for k in margins))
-        lines.append("|---|---|---|" + "---|" * len(margins))
-        col = results.params[a["name"]]
-        for v in a["values"]:
-            mask = np.isclose(col, float(v), rtol=0, atol=1e-12 * max(1.0, abs(float(v))))
-            gr = results.rate(mask=mask)
-            extra = "".join(f" {_fmt(_median(results.outcome[k][mask]))} |" for k in margins)
-            lines.append(f"| {float(v):.4g} | {int(mask.sum())} | {gr.value:.4g} [{gr.lower:.3g}, {gr.upper:.3g}] |{extra}")
-    return "\n".join(lines) + "\n"

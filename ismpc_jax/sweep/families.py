@@ -29,11 +29,14 @@ from typing import Mapping
 import jax.numpy as jnp
 import numpy as np
 
-from ismpc_jax import lip
+from ismpc_jax import lip, robust
 from ismpc_jax.config import Config
-from ismpc_jax.sweep_spec import Family, FamilyBatch, FamilyOutput, SweepError, random_words, register_family
+from ismpc_jax.sweep.base import SweepError
+from ismpc_jax.sweep.registry import Family, FamilyBatch, FamilyOutput, register_family, register_spec_check
+from ismpc_jax.sweep.streams import random_words
 
-__all__ = ["PLANT", "DRAWS", "PUSH", "plant_disturbance", "push_time"]
+__all__ = ["PLANT", "DRAWS", "PUSH", "TIMING_FIELDS", "plant_disturbance", "push_time", "check_robust_axes",
+           "check_push_timing"]
 
 
 def _plant_apply(b: FamilyBatch) -> FamilyOutput:
@@ -115,3 +118,37 @@ PUSH = register_family(Family(
     version="1",
     doc="push phase: disturbance.push_time at phase ∈ [0, 1) of step j ≥ 1 (gait.timing = 'fixed')",
 ))
+
+
+# --------------------------------------------------------------------------------------
+# rules on whole sweeps: axes that the group configs would make ineffective (they would sweep nothing, silently)
+# --------------------------------------------------------------------------------------
+def check_robust_axes(spec) -> None:
+    """r (robust.restriction_slope) is swept only where it reaches the loop; Δ_max (robust.disturbance_range)
+    only where a slope rule turns it into r."""
+    names = {a.name for a in spec.axes}
+    for g in spec.groups():
+        rb = g.cfg.robust
+        where = ", ".join(f"{k} = {v!r}" for k, v in g.static.items()) or "the base config"
+        if "robust.restriction_slope" in names:
+            reason = robust.given_slope_unused(rb)
+            if reason is not None:
+                raise SweepError(f"axis 'robust.restriction_slope' in {where}: {reason}")
+        if "robust.disturbance_range" in names and rb.slope_rule == "given":
+            raise SweepError(f"axis 'robust.disturbance_range': robust.slope_rule = 'given' in {where}, so Δ_max "
+                             "does not reach r; use 'prop7' or 'corollary1' (or sweep disturbance.random_range, the "
+                             "plant's Δ)")
+
+
+def check_push_timing(spec) -> None:
+    """The push family places the push by the base timing: the timing fields must not be swept with it."""
+    if "push" not in spec.active_families:
+        return
+    clash = [a.name for a in spec.axes if a.name.split("[")[0] in TIMING_FIELDS]
+    if clash:
+        raise SweepError(f"axis {clash[0]!r}: the push family places the push by the base timing; "
+                         f"do not sweep {', '.join(TIMING_FIELDS)} with push.step/push.phase")
+
+
+register_spec_check(check_robust_axes)
+register_spec_check(check_push_timing)

@@ -14,12 +14,13 @@ import numpy as np
 
 from ismpc_jax import stats
 
-__all__ = ["bins", "rate_grid", "heatmap", "margin_curves", "default_plots"]
+__all__ = ["pyplot", "MAGENTA", "CYAN", "BLACK", "RED", "bins", "rate_grid", "heatmap", "margin_curves", "default_plots"]
 
 MAGENTA, CYAN, BLACK, RED = "#c2188b", "#1aa6b7", "#000000", "#d62728"
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot on the non-interactive Agg backend (imported on first use)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -71,7 +72,7 @@ def rate_grid(results, a: str, b: str, success: str | None = None):
 
 def heatmap(results, a: str, b: str, path: str | Path, success: str | None = None) -> Path:
     """Success rate over axes a (rows) and b (columns), cells annotated with the 95 % CI."""
-    plt = _pyplot()
+    plt = pyplot()
     rate, lo, hi, n, la, lb = rate_grid(results, a, b, success)
     fig, ax = plt.subplots(figsize=(1.2 + 0.9 * len(lb), 1.0 + 0.55 * len(la)), constrained_layout=True)
     im = ax.imshow(rate, vmin=0, vmax=1, cmap="RdYlGn", aspect="auto", origin="lower")
@@ -93,7 +94,7 @@ def heatmap(results, a: str, b: str, path: str | Path, success: str | None = Non
 
 def margin_curves(results, axis: str, metrics: Sequence[str], path: str | Path) -> Path:
     """Per metric, the median over each bin of ``axis`` with its 95 % interval and the 10–90 % range."""
-    plt = _pyplot()
+    plt = pyplot()
     idx, labels, centres = bins(results, axis)
     fig, axes = plt.subplots(1, len(metrics), figsize=(4.2 * len(metrics), 3.2), constrained_layout=True, squeeze=False)
     for ax, metric in zip(axes[0], metrics):

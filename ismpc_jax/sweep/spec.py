@@ -56,189 +56,40 @@ import json
 import math
 import re
 import tomllib
-import zlib
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from ismpc_jax import config
 from ismpc_jax._pytree import is_static
-from ismpc_jax._pytree import replace as _replace
 from ismpc_jax.config import Config, ConfigError
+from ismpc_jax.sweep import families as _builtin_families  # noqa: F401  (registers plant, draws, push)
+from ismpc_jax.sweep import tasks as _builtin_tasks  # noqa: F401  (registers closed_loop)
+from ismpc_jax.sweep.base import FORMAT, SweepError
+from ismpc_jax.sweep.registry import Family, families, spec_checks, tasks
+from ismpc_jax.sweep.streams import uniforms
 
 __all__ = [
-    "SweepError",
     "Axis",
-    "Family",
-    "FamilyBatch",
-    "FamilyOutput",
-    "Task",
     "Group",
     "SweepSpec",
-    "register_family",
-    "register_task",
-    "families",
-    "tasks",
     "load_spec",
     "loads_spec",
     "spec_from_dict",
-    "random_words",
-    "uniforms",
-    "FORMAT",
+    "flatten_table",
+    "jsonable",
+    "CONFIG_PATH",
+    "GRID_KINDS",
+    "RANDOM_KINDS",
 ]
-
-FORMAT = 1  # storage/hash format; bump when the meaning of stored results changes
 
 GRID_KINDS = ("values", "linspace", "logspace")
 RANDOM_KINDS = ("uniform", "loguniform", "normal", "choice")
 _AXIS_KEYS = GRID_KINDS + RANDOM_KINDS + ("label",)
 _SWEEP_KEYS = ("name", "base", "seed", "samples", "chunk_size", "task", "dtype", "plugins", "description")
 _TOP_KEYS = ("sweep", "config", "axes", "family", "plots")
-_PATH = re.compile(r"^([a-z_][a-z0-9_]*)\.([a-z_][a-z0-9_]*)(?:\[(\d+)\])?$")
-
-
-class SweepError(ConfigError):
-    """Invalid sweep declaration or results folder; the message says what and how to fix it."""
-
-
-# --------------------------------------------------------------------------------------
-# plugins: families (non-config parameters) and tasks (what runs per instance)
-# --------------------------------------------------------------------------------------
-@dataclasses.dataclass(frozen=True)
-class FamilyBatch:
-    """What a family's ``apply`` gets for one chunk (B instances of one group)."""
-
-    cfg: Config  # the group's config (static axes applied), unbatched
-    params: dict[str, np.ndarray]  # every family parameter, (B,) float64 (swept or fixed)
-    settings: dict[str, Any]  # fixed settings of the family
-    seed: int
-    index: np.ndarray  # (B,) int64 global instance numbers (for ``uniforms``)
-
-
-@dataclasses.dataclass(frozen=True)
-class FamilyOutput:
-    """A family's contribution to a chunk; every array has the batch as its leading axis."""
-
-    changes: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)  # dotted traced config path -> (B, *leaf)
-    inputs: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)  # task inputs (B, ...), namespaced "<family>.<key>"
-    derived: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)  # per-instance scalars (B,) stored with the results
-
-
-@dataclasses.dataclass(frozen=True)
-class Family:
-    """A named group of sweepable parameters that are not config fields.
-
-    ``apply`` runs on the host, once per chunk, vectorized over the batch: it maps the
-    parameters onto config leaves (``changes``), onto per-instance task inputs, and onto
-    derived values to record. ``disturbance`` (optional, traced, one instance) turns the
-    inputs into a ``DisturbanceFn`` for ``ismpc.simulate``; the closed-loop task sums the
-    disturbances of the active families. Bump ``version`` when the mapping changes: it is
-    part of the sweep hash.
-    """
-
-    name: str
-    params: Mapping[str, float]
-    apply: Callable[[FamilyBatch], FamilyOutput]
-    settings: Mapping[str, Any] = dataclasses.field(default_factory=dict)
-    disturbance: Callable[[Config, Mapping[str, Any]], Any] | None = None
-    version: str = "1"
-    doc: str = ""
-
-
-@dataclasses.dataclass(frozen=True)
-class Task:
-    """What runs per instance: ``fn(cfg, inputs, disturbance) -> {name: scalar}`` (traced, one instance).
-
-    ``check(cfg)`` runs eagerly on every group config and on instances whose footsteps,
-    reference or initial state change (raise ConfigError). ``summary`` names the outcome
-    used as the success indicator in tables and heat maps, and ``margins`` the outcomes
-    drawn as margin curves.
-    """
-
-    name: str
-    fn: Callable[..., Mapping[str, Any]]
-    version: str = "1"
-    check: Callable[[Config], None] | None = None
-    success: str = "feasible"
-    margins: tuple[str, ...] = ()
-    doc: str = ""
-
-
-_FAMILIES: dict[str, Family] = {}
-_TASKS: dict[str, Task] = {}
-
-
-def register_family(family: Family) -> Family:
-    """Make a family available to sweeps (by the name used as the axis prefix)."""
-    if family.name in config._SECTIONS:
-        raise SweepError(f"family {family.name!r}: the name is a config section; choose another prefix")
-    _FAMILIES[family.name] = family
-    return family
-
-
-def register_task(task: Task) -> Task:
-    """Make a task available to sweeps (``[sweep] task = name``)."""
-    _TASKS[task.name] = task
-    return task
-
-
-def families() -> dict[str, Family]:
-    _ensure_builtins()
-    return dict(_FAMILIES)
-
-
-def tasks() -> dict[str, Task]:
-    _ensure_builtins()
-    return dict(_TASKS)
-
-
-def _ensure_builtins() -> None:
-    from ismpc_jax import sweep_families, sweep_tasks  # noqa: F401  (register closed_loop and plant)
-
-
-# --------------------------------------------------------------------------------------
-# reproducible random numbers
-# --------------------------------------------------------------------------------------
-def _stream_id(name: str) -> int:
-    return zlib.crc32(name.encode()) & 0x7FFFFFFF
-
-
-_WORDS_CACHE: dict[tuple, Callable] = {}
-
-
-def random_words(seed: int, stream: str, index: np.ndarray, count: int) -> np.ndarray:
-    """(B, count) uint32 words that depend only on (seed, stream, instance number).
-
-    threefry2x32: key(seed) → fold_in(stream id) → fold_in(instance number) → bits. Computed
-    on the CPU, so any machine gives the same words.
-    """
-    import jax
-    import jax.numpy as jnp
-
-    index = np.asarray(index, dtype=np.int64)
-    if index.size and (index.min() < 0 or index.max() >= 2**31):
-        raise SweepError(f"instance numbers must lie in [0, 2^31), got [{index.min()}, {index.max()}]")
-    fn = _WORDS_CACHE.get(count)
-    if fn is None:
-        def words(seed_, stream_, idx):
-            base = jax.random.fold_in(jax.random.key(seed_, impl="threefry2x32"), stream_)
-            return jax.vmap(lambda i: jax.random.bits(jax.random.fold_in(base, i), (count,), jnp.uint32))(idx)
-
-        fn = _WORDS_CACHE[count] = jax.jit(words)
-    cpu = jax.devices("cpu")[0]
-    with jax.default_device(cpu):
-        out = fn(np.uint32(seed & 0xFFFFFFFF), np.uint32(_stream_id(stream)), jnp.asarray(index.astype(np.uint32)))
-    return np.asarray(out, dtype=np.uint32).reshape(index.shape[0], count)
-
-
-def uniforms(seed: int, stream: str, index: np.ndarray, count: int = 1) -> np.ndarray:
-    """(B, count) float64 uniforms in (0, 1) with 53 random bits, from ``random_words``."""
-    w = random_words(seed, stream, index, 2 * count).astype(np.uint64)
-    a, b = w[:, 0::2] >> np.uint64(5), w[:, 1::2] >> np.uint64(6)
-    u = (a.astype(np.float64) * 67108864.0 + b.astype(np.float64) + 0.5) / 9007199254740992.0
-    return u
-
+CONFIG_PATH = re.compile(r"^([a-z_][a-z0-9_]*)\.([a-z_][a-z0-9_]*)(?:\[(\d+)\])?$")
 
 # --------------------------------------------------------------------------------------
 # axes
@@ -269,7 +120,7 @@ class Axis:
         return not any(isinstance(v, (str, bool, np.bool_)) for v in self.values)
 
     def canonical(self) -> dict:
-        return {"name": self.name, "kind": self.kind, "args": _jsonable(self.args), "values": _jsonable(self.values)}
+        return {"name": self.name, "kind": self.kind, "args": jsonable(self.args), "values": jsonable(self.values)}
 
     def sample(self, seed: int, index: np.ndarray) -> np.ndarray:
         """Draws (B,) float64 for instance numbers ``index`` (random axes)."""
@@ -289,11 +140,12 @@ class Axis:
         raise AssertionError(self.kind)
 
 
-def _jsonable(value):
+def jsonable(value):
+    """``value`` with numpy scalars and arrays turned into Python numbers and lists (for JSON and TOML)."""
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
+        return jsonable(value.tolist())
     if isinstance(value, (np.floating,)):
         return float(value)
     if isinstance(value, (np.integer,)):
@@ -305,7 +157,7 @@ def _jsonable(value):
 
 def _valid_paths(cfg: Config) -> list[str]:
     out = []
-    for section in config._SECTIONS:
+    for section in config.SECTIONS:
         for f in dataclasses.fields(getattr(cfg, section)):
             out.append(f"{section}.{f.name}")
     return out
@@ -335,11 +187,11 @@ def _parse_axis(name: str, table: Any, base: Config, fams: Mapping[str, Family])
     raw = table[kind]
     label = str(table.get("label", ""))
     # --- what the axis targets
-    m = _PATH.match(name)
+    m = CONFIG_PATH.match(name)
     if m is None:
         raise SweepError(f"axis {name!r}: expected 'section.field', 'section.field[i]' or 'family.param'")
     head, key, idx = m.group(1), m.group(2), m.group(3)
-    if head in config._SECTIONS:
+    if head in config.SECTIONS:
         section = getattr(base, head)
         fields = {f.name: f for f in dataclasses.fields(section)}
         if key not in fields:
@@ -373,11 +225,11 @@ def _parse_axis(name: str, table: Any, base: Config, fams: Mapping[str, Family])
         static = False
         target = ("family", head, key)
     else:
-        valid = list(config._SECTIONS) + list(fams)
+        valid = list(config.SECTIONS) + list(fams)
         near = difflib.get_close_matches(head, valid, n=1)
         hint = f"; did you mean {near[0]!r}?" if near else ""
         raise SweepError(f"unknown axis {name!r}: {head!r} is neither a config section nor a registered family{hint} "
-                         f"(sections: {', '.join(config._SECTIONS)}; families: {', '.join(fams) or 'none'}; "
+                         f"(sections: {', '.join(config.SECTIONS)}; families: {', '.join(fams) or 'none'}; "
                          "a family comes from a module listed in [sweep] plugins)")
     # --- its values
     if kind in RANDOM_KINDS and static:
@@ -462,12 +314,13 @@ class Group:
         return a, min(a + self.chunk_size, self.stop)
 
 
-def _flatten(prefix: str, table: Mapping) -> dict[str, Any]:
+def flatten_table(prefix: str, table: Mapping) -> dict[str, Any]:
+    """Nested TOML tables as dotted keys under ``prefix``, e.g. {"a": {"b": 1}} -> {"a.b": 1} (config overrides)."""
     out: dict[str, Any] = {}
     for k, v in table.items():
         key = f"{prefix}.{k}" if prefix else k
         if isinstance(v, Mapping):
-            out.update(_flatten(key, v))
+            out.update(flatten_table(key, v))
         else:
             out[key] = v
     return out
@@ -557,7 +410,7 @@ class SweepSpec:
         return {
             "format": FORMAT,
             "task": [task.name, task.version],
-            "families": [[n, fams[n].version, _jsonable(dict(sorted(self.family_settings.get(n, {}).items())))]
+            "families": [[n, fams[n].version, jsonable(dict(sorted(self.family_settings.get(n, {}).items())))]
                          for n in self.active_families],
             "base": config.to_dict(self.base),
             "axes": [a.canonical() for a in self.axes],
@@ -584,24 +437,24 @@ class SweepSpec:
                  "chunk_size": self.chunk_size, "task": self.task, "dtype": self.dtype,
                  "plugins": list(self.plugins), "description": self.description}
         for k, v in sweep.items():
-            lines.append(f"{k} = {config._toml_value(v)}")
+            lines.append(f"{k} = {config.toml_value(v)}")
         for a in self.axes:
             lines.append("")
             lines.append(f'[axes."{a.name}"]')
             value = list(a.args) if a.kind != "values" else list(a.values)
-            lines.append(f"{a.kind} = {config._toml_value(_jsonable(value))}")
+            lines.append(f"{a.kind} = {config.toml_value(jsonable(value))}")
             if a.label:
-                lines.append(f"label = {config._toml_value(a.label)}")
+                lines.append(f"label = {config.toml_value(a.label)}")
         for fam, settings in self.family_settings.items():
             lines.append("")
             lines.append(f"[family.{fam}]")
             for k, v in settings.items():
-                lines.append(f"{k} = {config._toml_value(_jsonable(v))}")
+                lines.append(f"{k} = {config.toml_value(jsonable(v))}")
         if self.plots:
             lines.append("")
             lines.append("[plots]")
             for k, v in self.plots.items():
-                lines.append(f"{k} = {config._toml_value(_jsonable(v))}")
+                lines.append(f"{k} = {config.toml_value(jsonable(v))}")
         return "\n".join(lines) + "\n"
 
     # ---- instances
@@ -672,7 +525,6 @@ def spec_from_dict(data: Mapping[str, Any], origin: Path | None = None) -> Sweep
     if not isinstance(plugins, list) or not all(isinstance(p, str) for p in plugins):
         raise SweepError(f"[sweep] plugins = {plugins!r}: must be a list of module names")
     _import_plugins(plugins)
-    _ensure_builtins()
 
     def integer(key: str, default: int | None, minimum: int, what: str) -> int:
         value = sweep.get(key, default)
@@ -708,7 +560,7 @@ def spec_from_dict(data: Mapping[str, Any], origin: Path | None = None) -> Sweep
         raise SweepError("[config]: must be a table of config overrides")
     if overrides:
         try:
-            base = config.override(base, _flatten("", overrides))
+            base = config.override(base, flatten_table("", overrides))
         except ConfigError as exc:
             raise SweepError(f"[config]: {exc}") from None
     fams = families()
@@ -763,34 +615,10 @@ def spec_from_dict(data: Mapping[str, Any], origin: Path | None = None) -> Sweep
     if spec.n_instances == 0:  # pragma: no cover - excluded by the checks above
         raise SweepError("the sweep has no instances")
     spec.groups()  # validate every static group now
-    _check_effective(spec)
+    for check in spec_checks():  # the domains' rules on axes (e.g. an axis the group configs make ineffective)
+        check(spec)
     return spec
 
-
-def _check_effective(spec: SweepSpec) -> None:
-    """Reject axes that the group configs make ineffective (they would sweep nothing, silently)."""
-    names = {a.name for a in spec.axes}
-    for g in spec.groups():
-        rb = g.cfg.robust
-        where = ", ".join(f"{k} = {v!r}" for k, v in g.static.items()) or "the base config"
-        if "robust.restriction_slope" in names:
-            if rb.slope_rule != "given":
-                raise SweepError(f"axis 'robust.restriction_slope': robust.slope_rule = {rb.slope_rule!r} in {where} "
-                                 "computes r from the bounds; set robust.slope_rule = 'given' to sweep r")
-            if rb.restriction == "none":
-                raise SweepError(f"axis 'robust.restriction_slope': robust.restriction = 'none' in {where}, so r has "
-                                 "no effect; set 'linear' or 'saturated'")
-        if "robust.disturbance_range" in names and rb.slope_rule == "given":
-            raise SweepError(f"axis 'robust.disturbance_range': robust.slope_rule = 'given' in {where}, so Δ_max "
-                             "does not reach r; use 'prop7' or 'corollary1' (or sweep disturbance.random_range, the "
-                             "plant's Δ)")
-    if "push" in spec.active_families:
-        from ismpc_jax.sweep_families import TIMING_FIELDS
-
-        clash = [a.name for a in spec.axes if a.name.split("[")[0] in TIMING_FIELDS]
-        if clash:
-            raise SweepError(f"axis {clash[0]!r}: the push family places the push by the base timing; "
-                             f"do not sweep {', '.join(TIMING_FIELDS)} with push.step/push.phase")
 
 
 def loads_spec(text: str, origin: Path | None = None) -> SweepSpec:
@@ -813,136 +641,3 @@ def load_spec(path: str | Path) -> SweepSpec:
         raise SweepError(f"{path}: {exc}") from None
 
 
-# --------------------------------------------------------------------------------------
-# a chunk's batch: params -> batched config + task inputs
-# --------------------------------------------------------------------------------------
-@dataclasses.dataclass(frozen=True)
-class Batch:
-    """Host-side data of B instances of one group, ready for the device."""
-
-    index: np.ndarray  # (B,) global instance numbers
-    params: dict[str, np.ndarray]  # axis -> (B,)
-    derived: dict[str, np.ndarray]  # "<family>.<key>" -> (B,)
-    cfg: Config  # every traced leaf (B, *leaf), float64
-    inputs: dict[str, np.ndarray]  # task inputs (B, ...)
-
-
-_VALIDATED: dict[tuple, bool] = {}
-
-
-def _family_params(spec: SweepSpec, fam: Family, params: dict[str, np.ndarray], B: int) -> dict[str, np.ndarray]:
-    fixed = spec.family_settings.get(fam.name, {})
-    out = {}
-    for p, default in fam.params.items():
-        name = f"{fam.name}.{p}"
-        if name in params:
-            out[p] = params[name]
-        else:
-            out[p] = np.full(B, float(fixed.get(p, default)))
-    return out
-
-
-def _set_path(changes: dict[str, np.ndarray], base: Config, path: str, values: np.ndarray, index: int | None,
-              B: int) -> None:
-    section, field_ = path.split(".")
-    if index is None:
-        changes[path] = values
-        return
-    if path not in changes:
-        leaf = np.asarray(getattr(getattr(base, section), field_), dtype=float)
-        changes[path] = np.broadcast_to(leaf, (B,) + leaf.shape).copy()
-    changes[path][:, index] = values
-
-
-def _describe(params: dict[str, np.ndarray], i: int) -> str:
-    return ", ".join(f"{k} = {float(v[i]):.6g}" for k, v in params.items())
-
-
-def _validate(spec: SweepSpec, group: Group, changes: dict[str, np.ndarray], params: dict[str, np.ndarray],
-              index: np.ndarray) -> None:
-    """Validate every instance's config: in one batched call when the rules allow it, else one by one."""
-    if not changes:
-        return
-    task = tasks()[spec.task]
-    B = index.shape[0]
-    if all(v.ndim == 1 for v in changes.values()):
-        try:
-            cfg = config.override(group.cfg, changes)
-            if task.check is not None:
-                task.check(cfg)
-            return
-        except Exception:  # noqa: BLE001 - a failing (or non-elementwise) batched check: look instance by instance
-            pass
-    flat = np.concatenate([v.reshape(B, -1) for v in changes.values()], axis=1)
-    _, first = np.unique(flat, axis=0, return_index=True)
-    for i in np.sort(first):
-        key = (spec.hash, group.index, tuple(changes), flat[i].tobytes())
-        if key in _VALIDATED:
-            continue
-        one = {p: (v[i].tolist() if v.ndim > 1 else float(v[i])) for p, v in changes.items()}
-        try:
-            cfg = config.override(group.cfg, one)
-            if task.check is not None:
-                task.check(cfg)
-        except ConfigError as exc:
-            raise SweepError(f"instance {int(index[i])} ({_describe(params, i)}): {exc}") from None
-        _VALIDATED[key] = True
-
-
-def _batched_config(cfg: Config, B: int, changes: dict[str, np.ndarray]) -> Config:
-    sections = {}
-    for name in config._SECTIONS:
-        sec = getattr(cfg, name)
-        values = {}
-        for f in sec._data_fields:
-            path = f"{name}.{f}"
-            if path in changes:
-                values[f] = np.ascontiguousarray(changes[path], dtype=float)
-            else:
-                leaf = np.asarray(getattr(sec, f), dtype=float)
-                values[f] = np.broadcast_to(leaf, (B,) + leaf.shape).copy()
-        sections[name] = _replace(sec, **values)
-    return _replace(cfg, **sections)
-
-
-def materialize(spec: SweepSpec, group: Group, index: np.ndarray) -> Batch:
-    """Parameters, validated batched config and task inputs of the instances ``index`` of ``group``."""
-    index = np.asarray(index, dtype=np.int64)
-    B = index.shape[0]
-    if B == 0:
-        raise SweepError("materialize: a batch of zero instances")
-    params = spec.params(group, index)
-    changes: dict[str, np.ndarray] = {}
-    for a in spec.axes:
-        if a.target[0] == "config" and not a.static:
-            _set_path(changes, group.cfg, f"{a.target[1]}.{a.target[2]}", params[a.name], a.target[3], B)
-    axis_paths = set(changes)
-    inputs: dict[str, np.ndarray] = {}
-    derived: dict[str, np.ndarray] = {}
-    fams = families()
-    for fname in spec.active_families:
-        fam = fams[fname]
-        settings = {**dict(fam.settings), **{k: v for k, v in spec.family_settings.get(fname, {}).items()
-                                             if k in fam.settings}}
-        out = fam.apply(FamilyBatch(group.cfg, _family_params(spec, fam, params, B), settings, spec.seed, index))
-        for path, value in out.changes.items():
-            m = _PATH.match(path)
-            if m is None or m.group(1) not in config._SECTIONS or m.group(3) is not None:
-                raise SweepError(f"family {fname!r} changes {path!r}: expected a 'section.field' config path")
-            sec = getattr(group.cfg, m.group(1))
-            if m.group(2) not in sec._data_fields:
-                raise SweepError(f"family {fname!r} changes {path!r}, which is not a traced config field")
-            if path in axis_paths:
-                raise SweepError(f"family {fname!r} changes {path!r}, which an axis sweeps; drop one of them")
-            value = np.asarray(value, dtype=float)
-            if value.shape[:1] != (B,):
-                raise SweepError(f"family {fname!r}: {path} has shape {value.shape}, expected a leading batch of {B}")
-            changes[path] = value
-        for key, value in out.inputs.items():
-            if not key.startswith(fname + "."):
-                raise SweepError(f"family {fname!r}: input {key!r} must be namespaced '{fname}.<key>'")
-            inputs[key] = np.asarray(value)
-        for key, value in out.derived.items():
-            derived[f"{fname}.{key}"] = np.asarray(value, dtype=float).reshape(B)
-    _validate(spec, group, changes, params, index)
-    return Batch(index, params, derived, _batched_config(group.cfg, B, changes), inputs)

@@ -31,7 +31,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ismpc_jax.sweep_spec import FORMAT, SweepError
+from ismpc_jax.sweep.base import FORMAT, SweepError
 
 __all__ = ["Store", "atomic_write", "atomic_write_text", "chunk_name", "read_chunk"]
 

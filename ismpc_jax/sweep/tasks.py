@@ -16,10 +16,11 @@ from jax import Array
 from ismpc_jax import constraints, disturbances, feasibility, ismpc, lip, robust
 from ismpc_jax.config import Config
 from ismpc_jax.qp.problem import Status
-from ismpc_jax.sweep_spec import Task, register_task
+from ismpc_jax.sweep.registry import Task, register_task
 from ismpc_jax.timeline import timeline
 
-__all__ = ["closed_loop", "zmp_box_margin", "region_margin", "compose_disturbances", "CLOSED_LOOP", "DRAWS_KEY"]
+__all__ = ["closed_loop", "zmp_box_margin", "region_margin", "compose_disturbances", "task_inputs", "CLOSED_LOOP",
+           "DRAWS_KEY"]
 
 
 def zmp_box_margin(zmp: Array, center: Array, angle: Array, half: Array) -> Array:
