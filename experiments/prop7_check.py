@@ -13,8 +13,9 @@ Cases (rows):
   C  random-walk w_m, Δ_max 0.08 (the push case): (7.11) r = 0.071 > 0.025 — saturated likewise.
 For each: the share of draws that fail with r = 0; failures with the printed bound and with the
 bound for the discrete QP (``robust.min_discrete_restriction_slope``), with the one-sided 95 %
-Clopper–Pearson upper bound (``ismpc_jax.stats``); and the smallest r that keeps every draw
-feasible: each failing draw's critical slope by a vmapped bisection (``verify.slope_bisection``,
+Clopper–Pearson upper bound (``ismpc_jax.stats``), over all draws and over the draws that fail at
+r = 0 (the informative ones: a draw that survives without restriction says nothing about r); and the smallest r that keeps every draw
+feasible: each failing draw's critical slope by a vmapped bisection (``restriction_search.slope_bisection``,
 the code ``ismpc verify prop7`` runs), their maximum, then every draw re-run at that r to confirm.
 Outcome checked (exit 1 otherwise): in case A, which is inside the proposition's hypotheses,
 no draw fails with the analytic r, and with r = 0 at least 5 % fail.
@@ -46,13 +47,13 @@ BUCKET = 64  # the bisected subset is padded to a multiple of this (fewer compil
 
 
 def _runner():
-    """jit(vmap) of ``verify.slope_bisection`` over draws (PRNG keys); cfg, probes, top and iterations shared."""
+    """jit(vmap) of ``restriction_search.slope_bisection`` over draws (PRNG keys); cfg, probes, top and iterations shared."""
     import jax
 
-    from ismpc_jax import disturbances, verify
+    from ismpc_jax import disturbances, restriction_search
 
     def one(cfg, key, probes, top, iterations):
-        return verify.slope_bisection(cfg, disturbances.from_config(cfg, key), probes, top, iterations)
+        return restriction_search.slope_bisection(cfg, disturbances.from_config(cfg, key), probes, top, iterations)
 
     return jax.jit(jax.vmap(one, in_axes=(None, 0, None, None, None)))
 
@@ -128,6 +129,8 @@ def main(argv=None) -> None:
             rows.append(dict(case=case, midrange=midrange, dmax=dmax, kind=kind, margin=margin, printed=printed,
                              discrete=discrete, linear_max=bounds["linear_max"], hypotheses=bool(bounds["linear"]),
                              fail0=stats.rate(f0), fail1=stats.rate(f1, side="upper"),
+                             # the informative draws: one that survives without restriction says nothing about r
+                             fail1_informative=stats.rate(f1[f0], side="upper"),
                              fail2=(stats.rate(f2, side="upper") if math.isfinite(discrete) else None),
                              empirical=empirical, resolution=resolution, top=top, fail_top=int(f_top.sum()),
                              fail_emp=int(f_emp.sum()), why1=_why(f1, s1, Status), why0=_why(f0, s0, Status),
@@ -173,10 +176,15 @@ def _why(f, s, Status) -> str:
     return ", ".join(f"{Status(int(v)).name} {int(((s == v) & f).sum())}" for v in np.unique(s[f])) or "-"
 
 
+def _informative(rate) -> str:
+    return "- (none fails at r = 0)" if rate.n == 0 else f"{rate.k}/{rate.n} (≤ {rate.upper:.4f})"
+
+
 def _table(rows, n) -> str:
     lines = ["| case | mid-range | Δ_max [m/s²] | R | bound | r printed [m/s] | fail | one-sided 95 % upper | "
+             "fail among the draws failing at r = 0 (95 % upper) | "
              "r discrete QP | fail | 95 % upper | fail with r = 0 | smallest r keeping all feasible | fail there |",
-             "|" + "---|" * 14]
+             "|" + "---|" * 15]
     for r in rows:
         bound = "(7.21)" if r["midrange"] == "constant" else "(7.11)"
         R = (f"linear (r ≤ {r['linear_max']:.3f}, (7.7))" if r["kind"] == "linear"
@@ -188,7 +196,8 @@ def _table(rows, n) -> str:
         emp = (f"{r['empirical']:.4f} (bisection step {r['resolution']:.4f})" if r["fail_top"] == 0
                else f"> {r['top']:.3f} ({r['fail_top']} draws fail at r = {r['top']:.3f})")
         lines.append(f"| {r['case']} | {r['midrange']} | {r['dmax']:g} | {R} | {bound} | {r['printed']:.4f} | "
-                     f"{r['fail1'].k}/{n} | {r['fail1'].upper:.4f} | {disc} | {f2} | {cp2} | "
+                     f"{r['fail1'].k}/{n} | {r['fail1'].upper:.4f} | {_informative(r['fail1_informative'])} | "
+                     f"{disc} | {f2} | {cp2} | "
                      f"{r['fail0'].k}/{n} ({100 * r['fail0'].value:.1f} %, 95 % CI [{r['fail0'].lower:.3f}, "
                      f"{r['fail0'].upper:.3f}]) | {emp} | {r['fail_emp']}/{n} |")
     return "\n".join(lines)

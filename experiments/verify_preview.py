@@ -3,7 +3,8 @@
 Runs the sweep configs/sweeps/verify_preview.toml (random given footstep sequences with a bounded tail
 ZMP velocity, anticipative tail, T_p from T_c to beyond T_p,min) into results/verify_preview, then
 writes report.md / report.json (failure rate against T_p - T_p,min with one-sided Clopper-Pearson upper
-bounds, where failures begin) and preview.png. Exit status 1 if a run fails above the bound.
+bounds, where failures begin) and preview.png. Exit status 1 if a run fails above the bound, or if none fails
+below it (the check would pass vacuously).
 
     python experiments/verify_preview.py [--quick] [--out DIR] [--config TOML]
 """
@@ -34,7 +35,9 @@ def main(argv=None) -> int:
         return 2
     print(report.table())
     print(f"report.md, report.json and preview.png in {out}")
-    return 1 if report.above.k else 0
+    for problem in report.problems():
+        print(f"FAILED: {problem}", file=sys.stderr)
+    return 1 if report.problems() else 0
 
 
 if __name__ == "__main__":

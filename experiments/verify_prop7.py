@@ -4,7 +4,8 @@ Runs the sweep configs/sweeps/verify_prop7.toml (draws of the class (7.1)/(7.2),
 mid-range, over a grid of eta, delta, T_c and Delta_max) into results/verify_prop7, then writes report.md /
 report.json (per cell: failures at r = 0 and at the analytic r with one-sided Clopper-Pearson upper bounds,
 the empirical minimal r by per-draw bisection next to (7.11)/(7.21) and the discrete-QP bound) and prop7.png.
-Exit status 1 if a draw fails with the analytic r where the proposition's hypotheses hold (a linear R within (7.7)).
+Exit status 1 if a draw fails with the analytic r where the proposition's hypotheses hold (a linear R within (7.7)),
+or if no draw there fails at r = 0 (no draw would say anything about r).
 
     python experiments/verify_prop7.py [--quick] [--out DIR] [--config TOML]
 """
@@ -35,7 +36,9 @@ def main(argv=None) -> int:
         return 2
     print(report.table())
     print(f"report.md, report.json and prop7.png in {out}")
-    return 1 if report.inside.k else 0
+    for problem in report.problems():
+        print(f"FAILED: {problem}", file=sys.stderr)
+    return 1 if report.problems() else 0
 
 
 if __name__ == "__main__":

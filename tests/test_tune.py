@@ -106,7 +106,8 @@ def test_the_tuner_moves_r_between_the_empirical_minimum_and_the_analytic_bound(
     ({"tune": {"params": ["robust.restriction_slope", "robot.zmp_boxx"]}}, r"did you mean 'robot.zmp_box_x'"),
     ({"tune": {"initial": [0.0, 1.0]}}, r"one value per params entry"),
     ({"tune": {"bogus": 1}}, r"unknown key 'bogus'"),
-    ({"config": {"robust.slope_rule": "prop7"}}, r"slope_rule = 'prop7': the tuner needs 'given'"),
+    ({"config": {"robust.slope_rule": "prop7"}}, r"slope_rule = 'prop7' computes r from the bounds.*set "
+                                                 r"robust.slope_rule = 'given' \(the tuner tunes the given r"),
     ({"config": {"robust.restriction": "none"}}, r"restriction = 'none': r has no effect"),
     ({"config": {"disturbance.random": "none"}}, r"disturbance.random = 'none'"),
     ({"config": {"footstep_placement.automatic": True}}, r"automatic = false"),

@@ -10,8 +10,8 @@ Modules, each importing only the ones above it:
 * ``base``: SweepError and the storage format number;
 * ``streams``: reproducible random numbers, by (seed, stream, instance number);
 * ``registry``: families, tasks and whole-sweep checks, registered by the modules that define them;
-* ``families``, ``tasks``: the built-in families (plant, draws, push), their axis rules, and the
-  ``closed_loop`` task;
+* ``standard_families``: the built-in families (plant, draws, push) and their rules on axes;
+* ``closed_loop``: the default task, IS-MPC's closed loop reduced to margins and solver statistics;
 * ``spec``: the TOML declaration, axes, groups, the sweep's hash;
 * ``batch``: a chunk's parameters mapped onto a batched config and task inputs;
 * ``store``: the results folder (atomic chunk files, manifest, lock);

@@ -49,7 +49,7 @@ from ismpc_jax.sweep.results import Results, load
 from ismpc_jax.sweep.spec import Group, SweepSpec, load_spec
 from ismpc_jax.sweep.store import Store, atomic_write_text, chunk_name
 from ismpc_jax.sweep.summary import summarize
-from ismpc_jax.sweep.tasks import compose_disturbances, task_inputs
+from ismpc_jax.sweep.closed_loop import compose_disturbances, task_inputs
 
 __all__ = ["run", "resume", "device_description", "instance_function", "make_program", "put_batch", "Progress",
            "CHUNK_DELAY_ENV"]

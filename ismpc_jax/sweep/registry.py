@@ -1,7 +1,7 @@
 """What a sweep can run: families (sweepable parameters that are not config fields), tasks (what runs per
 instance) and whole-sweep checks, each registered by the module that defines it.
 
-The built-in families and tasks (``sweep.families``, ``sweep.tasks``) register when ``ismpc_jax.sweep``
+The built-in families and task (``sweep.standard_families``, ``sweep.closed_loop``) register when ``ismpc_jax.sweep``
 is imported; a plugin module listed in ``[sweep] plugins`` registers its own on import.
 """
 

@@ -64,8 +64,8 @@ import numpy as np
 from ismpc_jax import config
 from ismpc_jax._pytree import is_static
 from ismpc_jax.config import Config, ConfigError
-from ismpc_jax.sweep import families as _builtin_families  # noqa: F401  (registers plant, draws, push)
-from ismpc_jax.sweep import tasks as _builtin_tasks  # noqa: F401  (registers closed_loop)
+from ismpc_jax.sweep import closed_loop as _closed_loop  # noqa: F401  (registers the closed_loop task)
+from ismpc_jax.sweep import standard_families as _standard_families  # noqa: F401  (plant, draws, push)
 from ismpc_jax.sweep.base import FORMAT, SweepError
 from ismpc_jax.sweep.registry import Family, families, spec_checks, tasks
 from ismpc_jax.sweep.streams import uniforms

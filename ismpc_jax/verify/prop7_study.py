@@ -37,7 +37,7 @@ from ismpc_jax.sweep import (
     register_family,
     register_task,
 )
-from ismpc_jax.sweep.tasks import task_inputs
+from ismpc_jax.sweep.closed_loop import task_inputs
 from ismpc_jax.verify.checks import DEFAULT_SPECS, run_check, write_report
 
 __all__ = ["PROP7", "PROP7_SLOPE", "prop7_bounds", "prop7_slope", "Prop7Report", "analyze_prop7", "prop7_figure",

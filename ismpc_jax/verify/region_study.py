@@ -22,7 +22,7 @@ from ismpc_jax._pytree import replace
 from ismpc_jax.config import Config
 from ismpc_jax.qp.problem import Status
 from ismpc_jax.sweep import Family, FamilyBatch, FamilyOutput, Results, SweepSpec, Task, register_family, register_task
-from ismpc_jax.sweep.tasks import region_margin, task_inputs
+from ismpc_jax.sweep.closed_loop import region_margin, task_inputs
 from ismpc_jax.timeline import timeline
 from ismpc_jax.verify.checks import DEFAULT_SPECS, run_check, write_report
 
