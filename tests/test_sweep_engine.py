@@ -1,4 +1,4 @@
-"""The sweep engine: chunking, sharding over emulated devices, resume after SIGKILL, reproducibility, compiles per group."""
+"""The sweep engine: chunking, sharding over emulated devices, resume after SIGKILL, reproducibility, compiles per group.
 
 The closed-loop runs go through the CLI in subprocesses (two emulated devices need their own
 process, and killing needs one); they share a persistent compilation cache, so the same

@@ -23,6 +23,8 @@ Modules, each importing only the ones above it:
 from ismpc_jax.sweep.base import FORMAT, SweepError
 from ismpc_jax.sweep.batch import Batch, materialize
 from ismpc_jax.sweep.engine import (
+    CHUNK_DELAY_ENV,
+    Progress,
     device_description,
     instance_function,
     make_program,
@@ -78,4 +80,6 @@ __all__ = [
     "materialize",
     "Batch",
     "FORMAT",
+    "CHUNK_DELAY_ENV",
+    "Progress",
 ]

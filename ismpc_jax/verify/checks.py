@@ -11,9 +11,10 @@ from typing import Any, Mapping
 
 from ismpc_jax import sweep
 from ismpc_jax.sweep import Results, SweepError, SweepSpec, spec_from_dict
+from ismpc_jax.sweep.plots import pyplot
 from ismpc_jax.sweep.store import atomic_write_text
 
-__all__ = ["DEFAULT_SPECS", "QUICK", "load_spec_with", "run_check", "write_report"]
+__all__ = ["DEFAULT_SPECS", "QUICK", "load_spec_with", "run_check", "write_report", "run_study", "save_figure"]
 
 DEFAULT_SPECS = {"regions": "configs/sweeps/verify_regions.toml", "preview": "configs/sweeps/verify_preview.toml",
                  "prop7": "configs/sweeps/verify_prop7.toml"}
@@ -71,3 +72,21 @@ def write_report(out: str | Path, report) -> None:
     out = Path(out)
     atomic_write_text(out / "report.md", report.table())
     atomic_write_text(out / "report.json", json.dumps(report.as_dict(), indent=1, default=float) + "\n")
+
+
+def run_study(spec: SweepSpec | str | Path, out: str | Path, analyze, draw, **kwargs):
+    """Run (or resume) a study into ``out``: the sweep, ``analyze(results)``, report.md/report.json and the figure
+    ``draw(results, report, out)``. Returns (report, results)."""
+    results = run_check(spec, out, **kwargs)
+    report = analyze(results)
+    write_report(out, report)
+    draw(results, report, Path(out))
+    return report, results
+
+
+def save_figure(fig, path: str | Path) -> Path:
+    """Write a study's figure (130 dpi) and close it."""
+    path = Path(path)
+    fig.savefig(path, dpi=130)
+    pyplot().close(fig)
+    return path

@@ -19,7 +19,7 @@ import numpy as np
 from ismpc_jax import config, feasibility, footsteps, lip, stats
 from ismpc_jax.config import Config
 from ismpc_jax.sweep import Family, FamilyBatch, FamilyOutput, Results, SweepError, SweepSpec, register_family, uniforms
-from ismpc_jax.verify.checks import DEFAULT_SPECS, run_check, write_report
+from ismpc_jax.verify.checks import DEFAULT_SPECS, run_study, save_figure
 
 __all__ = ["FOOTSEQ", "tail_velocity_bound", "PreviewReport", "analyze_preview", "preview_figure", "preview"]
 
@@ -246,17 +246,11 @@ def preview_figure(results: Results, report: PreviewReport, path: str | Path) ->
     ax2.set_ylabel("failure rate (95 % CI)")
     ax2.set_ylim(-0.02, 1.02)
     ax2.legend(fontsize=7)
-    path = Path(path)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def preview(spec: SweepSpec | str | Path = DEFAULT_SPECS["preview"], out: str | Path = "results/verify_preview",
             **kwargs) -> tuple[PreviewReport, Results]:
     """Run (or resume) check 2 and write report.md, report.json and preview.png into ``out``."""
-    results = run_check(spec, out, **kwargs)
-    report = analyze_preview(results)
-    write_report(out, report)
-    preview_figure(results, report, Path(out) / "preview.png")
-    return report, results
+    return run_study(spec, out, analyze_preview,
+                     lambda results, report, out: preview_figure(results, report, out / "preview.png"), **kwargs)

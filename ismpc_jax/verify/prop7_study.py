@@ -38,7 +38,7 @@ from ismpc_jax.sweep import (
     register_task,
 )
 from ismpc_jax.sweep.closed_loop import task_inputs
-from ismpc_jax.verify.checks import DEFAULT_SPECS, run_check, write_report
+from ismpc_jax.verify.checks import DEFAULT_SPECS, run_study, save_figure
 
 __all__ = ["PROP7", "PROP7_SLOPE", "prop7_bounds", "prop7_slope", "Prop7Report", "analyze_prop7", "prop7_figure",
            "prop7"]
@@ -319,17 +319,11 @@ def prop7_figure(report: Prop7Report, path: str | Path) -> Path:
     ax2.set_ylabel("empirical / analytic r")
     if series:
         ax2.legend(fontsize=5, ncol=2)
-    path = Path(path)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def prop7(spec: SweepSpec | str | Path = DEFAULT_SPECS["prop7"], out: str | Path = "results/verify_prop7",
           **kwargs) -> tuple[Prop7Report, Results]:
     """Run (or resume) check 3 and write report.md, report.json and prop7.png into ``out``."""
-    results = run_check(spec, out, **kwargs)
-    report = analyze_prop7(results)
-    write_report(out, report)
-    prop7_figure(report, Path(out) / "prop7.png")
-    return report, results
+    return run_study(spec, out, analyze_prop7,
+                     lambda results, report, out: prop7_figure(report, out / "prop7.png"), **kwargs)

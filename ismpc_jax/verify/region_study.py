@@ -24,7 +24,7 @@ from ismpc_jax.qp.problem import Status
 from ismpc_jax.sweep import Family, FamilyBatch, FamilyOutput, Results, SweepSpec, Task, register_family, register_task
 from ismpc_jax.sweep.closed_loop import region_margin, task_inputs
 from ismpc_jax.timeline import timeline
-from ismpc_jax.verify.checks import DEFAULT_SPECS, run_check, write_report
+from ismpc_jax.verify.checks import DEFAULT_SPECS, run_study, save_figure
 
 __all__ = ["PROBE", "REGION_PROBE", "region_probe", "RegionsReport", "analyze_regions", "regions_figure", "regions"]
 
@@ -297,17 +297,11 @@ def regions_figure(results: Results, path: str | Path) -> Path:
                    ha="right", fontsize=7)
     ax2.set_ylabel("|d| of the disagreements [m]")
     ax2.legend(fontsize=7)
-    path = Path(path)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def regions(spec: SweepSpec | str | Path = DEFAULT_SPECS["regions"], out: str | Path = "results/verify_regions",
             **kwargs) -> tuple[RegionsReport, Results]:
     """Run (or resume) check 1 and write report.md, report.json and regions.png into ``out``."""
-    results = run_check(spec, out, **kwargs)
-    report = analyze_regions(results)
-    write_report(out, report)
-    regions_figure(results, Path(out) / "regions.png")
-    return report, results
+    return run_study(spec, out, analyze_regions,
+                     lambda results, report, out: regions_figure(results, out / "regions.png"), **kwargs)
