@@ -22,9 +22,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import load, results_dir, write_config  # noqa: E402,F401  (shared with the Ch. 5 scripts)
 
 
-def parse_args(description: str, argv: list[str] | None = None) -> argparse.Namespace:
+def parse_args(description: str, argv: list[str] | None = None, quick: str | None = None) -> argparse.Namespace:
+    """--out (default results/), and --quick when ``quick`` (its help text) is given; turns x64 on."""
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--out", type=Path, default=ROOT / "results", help="results root (default results/)")
+    if quick:
+        parser.add_argument("--quick", action="store_true", help=quick)
     args = parser.parse_args(argv)
     import jax
 
