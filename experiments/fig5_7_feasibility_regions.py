@@ -1,7 +1,7 @@
 """Fig. 5.7: the feasibility region of Proposition 4 along a single step and along a sequence of steps.
 
-Configs: configs/fig5_7_single_step.toml and fig5_7_steps.toml (parameter set feasibility-region of
-NOTES.md: z̄_c 0.78 m, d_x 0.04 m, T_c 0.5 s, T_p 1 s, anticipative tail with truncated residual;
+Configs: configs/fig5_7_single_step.toml and fig5_7_steps.toml (parameter set feasibility-region,
+docs/parameters.md#feasibility-region: z̄_c 0.78 m, d_x 0.04 m, T_c 0.5 s, T_p 1 s, anticipative tail with truncated residual;
 given footsteps with θ = 0, Assumption 4). The closed loop runs, and at every MPC step the region
 [x_u^m, x_u^M] is computed with ``feasibility.region`` from the footstep plan's timeline and the
 ZMP at t_k (exact for the discrete QP).
@@ -9,9 +9,12 @@ ZMP at t_k (exact for the discrete QP).
 Checks (exit 1 otherwise):
 * the runs stay feasible, and the closed loop's x_u lies inside the region at every step, on x and
   on y (to 1e-6 m);
-* the width along x is constant and equals ``feasibility.discrete_width`` (to 1e-9 m in float64);
-  it is compared with the thesis's d(1 − e^{−ηT_c}) (5.44), ``feasibility.region_width``, which
-  the discrete QP undercuts by the share of the current ZMP sample (≈ dηδ/2);
+* the width along x (``feasibility.region`` along the run) is checked against the thesis's
+  d(1 − e^{−ηT_c}) (5.44), computed here from η, d and T_c: it may be smaller by at most dηδ/2, the
+  bound on the share of the current ZMP sample z_0, which the discrete QP does not choose
+  (docs/deviations.md#discrete-region-width); and it must equal (5.44) less that share in closed form,
+  d[1 − (1 − e^{−ηδ})/(ηδ)] (η∫₀^δ e^{−ητ}(1 − τ/δ)dτ of the piecewise-linear ZMP), to 1e-9 m in
+  float64;
 * the region anticipates each step: when the ZMP box starts to slide (double support), the region's
   midpoint is already part of the way (reported, as a fraction of the step) toward the next box.
 
@@ -86,14 +89,21 @@ def main(argv=None) -> None:
         tp_needed = [float(feasibility.min_preview_horizon(eta, m.control_horizon, dx, v)) for v in v_max]
         zlo, zhi = plots.zmp_bounds_xy(d)
         leads = anticipation(d["box_center"][:, 0], (lo[:, 0] + hi[:, 0]) / 2)
-        width_err = float(np.max(np.abs(width - w_discrete)))
-        ok_width = width_err <= width_tol
+        x = eta * m.sampling_time
+        share = dx * (1 - (1 - np.exp(-x)) / x)  # z_0's share of (5.44), ≤ dηδ/2
+        w_expected = w_thesis - share
+        short = w_thesis - width  # how much the discrete region undercuts (5.44)
+        width_err = float(np.max(np.abs(width - w_expected)))
+        in_bound = bool(np.all(short >= -width_tol) and np.all(short <= dx * x / 2 + width_tol))
+        ok_width = in_bound and width_err <= width_tol
         ok_inside = bool(np.all(outside <= TOL))
         ok_lead = bool(leads) and min(leads) > 0
         if failed:
             failures.append(f"{run}: the closed loop went infeasible at t = {d['time'][int(d['failed_step'])]:.2f} s")
         if not ok_width:
-            failures.append(f"{run}: region width differs from discrete_width by {width_err:.2e} m")
+            failures.append(f"{run}: region width {width.min():.6e}-{width.max():.6e} m against (5.44) "
+                            f"{w_thesis:.6e} m: undercut {short.min():.3e}-{short.max():.3e} m, allowed 0-{dx * x / 2:.3e} "
+                            f"(dηδ/2); closed form {w_expected:.6e} m, off by {width_err:.1e} m")
         if not ok_inside:
             failures.append(f"{run}: x_u leaves the region by {outside.max():.2e} m")
         if not ok_lead:
@@ -101,10 +111,11 @@ def main(argv=None) -> None:
         lines.append(
             f"{title}: feasible {not failed} with T_p = {m.preview_horizon:g} s (the sufficient (5.48) asks "
             f"{tp_needed[0]:.2f} s on x, {tp_needed[1]:.2f} s on y, for midpoint velocities up to "
-            f"{v_max[0]:.2f}, {v_max[1]:.2f} m/s after the initial double support); width along x {width.min() * 1e3:.4f}-{width.max() * 1e3:.4f} mm, "
-            f"discrete_width {w_discrete * 1e3:.4f} mm (largest difference {width_err:.1e} m), thesis (5.44) "
-            f"d(1 − e^(−ηT_c)) = {w_thesis * 1e3:.4f} mm (discrete − thesis = {(w_discrete - w_thesis) * 1e3:.4f} mm, "
-            f"−dηδ/2 = {-dx * eta * m.sampling_time / 2 * 1e3:.4f} mm), d = {dx * 1e3:.0f} mm; x_u inside the region at all "
+            f"{v_max[0]:.2f}, {v_max[1]:.2f} m/s after the initial double support); width along x {width.min() * 1e3:.4f}-{width.max() * 1e3:.4f} mm "
+            f"against (5.44) d(1 − e^(−ηT_c)) = {w_thesis * 1e3:.4f} mm: smaller by {short.min() * 1e3:.4f}-{short.max() * 1e3:.4f} mm, "
+            f"within 0-dηδ/2 = {dx * x / 2 * 1e3:.4f} mm {'yes' if in_bound else 'NO'}; closed form (5.44) − z_0's share "
+            f"{w_expected * 1e3:.4f} mm (largest difference {width_err:.1e} m; feasibility.discrete_width {w_discrete * 1e3:.4f} mm), "
+            f"d = {dx * 1e3:.0f} mm; x_u inside the region at all "
             f"{n} steps: {'yes' if ok_inside else 'NO'} (smallest margin x {-outside[:, 0].max() * 1e3:.2f} mm, "
             f"y {-outside[:, 1].max() * 1e3:.2f} mm); when the ZMP constraint starts to slide, the region midpoint is "
             f"already {', '.join(f'{100 * v:.0f}' for v in leads)} % of each step ahead of it")
