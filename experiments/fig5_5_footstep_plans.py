@@ -11,8 +11,15 @@ Checks (exit 1 if any fails): every footstep of *every* plan (all of the preview
 t_k) and every walked footstep satisfies the kinematic constraint (5.3) relative to its predecessor
 and |Δθ| ≤ θ_max, to 1e-6 m / 1e-6 rad. (The first footstep after the initial double support is the
 initial foot itself: its rows are dropped by the generator, and it is checked against the other
-initial foot only in the walked sequence.) Also reported: how far the footsteps lie from the
-template path (ℓ/2 when they follow it).
+initial foot only in the walked sequence.) Those constraints are what the footstep QP enforces;
+the plan must also follow the template path: every walked footstep after the two initial feet lies
+at the pose of the template model (5.2) at the instant it becomes the support, shifted by ±ℓ/2 along
+the template's lateral axis, with the template's heading, to 1e-5 m / 1e-5 rad. The template is
+integrated here independently of the package (RK4 in NumPy, 1 ms steps, from the midpoint of the
+initial feet when the first step starts). This holds while neither (5.3) nor θ_max binds, as in
+these three walks (the excess over the constraints is reported). Also reported: the distance of the
+footsteps to the template path (ℓ/2 when the path runs along the heading; ℓ/2 · cos 15.7° on the
+diagonal walk, whose heading stays 0).
 
 Run: ``python experiments/fig5_5_footstep_plans.py [--dtype float64] [--out results]``.
 """
@@ -30,6 +37,8 @@ NAME = "fig5_5_footstep_plans"
 RUNS = {"circle": "fig5_5_circle", "lwalk": "fig5_5_lwalk", "diagonal": "fig5_5_diagonal"}
 TITLES = {"circle": "circular walk", "lwalk": "L-walk", "diagonal": "diagonal walk"}
 TOL = 1e-6
+TEMPLATE_TOL = 1e-5  # [m], [rad]: RK4's error over 26 s at 1 ms is far below; the footstep sampling is exact on δ
+RK4_STEP = 1e-3  # [s]
 
 
 def replay(cfg):
@@ -121,6 +130,58 @@ def template_path(cfg, n: int = 600):
     return np.asarray(path)
 
 
+def template_rk4(cfg, times):
+    """Template model (5.2) integrated by RK4 in NumPy (independent of ``footsteps.integrate_template``).
+
+    Starts from the midpoint of the initial feet at the first step's start, heading 0, under the
+    piecewise-constant reference velocities. Returns poses (len(times), 3) at the given times ≥ start.
+    """
+    import numpy as np
+
+    g, ref = cfg.gait, cfg.reference
+    t0 = float(g.initial_double_support) or (float(g.step_duration) if g.timing == "fixed" else float(g.cruise_step_duration))
+    knots, v = np.asarray(ref.times, float), np.stack([np.asarray(ref.vx), np.asarray(ref.vy), np.asarray(ref.omega)], -1)
+
+    def f(q, vel):
+        c, s = np.cos(q[2]), np.sin(q[2])
+        return np.array([c * vel[0] - s * vel[1], s * vel[0] + c * vel[1], vel[2]])  # (5.2)
+
+    times = np.asarray(times, float)
+    # integrate piece by piece between the schedule's knots and the requested times: constant v on each
+    marks = np.unique(np.concatenate([[t0], knots[knots > t0], times]))
+    q = np.array([*np.asarray(cfg.simulation.initial_com, float)[:2], 0.0])
+    poses = {t0: q.copy()}
+    for lo, hi in zip(marks[:-1], marks[1:]):
+        vel = v[np.searchsorted(knots, (lo + hi) / 2, side="right") - 1]
+        n = int(np.ceil((hi - lo) / RK4_STEP))
+        h = (hi - lo) / n
+        for _ in range(n):
+            k1 = f(q, vel)
+            k2 = f(q + h / 2 * k1, vel)
+            k3 = f(q + h / 2 * k2, vel)
+            k4 = f(q + h * k3, vel)
+            q = q + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        poses[hi] = q.copy()
+    return np.asarray([poses[t] for t in times])
+
+
+def template_offsets(cfg, rep):
+    """Per walked footstep after the initial feet: (along, lateral − side·ℓ/2, heading) error [m, m, rad] (N, 3)
+    against the template pose (5.2) at the instant it becomes the support."""
+    import numpy as np
+
+    sup, side = np.asarray(rep["support"]), np.asarray(rep["support_side"])
+    new = np.concatenate([[True], np.any(np.abs(np.diff(sup, axis=0)) > 1e-9, axis=1) | (np.diff(side) != 0)])
+    ks = np.nonzero(new & (side != 0))[0]
+    ks = ks[~(np.all(np.isclose(sup[ks], np.asarray(rep["first_foot"])), axis=1) & (side[ks] == float(rep["first_side"])))]
+    pose = template_rk4(cfg, ks * cfg.mpc.period)
+    d = sup[ks, :2] - pose[:, :2]
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    ell = float(cfg.gait.coronal_distance)
+    return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1] - side[ks] * ell / 2,
+                     np.angle(np.exp(1j * (sup[ks, 2] - pose[:, 2])))], -1)
+
+
 def distance_to_path(points, path):
     import numpy as np
 
@@ -159,12 +220,19 @@ def main(argv=None) -> None:
         ok = max(pos_ex, plan_pos) <= TOL and max(rot_ex, plan_rot) <= TOL
         if not ok:
             failures.append(f"{run}: (5.3) excess {max(pos_ex, plan_pos):.2e} m, rotation excess {max(rot_ex, plan_rot):.2e} rad")
+        off = np.abs(template_offsets(cfg, rep))
+        worst = off.max(axis=0) if len(off) else np.full(3, np.inf)
+        if not np.all(worst <= TEMPLATE_TOL):
+            failures.append(f"{run}: footsteps off the template (5.2) ± ℓ/2 by up to {worst[0]:.2e} m along, "
+                            f"{worst[1]:.2e} m across, {worst[2]:.2e} rad (tolerance {TEMPLATE_TOL:g})")
         lines.append(f"{TITLES[run]}: {len(poses)} footsteps walked in {cfg.simulation.duration:g} s, "
                      f"{int(np.sum(rep['plan_checked']))} planned footsteps checked over {len(rep['support'])} plans; "
                      f"largest excess over (5.3) {max(pos_ex, plan_pos):.1e} m, over θ_max {max(rot_ex, plan_rot):.1e} rad "
-                     f"(max |Δθ| {dtheta.max():.3f} of θ_max {float(cfg.gait.max_step_rotation):.3f}); footstep distance to the "
+                     f"(max |Δθ| {dtheta.max():.3f} of θ_max {float(cfg.gait.max_step_rotation):.3f}); {len(off)} footsteps against the "
+                     f"template pose (5.2) ± ℓ/2 when they become the support: largest error {worst[0]:.1e} m along, "
+                     f"{worst[1]:.1e} m across, {worst[2]:.1e} rad (tolerance {TEMPLATE_TOL:g}); footstep distance to the "
                      f"template path {dist.min():.3f}-{dist.max():.3f} m (ℓ/2 = {float(cfg.gait.coronal_distance) / 2:.3f})")
-        data[run] = dict(poses=poses, sides=sides, template=path, plan_excess=rep["plan_excess"],
+        data[run] = dict(poses=poses, sides=sides, template=path, template_offsets=off, plan_excess=rep["plan_excess"],
                          plan_turn_excess=rep["plan_turn_excess"], distance_to_template=dist)
         plots.footstep_plan(poses, sides, cfg, template=path, ax=axes[row, 0],
                             title=f"{TITLES[run]}: v_x {np.asarray(cfg.reference.vx).tolist()}, "
