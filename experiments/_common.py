@@ -121,11 +121,14 @@ def region_along(cfg, zmp):
     return jax.device_get(lo), jax.device_get(hi)
 
 
-def finish(ok: bool, summary: str, failures: list[str]) -> None:
-    """Print the summary and exit 0 if the thesis's outcome is reproduced, else 1 with the reasons."""
+def finish(ok: bool, summary: str, failures: list[str], label: str = "REPRODUCED") -> None:
+    """Print the summary, then ``label`` and exit 0 if the checks hold, else "NOT <label>: reasons" and exit 1.
+
+    ``label`` is REPRODUCED for an outcome the thesis reports, CONSISTENT for a check that the model
+    agrees with itself (an identity of the LIP, not a physics result)."""
     print(summary)
     if ok:
-        print("REPRODUCED")
+        print(label)
         sys.exit(0)
-    print("NOT REPRODUCED: " + "; ".join(failures))
+    print(f"NOT {label}: " + "; ".join(failures))
     sys.exit(1)

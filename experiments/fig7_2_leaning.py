@@ -2,8 +2,12 @@
 
 Config: configs/nao_robust_leaning.toml (nao-robust, both feet on the ground for the whole run,
 F = (2.5, 1.5) N from t = 0 known exactly, compensation (7.3)/(7.4), re-solved every δ).
-Outcome checked (exit 1 otherwise): the run stays feasible and at its end x_z − x_c equals
-F/(m η²) on both axes to 10 µm, with the CoM velocity below 1 mm/s.
+A consistency check, not a reproduction of a physics result: the plant is the same perturbed LIP
+the controller uses, whose equilibrium under constant w is x_z − x_c = w/η² = F/(m η²) (Sect. 3.3), so
+the check shows that the closed loop (compensation, QP, integration) settles at the LIP's own
+identity. It prints CONSISTENT or NOT CONSISTENT.
+Checked (exit 1 otherwise): the run stays feasible and at its end x_z − x_c equals F/(m η²) on
+both axes to 10 µm, with the CoM velocity below 1 mm/s.
 
 Run: ``python experiments/fig7_2_leaning.py [--out results]``.
 """
@@ -58,13 +62,14 @@ def main(argv=None) -> None:
     if not inside:
         failures.append("x_u left the region (7.9)")
     summary = "\n".join([
-        f"{NAME}: {cfg.simulation.duration:g} s, {common.failure_text(d)}; run {seconds:.1f} s (with compile)",
+        f"{NAME} (consistency check of the LIP closed loop): {cfg.simulation.duration:g} s, {common.failure_text(d)}; "
+        f"run {seconds:.1f} s (with compile)",
         f"  F/(m η²) = {expected[0] * 1e3:.4f}, {expected[1] * 1e3:.4f} mm; final x_z − x_c, y_z − y_c = "
         f"{lean[-1, 0] * 1e3:.4f}, {lean[-1, 1] * 1e3:.4f} mm (error {err[0] * 1e6:.2f}, {err[1] * 1e6:.2f} µm)",
         f"  final CoM velocity {speed[0] * 1e3:.3f}, {speed[1] * 1e3:.3f} mm/s; {text}",
         f"  wrote {out}; total {time.perf_counter() - start:.1f} s",
     ])
-    common.finish(not failures, summary, failures)
+    common.finish(not failures, summary, failures, label="CONSISTENT")
 
 
 if __name__ == "__main__":

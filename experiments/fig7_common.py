@@ -19,7 +19,7 @@ CONFIGS = ROOT / "configs"
 TOL = 1e-6  # [m] x_u inside/outside the feasibility region
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import load, results_dir, write_config  # noqa: E402,F401  (shared with the Ch. 5 scripts)
+from _common import finish, load, results_dir, write_config  # noqa: E402,F401  (shared with the Ch. 5 scripts)
 
 
 def parse_args(description: str, argv: list[str] | None = None, quick: str | None = None) -> argparse.Namespace:
@@ -163,12 +163,3 @@ def plot_runs(path: Path, runs: Mapping[str, Mapping[str, Any]], titles: Mapping
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
-
-
-def finish(ok: bool, summary: str, failures: list[str]) -> None:
-    print(summary)
-    if ok:
-        print("REPRODUCED")
-        sys.exit(0)
-    print("NOT REPRODUCED: " + "; ".join(failures))
-    sys.exit(1)
