@@ -2,12 +2,18 @@
 
 Config: configs/nao_robust_push.toml (nao-robust; δ 0.05 s re-solved every 0.01 s; w = 0.71 m/s²
 along +y rising over 0.5 s; the controller knows 90 % of it, so |w − w_m| ≤ 0.071 ≤ Δ_max = 0.08;
-r from (7.11) = 0.071 m/s as in the thesis, saturated at d/2 because (7.7) allows 0.025 m/s only).
+r from (7.11) = 0.071 m/s as in the thesis, saturated at d/2 because (7.7) allows 0.025 m/s only;
+with restriction_margin 0 that is the thesis's linear R(t) = r t, clipped where the box closes onto
+its centre line, identical to ``restriction = "linear"``). The rise over 0.5 s and the 90 % are ours:
+the thesis says only that the push is applied from 2.5 s on and that w_m is underestimated
+(docs/deviations.md#fig-7-4-push).
 Runs: "nominal" (compensation, no restriction), "robust" (the config), and, for the linear vs
 saturated question, "linear_max" (linear R at the largest slope (7.7) allows, 0.025 m/s) and
 "saturated_margin" (r = 0.071, R saturating 5 mm inside the box edge).
 Outcome checked (exit 1 otherwise): nominal goes infeasible, robust stays feasible, and both
-outcomes agree with the region (7.9).
+outcomes agree with the region (7.9). A table with a "thesis" run (a caller whose config changes a
+thesis value, fig7_5_slope.py) also needs that run, the thesis's printed setting, to stay feasible:
+a changed setting alone never makes the verdict.
 
 Run: ``python experiments/fig7_4_push.py [--out results]``.
 """
@@ -72,7 +78,9 @@ def main(argv=None, name=NAME, config_name="nao_robust_push", title="Fig. 7.4 (L
         failures.append("nominal IS-MPC stayed feasible")
     if int(data["robust"]["failed_step"]) >= 0:
         failures.append("robust IS-MPC " + common.failure_text(data["robust"]))
-    if not (checks["nominal"] and checks["robust"]):
+    if "thesis" in data and int(data["thesis"]["failed_step"]) >= 0:
+        failures.append("with the thesis's printed setting, robust IS-MPC " + common.failure_text(data["thesis"]))
+    if not all(checks[run] for run in ("nominal", "robust", "thesis") if run in checks):
         failures.append("an outcome disagrees with the region (7.9)")
     summary = "\n".join([f"{name}: {cfg.simulation.duration:g} s, δ {cfg.mpc.sampling_time:g} s re-solved every "
                          f"{cfg.mpc.period:g} s", bounds] + lines + [f"  wrote {out}; total {time.perf_counter() - start:.1f} s"])
