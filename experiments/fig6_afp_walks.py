@@ -3,7 +3,10 @@
 Configs: configs/hrp4_afp.toml (Fig. 6.4: v_x 0.1 → 0.3 m/s abruptly at t = 4 s, T_p 3.2 s,
 anticipative tail), configs/hrp4_afp_cusp.toml (Fig. 6.5: v_x 0.2, ω 0.2; after a quarter turn
 v_x −0.2; after another ω 0), configs/nao_walkto.toml (Fig. 6.6: orientations as decision
-variables, the cost is the distance to a goal).
+variables, the cost is the distance to a goal). The thesis prints the reduced sizes d̃_{x,z} = 0.08 m
+(sic: larger than d_z = 0.04 m) and d̃_{y,f} = 0.03 m; the walk-to uses d_z/√2 for the ZMP box, as
+Sect. 6.3 derives, the unreduced d_{x,f} = 0.1 m and the printed d̃_{y,f} (docs/errata.md#sect-6-4-reduced-sizes),
+and a truncated tail with T_p = T_c = 0.6 s (the thesis names one horizon only).
 
 Outcomes checked here (exit 1 otherwise): every walk stays feasible; the footsteps the MPC chose
 satisfy the kinematic constraint (5.3) (position variant) or its linearization (6.3) and

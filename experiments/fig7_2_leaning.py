@@ -1,7 +1,8 @@
 """Fig. 7.2: balancing against a known constant force; the steady state leans by x_z − x_c = F/(m η²).
 
 Config: configs/nao_robust_leaning.toml (nao-robust, both feet on the ground for the whole run,
-F = (2.5, 1.5) N from t = 0 known exactly, compensation (7.3)/(7.4), re-solved every δ).
+F = (2.5, 1.5) N from t = 0 known exactly, compensation (7.3)/(7.4), re-solved every δ = 0.05 s,
+not every 0.01 s as in Sect. 7.6: see the config and docs/deviations.md#leaning-resolve).
 A consistency check, not a reproduction of a physics result: the plant is the same perturbed LIP
 the controller uses, whose equilibrium under constant w is x_z − x_c = w/η² = F/(m η²) (Sect. 3.3), so
 the check shows that the closed loop (compensation, QP, integration) settles at the LIP's own

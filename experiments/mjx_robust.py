@@ -14,7 +14,9 @@ Schemes (``SCHEMES``, config overrides): nominal (no compensation), robust (the 
 is held over the prediction while the true one ramps), observer (ŵ of Sect. 7.5 from the measured CoM and ZMP,
 with the same restriction), and observer_unrestricted (as in the thesis, no restriction: reported, not
 asserted; in MJX its MPC fails as ŵ rises, see results). Each scheme is one compiled rollout vmapped over the four
-scenarios. Outcome (exit 1 otherwise), as in the thesis: nominal loses balance or its MPC in every scenario;
+scenarios. Outcome (exit 1 otherwise), the thesis's qualitative outcome under settings of our own (the forces,
+the 0.06 m box, the restriction on the observer scheme and the MJX robot differ from Sect. 7.6, so this is an
+analogue, and it prints "outcome: met", never REPRODUCED): nominal loses balance or its MPC in every scenario;
 robust survives push and slope; observer survives the constant and the sinusoidal force, and its ŵ tracks
 the constant force's LIP-equivalent w (mean over the last 2 s within 25 %): the force acts at the torso's
 centre of mass, h_torso above the floor, so its moment moves the ZMP as w = (F/m) h_torso / z̄_c would
