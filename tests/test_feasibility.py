@@ -20,7 +20,7 @@ FRACTIONS = np.array([-0.6, -0.2, -0.03, 0.03, 0.5, 0.97, 1.03, 1.2, 1.6])
 
 
 def _config(tail):
-    """Parameter set feasibility-region (NOTES.md): z̄_c 0.78, d 0.04, T_c 0.5, T_p 1, a sequence of steps."""
+    """Parameter set feasibility-region (docs/parameters.md#feasibility-region): z̄_c 0.78, d 0.04, T_c 0.5, T_p 1, a sequence of steps."""
     xs = [0.0, 0.0] + [0.1 * (j - 1) for j in range(2, 14)]
     ys = [0.1 if j % 2 == 0 else -0.1 for j in range(14)]
     return config.cast(config.override(config.preset("hrp4"), {

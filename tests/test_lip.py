@@ -32,7 +32,7 @@ def test_discrete_model_is_matrix_exponential(com_height, delta):
 
 
 def test_appendix_typos_are_not_reproduced():
-    """(A.1) prints δ + sinh(ηδ)/η; the exact term is δ − sinh(ηδ)/η (NOTES.md)."""
+    """(A.1) prints δ + sinh(ηδ)/η; the exact term is δ − sinh(ηδ)/η (docs/errata.md#eq-a-1)."""
     eta, delta = lip.eta(0.78), 0.05
     _, B = lip.discrete_model(eta, delta)
     assert float(B[0]) == pytest.approx(float(delta - np.sinh(eta * delta) / eta), abs=1e-15)

@@ -22,7 +22,7 @@ def test_bounds_against_hand_computed_values():
     hand = 0.08 * e / ETA**2 / span
     assert float(robust.min_restriction_slope(ETA, DELTA, T_C, 0.08)) == pytest.approx(hand, rel=1e-12)
     assert hand == pytest.approx(0.0710, abs=5e-5)
-    # the slope case, Δ_max = 0.14: (7.21) ≈ 0.030 and (7.11) ≈ 0.124 (NOTES.md; neither is the printed 0.074)
+    # the slope case, Δ_max = 0.14: (7.21) ≈ 0.030 and (7.11) ≈ 0.124 (docs/errata.md#sect-7-6-slope-r; neither is the printed 0.074)
     assert float(robust.min_restriction_slope(ETA, DELTA, T_C, 0.14, 0.0, True)) == pytest.approx(
         0.14 * (e - 1) / ETA**2 / span, rel=1e-12)
     assert float(robust.min_restriction_slope(ETA, DELTA, T_C, 0.14, 0.0, True)) == pytest.approx(0.0296, abs=5e-5)

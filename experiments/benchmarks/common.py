@@ -1,7 +1,7 @@
 """Shared helpers of the speed benchmarks: machine description, median timing, Markdown and JSON output.
 
 Every benchmark reports compile time apart from steady-state time, names the device and takes medians
-(DESIGN.md, "Style"). Times are wall-clock seconds from ``time.perf_counter`` around a call whose JAX
+(docs/architecture.md#performance). Times are wall-clock seconds from ``time.perf_counter`` around a call whose JAX
 outputs are waited for with ``jax.block_until_ready``.
 """
 
