@@ -114,6 +114,12 @@ def check_sequence(poses, sides, cfg):
     return worst_pos, worst_rot
 
 
+def first_step_start(cfg) -> float:
+    """When the first step starts [s]: after the initial double support (or one step duration if there is none)."""
+    g = cfg.gait
+    return float(g.initial_double_support) or (float(g.step_duration) if g.timing == "fixed" else float(g.cruise_step_duration))
+
+
 def template_path(cfg, n: int = 600):
     """Template model (5.2) from the midpoint of the initial feet, from the first step's start to the end."""
     import jax.numpy as jnp
@@ -121,8 +127,8 @@ def template_path(cfg, n: int = 600):
 
     from ismpc_jax import footsteps
 
-    g, ref = cfg.gait, cfg.reference
-    t0 = float(g.initial_double_support) or (float(g.step_duration) if g.timing == "fixed" else float(g.cruise_step_duration))
+    ref = cfg.reference
+    t0 = first_step_start(cfg)
     com = np.asarray(cfg.simulation.initial_com, float)
     tau = jnp.linspace(t0, cfg.simulation.duration, n)
     path = footsteps.integrate_template(jnp.array([com[0], com[1], 0.0]), jnp.asarray(t0), jnp.asarray(ref.times),
@@ -138,8 +144,8 @@ def template_rk4(cfg, times):
     """
     import numpy as np
 
-    g, ref = cfg.gait, cfg.reference
-    t0 = float(g.initial_double_support) or (float(g.step_duration) if g.timing == "fixed" else float(g.cruise_step_duration))
+    ref = cfg.reference
+    t0 = first_step_start(cfg)
     knots, v = np.asarray(ref.times, float), np.stack([np.asarray(ref.vx), np.asarray(ref.vy), np.asarray(ref.omega)], -1)
 
     def f(q, vel):
