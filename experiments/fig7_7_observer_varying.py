@@ -143,7 +143,9 @@ def main(argv=None) -> None:
         common.write_config(out / "config_lean.toml", lean_cfg)
         lean_run, _ = common.run(lean_cfg)
         lean = lean_run["zmp"][-1] - lean_run["com"][-1, :2]
-        lean_text = (f"  a lean beyond d/2 is allowed: {peak:g} N constant on x and y, known, faded in over {LEAN_RAMP:g} s "
+        shown = int(lean_run["failed_step"]) < 0 and abs(lean[0]) > half[0]
+        lean_text = (f"  {'a lean beyond d/2 is allowed' if shown else 'lean run (NOT showing a lean beyond d/2)'}: "
+                     f"{peak:g} N constant on x and y, known, faded in over {LEAN_RAMP:g} s "
                      f"(ẇ/η³ {peak / base.robot.mass / LEAN_RAMP / eta**3 * 1e3:.2f} mm): {common.failure_text(lean_run)}, "
                      f"final lean x_z − x_c {lean[0] * 1e3:.1f} mm (F/(m η²) = {peak / base.robot.mass / eta**2 * 1e3:.1f} mm, "
                      f"d/2 = {half[0] * 1e3:.0f} mm)")
