@@ -29,7 +29,8 @@ from ismpc_jax.sim.model import LegGeometry
 from ismpc_jax.swing import swing_pose
 from ismpc_jax.timeline import wrap_angle
 
-__all__ = ["Floor", "flat_floor", "tilted_floor", "Tick", "References", "tick", "references", "joint_targets"]
+__all__ = ["Floor", "flat_floor", "tilted_floor", "Tick", "References", "tick", "references", "joint_targets",
+           "commanded_motion"]
 
 
 @pytree_dataclass
@@ -128,3 +129,28 @@ def joint_targets(geometry: LegGeometry, ref: References, floor: Floor, pelvis: 
     rot = jax.vmap(lambda yaw: floor.rotation @ ik.rotation_z(yaw))(ref.sole_yaws)
     return ik.whole_body_ik_frames(geometry, ref.com, ref.soles[0], rot[0], ref.soles[1], rot[1],
                                    ik.rotation_z(ref.torso_yaw), iterations, initial_pelvis=pelvis)
+
+
+def commanded_motion(geometry: LegGeometry, k: Tick, t: Array, floor: Floor, pelvis: Array,
+                     iterations: int) -> tuple[Array, Array, Array]:
+    """(qpos (19,), qvel (18,), qacc (18,)) of the commanded whole-body motion at t, MuJoCo's coordinates.
+
+    The IK of :func:`references` as a function of time, differentiated twice by forward-mode AD. ``pelvis``
+    (3,) is the IK's pelvis at t (the controller's posture there); the fixed point starts from it moved with
+    the CoM reference, so that its tangents start close to the converged ones. The pelvis is upright with
+    the torso yaw ψ: its angular velocity and acceleration are (0, 0, ψ̇) and (0, 0, ψ̈), in the world and
+    in its own frame alike.
+    """
+    com_t = references(k, t, floor).com
+
+    def coordinates(s):
+        ref = references(k, t + s, floor)
+        posture = joint_targets(geometry, ref, floor, pelvis + (ref.com - com_t), iterations)
+        return jnp.concatenate([posture.pelvis_position, ref.torso_yaw[None], posture.joints])
+
+    zero, one = jnp.zeros_like(t), jnp.ones_like(t)
+    velocity = lambda s: jax.jvp(coordinates, (s,), (one,))  # noqa: E731
+    (x, v), (_, a) = jax.jvp(velocity, (zero,), (one,))
+    quaternion = ik.rotation_to_quaternion(ik.rotation_z(x[3])).astype(x.dtype)
+    spin = lambda y: jnp.concatenate([y[:3], jnp.zeros(2, y.dtype), y[3:]])  # noqa: E731
+    return jnp.concatenate([x[:3], quaternion, x[4:]]), spin(v), spin(a)

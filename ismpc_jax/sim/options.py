@@ -86,6 +86,10 @@ class Mjx(Section):
                               "orients the feet to it")
     freeze_on_fall: bool = static_param(True, boolean, "stop the physics of an instance once it has fallen (its state stays finite)")
     record: bool = static_param(True, boolean, "record per-MPC-step trajectories; false: the summary only (benchmarks, sweeps)")
+    ideal_zmp: bool = static_param(True, boolean,
+                                   "compute the ideal multibody ZMP of the commanded motion every physics step (inverse "
+                                   "dynamics, sim/dynamics.py) and split the ZMP error into tracking and model error; "
+                                   "false: those summary entries read -1")
     # --- controller (traced)
     feedback_gain: float = traced_param(1.0, unit_closed, "blend of the measurement into the MPC state, 0 (model) … 1 (measured)")
     reference_lead: float = traced_param(0.0, nonnegative,

@@ -16,7 +16,7 @@ from matplotlib.patches import Rectangle
 
 __all__ = ["COLORS", "top_view", "time_series", "push_map", "save"]
 
-COLORS = {"left": "#d62ad0", "right": "#17becf", "zmp": "black", "com": "red", "fall": "0.4"}
+COLORS = {"left": "#d62ad0", "right": "#17becf", "zmp": "black", "ideal": "#2ca02c", "com": "red", "fall": "0.4"}
 
 
 def _figure(rows: int, cols: int, size: tuple[float, float]) -> tuple[Figure, np.ndarray]:
@@ -78,7 +78,7 @@ def top_view(traj: Mapping[str, np.ndarray], foot_length: float, foot_width: flo
 
 
 def time_series(traj: Mapping[str, np.ndarray], title: str | None = None) -> Figure:
-    """x and y of ZMP (measured, nominal, the MPC's box) and CoM (measured, p_c*), sole forces, torso tilt."""
+    """x and y of ZMP (measured, ideal multibody, nominal, the MPC's box) and CoM (measured, p_c*), sole forces, tilt."""
     fig, axes = _figure(4, 1, (10, 10))
     t, valid = traj["record_time"], traj["record_valid"].astype(bool)
     lo = traj["record_box_center"] - traj["record_box_half"]
@@ -87,11 +87,14 @@ def time_series(traj: Mapping[str, np.ndarray], title: str | None = None) -> Fig
         ax = axes[k, 0]
         ax.fill_between(t, lo[:, k], hi[:, k], color="0.85", step="post", label="ZMP box (frame-aligned)")
         ax.plot(t[valid], traj["record_zmp"][valid, k], color=COLORS["zmp"], lw=0.6, label="measured ZMP")
+        if "record_ideal_zmp" in traj and np.any(traj["record_ideal_zmp"]):
+            ax.plot(t[valid], traj["record_ideal_zmp"][valid, k], color=COLORS["ideal"], lw=0.9,
+                    label="ideal multibody ZMP of the commanded motion")
         ax.plot(t, traj["record_zmp_reference"][:, k], color=COLORS["zmp"], lw=1.2, ls="--", label="nominal ZMP")
         ax.plot(t[valid], traj["record_com"][valid, k], color=COLORS["com"], lw=1.2, label="measured CoM")
         ax.plot(t, traj["record_com_reference"][:, k], color=COLORS["com"], lw=1.0, ls="--", label="p_c*")
         ax.set_ylabel(f"{name} [m]")
-    axes[0, 0].legend(loc="upper left", fontsize=7, ncols=5)
+    axes[0, 0].legend(loc="upper left", fontsize=7, ncols=3)
     force = traj["record_foot_force"]
     axes[2, 0].plot(t, force[:, 0], color=COLORS["left"], label="left sole")
     axes[2, 0].plot(t, force[:, 1], color=COLORS["right"], label="right sole")

@@ -39,7 +39,7 @@ from mujoco import mjx
 from ismpc_jax import config, footsteps, ismpc, lip
 from ismpc_jax._pytree import pytree_dataclass, replace, static_field
 from ismpc_jax.config import Config
-from ismpc_jax.sim import controller, measure, model, variations, zmp
+from ismpc_jax.sim import controller, dynamics, measure, model, variations, zmp
 from ismpc_jax.sim.model import LegGeometry, SensorLayout
 from ismpc_jax.sim.options import Mjx, substeps, validate
 
@@ -133,11 +133,16 @@ class Stats:
     ds: Array  # (4,) double support: the same
     com_sq: Array  # Σ |CoM − p_c*|² over the xy plane [m²]
     unreachable: Array  # steps where a leg's IK target was out of reach (knee clipped)
+    tracking: Array  # (2, 4) single / double support accumulators of |measured − ideal ZMP| [m]
+    model_error: Array  # (2, 4) the same of |ideal − nominal ZMP| [m]
+    torque_max: Array  # (nu,) max |actuator force| [N m]
+    saturated: Array  # steps with an actuator at its force limit
 
     @staticmethod
-    def zeros(dtype) -> "Stats":
+    def zeros(dtype, nu: int) -> "Stats":
         z = jnp.zeros((), dtype)
-        return Stats(z, z, jnp.zeros(4, dtype), jnp.zeros(4, dtype), z, z)
+        return Stats(z, z, jnp.zeros(4, dtype), jnp.zeros(4, dtype), z, z, jnp.zeros((2, 4), dtype),
+                     jnp.zeros((2, 4), dtype), jnp.zeros(nu, dtype), z)
 
 
 @pytree_dataclass
@@ -158,6 +163,18 @@ class Summary:
     zmp_error_ds_rms: Array
     zmp_error_ds_max: Array
     com_error_rms: Array  # |measured CoM − p_c*| over xy [m]
+    # the ZMP error split (mjx.ideal_zmp; −1 when off): tracking = measured CoP − ideal multibody ZMP of the
+    # commanded motion (the inner loop's error), model = that ideal ZMP − the nominal ZMP (what the LIP neglects)
+    tracking_error_ss_rms: Array
+    tracking_error_ss_max: Array
+    tracking_error_ds_rms: Array
+    tracking_error_ds_max: Array
+    model_error_ss_rms: Array
+    model_error_ss_max: Array
+    model_error_ds_rms: Array
+    model_error_ds_max: Array
+    torque_max: Array  # (nu,) max |actuator force| per actuator [N m], before any fall
+    torque_saturated_fraction: Array  # measured steps with some actuator at its force limit
     measured_fraction: Array  # measured steps / all steps (1 unless it fell)
     ik_unreachable_fraction: Array
     final_com: Array  # (3,) last measured CoM [m]
@@ -173,6 +190,7 @@ class Record:
     com_velocity: Array  # (3,) measured
     zmp_reference: Array  # (2,) nominal ZMP
     zmp: Array  # (3,) measured ZMP (CoP of the sole contact forces)
+    ideal_zmp: Array  # (3,) ideal multibody ZMP of the commanded motion (zeros when mjx.ideal_zmp is off)
     zmp_margin: Array  # > 0: outside the support polygon [m]
     zmp_inside: Array  # bool
     double_support: Array  # bool (planned phase)
@@ -256,6 +274,7 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
     height = cfg.robot.com_height + opts.com_height_error
     mass = jnp.sum(m.body_mass)
     columns = jnp.asarray(_FEEDBACK_COLUMNS[opts.feedback], dtype) * opts.feedback_gain
+    force_limit = jnp.where(m.actuator_forcelimited, jnp.abs(m.actuator_forcerange[:, 1]), jnp.inf)
 
     # standing on both initial feet, CoM at its initial position: the IK's cold start
     state0 = ismpc.initial_state(cfg)
@@ -313,6 +332,14 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
             touching = readout.foot_force.sum() > opts.min_foot_force
             inside = touching & (margin <= opts.polygon_tolerance)
             err = jnp.linalg.norm(readout.zmp[:2] - ref.zmp)
+            if opts.ideal_zmp:
+                motion = controller.commanded_motion(geometry, tk, t, floor, posture.pelvis_position, opts.ik_iterations)
+                ideal = dynamics.ideal_zmp(m, data, *motion, floor.rotation[:, 2])
+            else:
+                ideal = jnp.zeros(3, dtype)
+            tracking = jnp.linalg.norm(readout.zmp[:2] - ideal[:2])
+            model_err = jnp.linalg.norm(ideal[:2] - ref.zmp)
+            torque = jnp.abs(data.actuator_force)
             # the fall check on the new state (t + dt)
             qpos = data.qpos
             pelvis_height = qpos[2] - floor.height(qpos[:2])
@@ -328,11 +355,18 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
                 stats.samples + f(1.0), stats.inside + f(inside.astype(dtype)),
                 _phase(stats.ss, err, use & ~ref.double_support), _phase(stats.ds, err, use & ref.double_support),
                 stats.com_sq + f(com_err), stats.unreachable + f((~jnp.all(posture.reachable)).astype(dtype)),
+                jnp.stack([_phase(stats.tracking[0], tracking, use & ~ref.double_support),
+                           _phase(stats.tracking[1], tracking, use & ref.double_support)]),
+                jnp.stack([_phase(stats.model_error[0], model_err, use & ~ref.double_support),
+                           _phase(stats.model_error[1], model_err, use & ref.double_support)]),
+                jnp.maximum(stats.torque_max, jnp.where(use, torque, 0.0).astype(dtype)),
+                stats.saturated + f(jnp.any(torque >= force_limit * (1 - 1e-6)).astype(dtype)),
             )
             sample = None
             if opts.record:
                 vel = measure.com_velocity(m, data)
                 sample = dict(com_reference=ref.com, com=com, com_velocity=vel, zmp_reference=ref.zmp, zmp=readout.zmp,
+                              ideal_zmp=ideal,
                               zmp_margin=margin, zmp_inside=inside, double_support=ref.double_support,
                               foot_force=readout.foot_force, soles=data.site_xpos[jnp.asarray(ids.soles)],
                               pelvis_height=pelvis_height, tilt=tilt, force=force,
@@ -360,7 +394,7 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
         return nc, record
 
     carry0 = _Carry(state0, data0, posture0.pelvis_position, jnp.asarray(False), jnp.asarray(-1.0, dtype),
-                    Stats.zeros(dtype))
+                    Stats.zeros(dtype, m.nu))
     final, record = jax.lax.scan(period_step, carry0, jnp.arange(K))
     s = final.stats
     ss_n, ds_n = jnp.maximum(s.ss[0], 1.0), jnp.maximum(s.ds[0], 1.0)
@@ -372,10 +406,23 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
         zmp_error_ss_mean=s.ss[1] / ss_n, zmp_error_ss_rms=jnp.sqrt(s.ss[2] / ss_n), zmp_error_ss_max=s.ss[3],
         zmp_error_ds_mean=s.ds[1] / ds_n, zmp_error_ds_rms=jnp.sqrt(s.ds[2] / ds_n), zmp_error_ds_max=s.ds[3],
         com_error_rms=jnp.sqrt(s.com_sq / jnp.maximum(s.samples, 1.0)),
+        **_split("tracking_error", s.tracking, opts.ideal_zmp), **_split("model_error", s.model_error, opts.ideal_zmp),
+        torque_max=s.torque_max, torque_saturated_fraction=s.saturated / jnp.maximum(s.samples, 1.0),
         measured_fraction=s.samples / (K * n_sub), ik_unreachable_fraction=s.unreachable / jnp.maximum(s.samples, 1.0),
         final_com=zmp.measured_com(final.data.sensordata, layout),
     )
     return Rollout(summary, record)
+
+
+def _split(name: str, acc: Array, on: bool) -> dict[str, Array]:
+    """``<name>_{ss,ds}_{rms,max}`` from (2, 4) single / double support accumulators; −1 when not computed."""
+    out = {}
+    for i, phase in enumerate(("ss", "ds")):
+        n = jnp.maximum(acc[i, 0], 1.0)
+        rms, top = jnp.sqrt(acc[i, 2] / n), acc[i, 3]
+        out[f"{name}_{phase}_rms"] = rms if on else -jnp.ones_like(rms)
+        out[f"{name}_{phase}_max"] = top if on else -jnp.ones_like(top)
+    return out
 
 
 def _phase(acc: Array, err: Array, use: Array) -> Array:
