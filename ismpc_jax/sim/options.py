@@ -45,10 +45,12 @@ from ismpc_jax.config import (
     vector,
 )
 
-__all__ = ["Mjx", "FEEDBACK_MODES", "SLOPE_MODES", "load", "loads", "from_dict", "to_toml", "override", "validate",
+__all__ = ["Mjx", "FEEDBACK_MODES", "INNER_LOOPS", "INTEGRATORS", "SLOPE_MODES", "load", "loads", "from_dict", "to_toml", "override", "validate",
            "substeps", "stack"]
 
 FEEDBACK_MODES = ("none", "com", "com_zmp")
+INNER_LOOPS = ("kinematic", "feedforward")
+INTEGRATORS = ("euler", "implicitfast")
 SLOPE_MODES = ("gravity", "floor")
 
 _quarter_turn = config.numeric_rule(lambda a: np.abs(a) < math.pi / 4, "in (-pi/4, pi/4) rad", 1.0)
@@ -80,6 +82,13 @@ class Mjx(Section):
     feedback: str = static_param("none", choice(*FEEDBACK_MODES),
                             "MPC initial state: 'none' (open loop, the MPC's own LIP), 'com' (measured CoM position and "
                             "velocity, the model's ZMP), 'com_zmp' (measured CoM and ZMP); see the comment above")
+    inner_loop: str = static_param("kinematic", choice(*INNER_LOOPS),
+                                   "'kinematic': the IK's joint targets to the position servos (Fig. 5.1); 'feedforward': "
+                                   "the same plus the inverse-dynamics torques of the commanded motion and kv q̇*, sent as a "
+                                   "target offset (sim/feedforward.py)")
+    integrator: str = static_param("euler", choice(*INTEGRATORS),
+                                   "MuJoCo integrator: 'euler' (explicit servo damping: kv dt / armature < 2) or "
+                                   "'implicitfast' (the servo damping implicit: stiff, well damped servos)")
     ik_iterations: int = static_param(2, positive_int, "CoM fixed-point iterations of the whole-body IK per physics step (warm started)")
     slope_mode: str = static_param("gravity", choice(*SLOPE_MODES),
                               "how slope is made: 'gravity' tilts gravity over a flat floor; 'floor' tilts the floor and "

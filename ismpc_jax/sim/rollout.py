@@ -39,7 +39,7 @@ from mujoco import mjx
 from ismpc_jax import config, footsteps, ismpc, lip
 from ismpc_jax._pytree import pytree_dataclass, replace, static_field
 from ismpc_jax.config import Config
-from ismpc_jax.sim import controller, dynamics, measure, model, variations, zmp
+from ismpc_jax.sim import controller, dynamics, feedforward, measure, model, variations, zmp
 from ismpc_jax.sim.model import LegGeometry, SensorLayout
 from ismpc_jax.sim.options import Mjx, substeps, validate
 
@@ -51,6 +51,7 @@ __all__ = ["Robot", "robot", "from_mj_model", "instance_model", "disturbance_for
 class _Ids:
     pelvis: int  # body that carries the torso (pushes go there)
     soles: tuple[int, int]  # sole sites (left, right)
+    feet: tuple[int, int]  # foot bodies (left, right)
     floor: int  # floor plane geom
 
 
@@ -74,6 +75,7 @@ def from_mj_model(mj_model: mujoco.MjModel, name: str) -> Robot:
     ids = _Ids(
         pelvis=mujoco.mj_name2id(mj_model, obj.mjOBJ_BODY, "pelvis"),
         soles=tuple(mujoco.mj_name2id(mj_model, obj.mjOBJ_SITE, f"{s}_sole") for s in ("left", "right")),
+        feet=tuple(mujoco.mj_name2id(mj_model, obj.mjOBJ_BODY, f"{s}_foot") for s in ("left", "right")),
         floor=mujoco.mj_name2id(mj_model, obj.mjOBJ_GEOM, "floor"),
     )
     return Robot(mx, geometry, model.sensor_layout(mj_model), ids, name)
@@ -101,7 +103,8 @@ def instance_model(rb: Robot, opts: Mjx) -> mjx.Model:
         floor_slope=zero if gravity else opts.slope,
     )
     m = variations.apply(rb.model, v, rb.ids.floor)
-    return m.tree_replace({"opt.timestep": jnp.asarray(opts.timestep, m.opt.timestep.dtype)})
+    m = m.tree_replace({"opt.timestep": jnp.asarray(opts.timestep, m.opt.timestep.dtype)})
+    return m.replace(opt=m.opt.replace(integrator=INTEGRATORS[opts.integrator]))
 
 
 def _floor(opts: Mjx, dtype) -> controller.Floor:
@@ -241,6 +244,7 @@ def _measured_lip(rb: Robot, m: mjx.Model, data: mjx.Data, dt: float, fallback: 
     return jnp.stack([com[:2] + dt * vel[:2], vel[:2], z], axis=-1)
 
 
+INTEGRATORS = {"euler": mjx.IntegratorType.EULER, "implicitfast": mjx.IntegratorType.IMPLICITFAST}
 INITIAL_DEPTH = 1e-4  # [m], below the static contact penetration of both robots (about 0.2 mm)
 
 _FEEDBACK_COLUMNS = {"none": (0.0, 0.0, 0.0), "com": (1.0, 1.0, 0.0), "com_zmp": (1.0, 1.0, 1.0)}
@@ -275,6 +279,10 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
     mass = jnp.sum(m.body_mass)
     columns = jnp.asarray(_FEEDBACK_COLUMNS[opts.feedback], dtype) * opts.feedback_gain
     force_limit = jnp.where(m.actuator_forcelimited, jnp.abs(m.actuator_forcerange[:, 1]), jnp.inf)
+    # the servo gains the controller sets (mjx.kp_scale / kv_scale included): the feed-forward goes through them
+    kp, kv = m.actuator_gainprm[:, 0], -m.actuator_biasprm[:, 2]
+    nominal = instance_model(rb, Mjx(timestep=opts.timestep, integrator=opts.integrator))
+    feedforward_on = opts.inner_loop == "feedforward"
 
     # standing on both initial feet, CoM at its initial position: the IK's cold start
     state0 = ismpc.initial_state(cfg)
@@ -318,11 +326,22 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
             t = t_k + i.astype(dtype) * dt
             posture = controller.joint_targets(geometry, controller.references(tk, t + opts.reference_lead, floor), floor,
                                                pelvis, opts.ik_iterations)
+            ref = controller.references(tk, t, floor)
+            ctrl = posture.joints
+            ideal = jnp.zeros(3, dtype)
+            if opts.ideal_zmp or feedforward_on:
+                motion = controller.commanded_motion(geometry, tk, t, floor, posture.pelvis_position, opts.ik_iterations)
+            if feedforward_on:
+                # the controller's model is the nominal robot (mass and friction variations are errors it does not know)
+                tau, _ = feedforward.joint_torques(nominal, data, *motion, ids.feet, ids.soles, floor.rotation[:, 2],
+                                                   ref.support_side, ref.double_support)
+                ctrl = feedforward.servo_targets(motion[0][7:], motion[1][6:], tau, kp, kv)
+            if opts.ideal_zmp:
+                ideal = dynamics.ideal_zmp(m, data, *motion, floor.rotation[:, 2])
             force = disturbance_force(opts, t)
             xfrc = jnp.zeros_like(data.xfrc_applied).at[ids.pelvis, :3].set(force)
-            data = mjx.step(m, data.replace(ctrl=posture.joints.astype(dtype), xfrc_applied=xfrc))
+            data = mjx.step(m, data.replace(ctrl=ctrl.astype(dtype), xfrc_applied=xfrc))
             # measurements at t (MuJoCo's sensors and kinematics of this step are those at its start)
-            ref = controller.references(tk, t, floor)
             readout = zmp.measured_zmp(data.sensordata, layout, opts.min_foot_force)
             com = zmp.measured_com(data.sensordata, layout)
             corners = jax.vmap(lambda p, r: measure.sole_corners(p, r, geometry.foot_length, geometry.foot_width))(
@@ -332,11 +351,6 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
             touching = readout.foot_force.sum() > opts.min_foot_force
             inside = touching & (margin <= opts.polygon_tolerance)
             err = jnp.linalg.norm(readout.zmp[:2] - ref.zmp)
-            if opts.ideal_zmp:
-                motion = controller.commanded_motion(geometry, tk, t, floor, posture.pelvis_position, opts.ik_iterations)
-                ideal = dynamics.ideal_zmp(m, data, *motion, floor.rotation[:, 2])
-            else:
-                ideal = jnp.zeros(3, dtype)
             tracking = jnp.linalg.norm(readout.zmp[:2] - ideal[:2])
             model_err = jnp.linalg.norm(ideal[:2] - ref.zmp)
             torque = jnp.abs(data.actuator_force)
