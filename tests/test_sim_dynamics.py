@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from ismpc_jax.sim import dynamics, model, zmp
-from tests.sim_helpers import ROBOTS, float64, standing_posture
+from sim_helpers import ROBOTS, float64, standing_posture
 
 
 def _random_motion(mj_model, seed):
@@ -55,7 +55,7 @@ def test_ideal_zmp_of_the_simulated_motion_is_its_measured_cop(robot):
         for i in range(600):
             # sway the robot: hip roll / ankle roll and hip / ankle pitch, so the CoP moves in x and y
             s = np.sin(2 * np.pi * 2.0 * i * mj_model.opt.timestep)
-            data.ctrl[:] = np.asarray(posture.joints)
+            data.ctrl[:] = np.asarray(posture.qpos[7:])
             data.ctrl[[1, 7]] += 0.08 * s
             data.ctrl[[5, 11]] -= 0.08 * s
             data.ctrl[[2, 8]] += 0.1 * s

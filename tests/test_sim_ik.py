@@ -51,12 +51,13 @@ def _random_state(rng, n):
 
 
 @pytest.fixture(scope="module")
-def states(mj_model):
-    """Random states and MuJoCo's kinematics of each (stacked over the leading axis)."""
+def states(mj_model, geometry):
+    """Random states (the arms held) and MuJoCo's kinematics of each (stacked over the leading axis)."""
     pelvis, quat, joints = _random_state(np.random.default_rng(7), 64)
     data = mujoco.MjData(mj_model)
     out = {"xpos": [], "xmat": [], "site_xpos": [], "site_xmat": [], "subtree_com": []}
-    for qpos in np.c_[pelvis, quat, joints]:
+    arms = np.broadcast_to(geometry.arm_posture, (len(pelvis), 6))
+    for qpos in np.c_[pelvis, quat, joints, arms]:
         data.qpos[:] = qpos
         mujoco.mj_forward(mj_model, data)
         for key in out:

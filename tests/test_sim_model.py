@@ -34,8 +34,8 @@ def test_options_follow_the_mjx_guidance(mj_model):
     assert opt.iterations == 3 and opt.ls_iterations == 5
 
 
-def test_actuators_are_position_servos_on_the_12_joints(mj_model):
-    assert mj_model.nu == 12 and mj_model.njnt == 13
+def test_actuators_are_position_servos_on_the_18_joints(mj_model):
+    assert mj_model.nu == 18 and mj_model.njnt == 19
     assert np.all(mj_model.actuator_gaintype == mujoco.mjtGain.mjGAIN_FIXED)
     assert np.all(mj_model.actuator_biastype == mujoco.mjtBias.mjBIAS_AFFINE)
     kp = mj_model.actuator_gainprm[:, 0]
@@ -43,7 +43,7 @@ def test_actuators_are_position_servos_on_the_12_joints(mj_model):
     np.testing.assert_array_equal(mj_model.actuator_biasprm[:, 1], -kp)  # position servo
     assert np.all(mj_model.actuator_biasprm[:, 2] < 0)  # kv damping
     assert np.all(mj_model.actuator_forcelimited) and np.all(mj_model.actuator_forcerange[:, 1] > 0)
-    names = [mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_JOINT, mj_model.actuator_trnid[i, 0]) for i in range(12)]
+    names = [mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_JOINT, mj_model.actuator_trnid[i, 0]) for i in range(18)]
     assert tuple(names) == model.JOINT_NAMES
 
 
@@ -70,10 +70,11 @@ def test_sizes_and_mass_come_from_the_preset(robot, mj_model):
 
 def test_com_sits_near_the_pelvis(mj_model):
     data = mujoco.MjData(mj_model)
+    data.qpos[19:] = model.leg_geometry(mj_model).arm_posture  # the arms where the servos hold them
     mujoco.mj_forward(mj_model, data)
     above_hip = data.subtree_com[1, 2] - data.xpos[1, 2]
     assert 0.0 < above_hip < 0.15
-    np.testing.assert_allclose(data.subtree_com[1, :2], 0.0, atol=1e-12)
+    np.testing.assert_allclose(data.subtree_com[1, :2], 0.0, atol=1e-8)  # the MJCF keeps 6 significant digits
 
 
 def test_sensor_layout(mj_model):
@@ -102,7 +103,7 @@ def test_unknown_robot_lists_the_valid_names():
 def test_mjx_model_is_the_jax_implementation(mj_model):
     mx = model.load_mjx_model(mj_model)
     assert mx.impl.value == "jax"
-    assert mx.nu == 12 and mx.npair == 2
+    assert mx.nu == 18 and mx.npair == 2
 
 
 def test_variations_apply_and_batch(mj_model):
@@ -127,3 +128,18 @@ def test_variations_apply_and_batch(mj_model):
         variations.batch(mx, variations.Variation(mass_scale=jnp.ones(2), slope=jnp.zeros(3)))
     with pytest.raises(ValueError, match="scalar"):
         variations.apply(mx, variations.Variation(mass_scale=jnp.ones(2)))
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_arms_have_shoulders_and_elbows_held_by_servos_and_the_ik_lumps_them_with_the_trunk(robot):
+    mj_model = model.load_mj_model(robot)
+    for side in mjcf.SIDES:
+        for joint in mjcf.ARM_JOINTS:
+            actuator = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{side}_{joint}")
+            assert actuator >= 12 and mj_model.actuator_gainprm[actuator, 0] > 0
+    geometry = model.leg_geometry(mj_model)
+    np.testing.assert_allclose(geometry.arm_posture, mjcf.arm_posture(robot))
+    arms = 2 * sum(mjcf.spec(robot).arm_masses)
+    trunk = mj_model.body_mass[mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, "pelvis")]
+    assert arms > 0.15 * (arms + trunk)  # a realistic share of the upper body, not a token
+    assert float(geometry.pelvis_mass) == pytest.approx(trunk + arms, rel=1e-9)

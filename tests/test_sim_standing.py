@@ -37,10 +37,10 @@ def standing(robot):
 
         return jax.lax.scan(step, data, None, length=STEPS)[1]
 
-    sensordata, qpos = rollout(posture.qpos, posture.joints)
+    sensordata, qpos = rollout(posture.qpos, posture.qpos[7:])
     # the same in C MuJoCo (float64)
     data = mujoco.MjData(mj_model)
-    data.qpos[:], data.ctrl[:] = np.asarray(posture.qpos), np.asarray(posture.joints)
+    data.qpos[:], data.ctrl[:] = np.asarray(posture.qpos), np.asarray(posture.qpos[7:])
     for _ in range(STEPS):
         mujoco.mj_step(mj_model, data)
     return dict(mj_model=mj_model, layout=layout, posture=posture, sensordata=np.asarray(sensordata), qpos=np.asarray(qpos), c_sensordata=data.sensordata.copy())
@@ -51,7 +51,7 @@ def test_servos_hold_the_posture(standing):
     # no fall: the pelvis sinks by servo compliance and contact penetration only (< 5 mm), stays upright
     assert np.all(np.abs(qpos[:, 2] - float(posture.pelvis_position[2])) < 5e-3)
     assert np.all(np.abs(qpos[:, 3]) > np.cos(0.01))  # quaternion w: tilt < 0.02 rad
-    np.testing.assert_allclose(qpos[-1, 7:], posture.joints, atol=0.02)  # servo sag under gravity
+    np.testing.assert_allclose(qpos[-1, 7:], posture.qpos[7:], atol=0.02)  # servo sag under gravity
     np.testing.assert_allclose(qpos[-1, :2], posture.pelvis_position[:2], atol=3e-3)
 
 

@@ -39,7 +39,7 @@ def batch():
 
     def rollout(m, target):
         posture = ik.whole_body_ik(geometry, target, jnp.array([0.0, ell / 2, 0.0]), 0.0, jnp.array([0.0, -ell / 2, 0.0]), 0.0)
-        data = mjx.make_data(m).replace(qpos=posture.qpos, ctrl=posture.joints)
+        data = mjx.make_data(m).replace(qpos=posture.qpos, ctrl=posture.qpos[7:])
 
         def step(data, _):
             data = mjx.step(m, data)

@@ -108,7 +108,7 @@ def main(argv=None) -> int:
                 double_support=jnp.asarray(True))
             floor = controller.flat_floor(dtype)
             posture = controller.joint_targets(rb.geometry, ik_ref, floor, None, 8)
-            data = mjx.make_data(m).replace(qpos=posture.qpos.astype(dtype), ctrl=posture.joints.astype(dtype))
+            data = mjx.make_data(m).replace(qpos=posture.qpos.astype(dtype), ctrl=posture.qpos[7:].astype(dtype))
             data = jax.lax.scan(lambda d, _: (mjx.step(m, d), None), data, None, length=env_steps)[0]
             return data.qpos
 

@@ -125,7 +125,9 @@ def references(k: Tick, t: Array, floor: Floor) -> References:
 
 
 def joint_targets(geometry: LegGeometry, ref: References, floor: Floor, pelvis: Array | None, iterations: int) -> ik.Posture:
-    """Whole-body IK of the references; ``pelvis`` (3,) warm-starts the CoM fixed point (``iterations`` steps), None: cold."""
+    """Whole-body IK of the references; ``pelvis`` (3,) warm-starts the CoM fixed point (``iterations`` steps), None: cold.
+    ``qpos[7:]`` of the result are the targets of every actuator (legs, then the held arms).
+    """
     rot = jax.vmap(lambda yaw: floor.rotation @ ik.rotation_z(yaw))(ref.sole_yaws)
     return ik.whole_body_ik_frames(geometry, ref.com, ref.soles[0], rot[0], ref.soles[1], rot[1],
                                    ik.rotation_z(ref.torso_yaw), iterations, initial_pelvis=pelvis)
@@ -133,13 +135,13 @@ def joint_targets(geometry: LegGeometry, ref: References, floor: Floor, pelvis: 
 
 def commanded_motion(geometry: LegGeometry, k: Tick, t: Array, floor: Floor, pelvis: Array,
                      iterations: int) -> tuple[Array, Array, Array]:
-    """(qpos (19,), qvel (18,), qacc (18,)) of the commanded whole-body motion at t, MuJoCo's coordinates.
+    """(qpos (25,), qvel (24,), qacc (24,)) of the commanded whole-body motion at t, MuJoCo's coordinates.
 
     The IK of :func:`references` as a function of time, differentiated twice by forward-mode AD. ``pelvis``
     (3,) is the IK's pelvis at t (the controller's posture there); the fixed point starts from it moved with
     the CoM reference, so that its tangents start close to the converged ones. The pelvis is upright with
     the torso yaw ψ: its angular velocity and acceleration are (0, 0, ψ̇) and (0, 0, ψ̈), in the world and
-    in its own frame alike.
+    in its own frame alike. The arms are held still at ``geometry.arm_posture``.
     """
     com_t = references(k, t, floor).com
 
@@ -152,5 +154,6 @@ def commanded_motion(geometry: LegGeometry, k: Tick, t: Array, floor: Floor, pel
     velocity = lambda s: jax.jvp(coordinates, (s,), (one,))  # noqa: E731
     (x, v), (_, a) = jax.jvp(velocity, (zero,), (one,))
     quaternion = ik.rotation_to_quaternion(ik.rotation_z(x[3])).astype(x.dtype)
-    spin = lambda y: jnp.concatenate([y[:3], jnp.zeros(2, y.dtype), y[3:]])  # noqa: E731
-    return jnp.concatenate([x[:3], quaternion, x[4:]]), spin(v), spin(a)
+    arms = jnp.asarray(geometry.arm_posture, x.dtype)
+    spin = lambda y: jnp.concatenate([y[:3], jnp.zeros(2, y.dtype), y[3:], jnp.zeros_like(arms)])  # noqa: E731
+    return jnp.concatenate([x[:3], quaternion, x[4:], arms]), spin(v), spin(a)

@@ -193,8 +193,8 @@ def com_position(geometry: LegGeometry, pelvis_position: ArrayLike, pelvis_rotat
 class Posture(NamedTuple):
     """Whole-body IK result for one instance."""
 
-    joints: Array  # (12,) joint targets [rad], actuator order (left leg, then right leg)
-    qpos: Array  # (19,) MuJoCo qpos: pelvis position, pelvis quaternion (w, x, y, z), joints
+    joints: Array  # (12,) leg joint targets [rad], actuator order (left leg, then right leg)
+    qpos: Array  # (25,) MuJoCo qpos: pelvis position, pelvis quaternion (w, x, y, z), leg joints, the held arms
     pelvis_position: Array  # (3,) [m]
     pelvis_rotation: Array  # (3, 3)
     com: Array  # (3,) CoM of the returned posture [m]
@@ -290,5 +290,6 @@ def whole_body_ik_frames(
 
     pelvis = jax.lax.fori_loop(0, iterations, step, start)
     joints, reachable = _legs_ik(geometry, pelvis, rot, soles)
-    qpos = jnp.concatenate([pelvis, rotation_to_quaternion(rot).astype(pelvis.dtype), joints])
+    arms = jnp.asarray(geometry.arm_posture, pelvis.dtype)
+    qpos = jnp.concatenate([pelvis, rotation_to_quaternion(rot).astype(pelvis.dtype), joints, arms])
     return Posture(joints, qpos, pelvis, rot, com_position(geometry, pelvis, rot, joints), reachable)

@@ -6,6 +6,11 @@ Both robots share one kinematic layout, chosen so that closed-form leg IK is exa
                                    → knee pitch (y), a thigh length below
                                    → ankle pitch (y) → ankle roll (x)        [axes meet at the ankle point]
                                    → box foot, sole an ankle height below the ankle
+                       └─ per arm: shoulder pitch (y) → shoulder roll (x)    [at the shoulder point]
+                                   → upper arm → elbow pitch (y) → forearm (with the hand)
+
+The arms are held by their servos at ``arm_posture`` (the controller never moves them), so for the IK the
+upper body (trunk and arms) is one rigid body carried by the pelvis (``model.leg_geometry`` lumps it).
 
 In the zero posture the legs hang straight down, x points forward, y to the left, z up. Sizes taken
 from the presets (``ismpc_jax.config.preset``): sole length × width, hip spacing = coronal distance ℓ,
@@ -22,13 +27,16 @@ from pathlib import Path
 
 from ismpc_jax.config import preset
 
-__all__ = ["LEG_LINKS", "LEG_JOINTS", "JOINT_AXES", "SIDES", "BipedSpec", "SPECS", "spec", "mjcf", "asset_path", "write_assets"]
+__all__ = ["LEG_LINKS", "LEG_JOINTS", "ARM_LINKS", "ARM_JOINTS", "JOINT_AXES", "SIDES", "BipedSpec", "SPECS", "spec", "mjcf", "asset_path", "write_assets"]
 
 SIDES = ("left", "right")
 # bodies of one leg, root to tip, and the joint that moves each (same order: joint i moves link i)
 LEG_LINKS = ("hip_yaw_link", "hip_roll_link", "thigh", "shank", "ankle_link", "foot")
 LEG_JOINTS = ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")
-JOINT_AXES = {"hip_yaw": (0, 0, 1), "hip_roll": (1, 0, 0), "hip_pitch": (0, 1, 0), "knee": (0, 1, 0), "ankle_pitch": (0, 1, 0), "ankle_roll": (1, 0, 0)}
+ARM_LINKS = ("shoulder_link", "upper_arm", "forearm")
+ARM_JOINTS = ("shoulder_pitch", "shoulder_roll", "elbow")
+JOINT_AXES = {"hip_yaw": (0, 0, 1), "hip_roll": (1, 0, 0), "hip_pitch": (0, 1, 0), "knee": (0, 1, 0), "ankle_pitch": (0, 1, 0),
+              "ankle_roll": (1, 0, 0), "shoulder_pitch": (0, 1, 0), "shoulder_roll": (1, 0, 0), "elbow": (0, 1, 0)}
 
 ASSETS = Path(__file__).parent / "assets"
 
@@ -54,6 +62,18 @@ class BipedSpec:
     armature: float
     max_torque: float  # actuator force limit [N m]
     knee_range: tuple[float, float]  # servo target range of the knee [rad]; the IK clips to it
+    # arms: shoulder point above the hip axis and its lateral offset [m], upper arm and forearm (+ hand) lengths,
+    # masses of shoulder_link, upper_arm, forearm [kg], the held posture (shoulder pitch, roll, elbow) of the left
+    # arm [rad] (the right arm mirrors the roll), and the arm servos
+    shoulder_height: float = 0.0
+    shoulder_offset: float = 0.0
+    upper_arm_length: float = 0.0
+    forearm_length: float = 0.0
+    arm_masses: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    arm_posture: tuple[float, float, float] = (0.0, 0.15, -0.3)
+    arm_kp: float = 0.0
+    arm_kv: float = 0.0
+    arm_max_torque: float = 0.0
     friction: float = 1.0  # sliding friction of the sole–floor pairs
 
 
@@ -75,6 +95,16 @@ SPECS: dict[str, BipedSpec] = {
         armature=0.01,
         max_torque=20.0,
         knee_range=(0.0, 2.5),
+        # NAO H25: shoulder 0.185 m above the hip axis (0.085 + 0.100), 0.098 m off the mid-plane, upper arm
+        # 0.105 m, forearm with hand 0.114 m; link masses 0.07 (shoulder), 0.16 (biceps), 0.33 (elbow, forearm, hand)
+        shoulder_height=0.185,
+        shoulder_offset=0.098,
+        upper_arm_length=0.105,
+        forearm_length=0.114,
+        arm_masses=(0.07, 0.16, 0.33),
+        arm_kp=30.0,
+        arm_kv=0.4,
+        arm_max_torque=5.0,
     ),
     # HRP-4-like: 0.30/0.30 legs, CoM 0.78 m with the knees at 0.73 rad (HRP-4 walks with bent
     # knees); 0.70 m at 1.37 rad, 0.813 m with straight legs.
@@ -93,6 +123,15 @@ SPECS: dict[str, BipedSpec] = {
         armature=0.5,
         max_torque=200.0,
         knee_range=(0.0, 2.3),
+        # HRP-4-like: shoulders 0.45 m above the hip axis, 0.18 m off the mid-plane, 0.22 m upper arm and forearm
+        shoulder_height=0.45,
+        shoulder_offset=0.18,
+        upper_arm_length=0.22,
+        forearm_length=0.24,
+        arm_masses=(0.4, 1.0, 1.1),
+        arm_kp=800.0,
+        arm_kv=40.0,
+        arm_max_torque=60.0,
     ),
 }
 
@@ -122,6 +161,60 @@ def _link_depths(s: BipedSpec) -> tuple[float, ...]:
     """Depth [m] of each leg link's CoM below the hip point with straight legs (order of LEG_LINKS)."""
     a, b, h = s.thigh_length, s.shank_length, s.ankle_height
     return (0.0, 0.0, a / 2, a + b / 2, a + b, a + b + h - s.foot_thickness)
+
+
+def _arm_depths(s: BipedSpec) -> tuple[tuple[float, float, float], ...]:
+    """(x, z) [m] of each arm link's CoM relative to the hip axis, left arm at the held posture (order of ARM_LINKS).
+
+    The y offsets are ± the shoulder offset plus the roll's sway; returned as (x, y, z) of the left arm.
+    """
+    import math
+
+    pitch, roll, elbow = s.arm_posture
+    def rot(v, angle, axis):
+        c, n = math.cos(angle), math.sin(angle)
+        x, y, z = v
+        return (c * x + n * z, y, -n * x + c * z) if axis == "y" else (x, c * y - n * z, n * y + c * z)
+    def upper(v):  # R_y(pitch) R_x(roll) v
+        return rot(rot(v, roll, "x"), pitch, "y")
+    shoulder = (0.0, s.shoulder_offset, s.shoulder_height)
+    half_upper = upper((0.0, 0.0, -s.upper_arm_length / 2))
+    elbow_point = upper((0.0, 0.0, -s.upper_arm_length))
+    half_fore = upper(rot((0.0, 0.0, -s.forearm_length / 2), elbow, "y"))
+    add = lambda *vs: tuple(sum(c) for c in zip(*vs))  # noqa: E731
+    return (shoulder, add(shoulder, half_upper), add(shoulder, elbow_point, half_fore))
+
+
+def _arm(s: BipedSpec, side: str, sign: float) -> list[str]:
+    r = s.link_radius * 0.8
+    m = dict(zip(ARM_LINKS, s.arm_masses))
+    u, f = s.upper_arm_length, s.forearm_length
+    body = {
+        "shoulder_link": (f'pos="0 {sign * s.shoulder_offset:.6g} {s.shoulder_height:.6g}"',
+                          _inertial(m["shoulder_link"], (0, 0, 0), (2 * r, 2 * r, 2 * r)), []),
+        "upper_arm": ('pos="0 0 0"', _inertial(m["upper_arm"], (0, 0, -u / 2), (2 * r, 2 * r, u)),
+                      [f'<geom type="capsule" fromto="0 0 0 0 0 {-u:.6g}" size="{r:.6g}"/>']),
+        "forearm": (f'pos="0 0 {-u:.6g}"', _inertial(m["forearm"], (0, 0, -f / 2), (2 * r, 2 * r, f)),
+                    [f'<geom type="capsule" fromto="0 0 0 0 0 {-f:.6g}" size="{0.8 * r:.6g}"/>']),
+    }
+    lines, depth = [], 3
+    for link, joint in zip(ARM_LINKS, ARM_JOINTS):
+        pos, inertial, extra = body[link]
+        pad = "  " * depth
+        lines.append(f'{pad}<body name="{side}_{link}" {pos}>')
+        lines.append(f'{pad}  <joint name="{side}_{joint}" axis="{_vec(JOINT_AXES[joint])}"/>')
+        lines.append(f"{pad}  {inertial}")
+        lines += [f"{pad}  {e}" for e in extra]
+        depth += 1
+    for d in range(depth - 1, 2, -1):
+        lines.append("  " * d + "</body>")
+    return lines
+
+
+def arm_posture(name: str) -> tuple[float, ...]:
+    """Held arm joint angles (6,) [rad], left arm then right arm, in ARM_JOINTS order (the right roll mirrored)."""
+    pitch, roll, elbow = spec(name).arm_posture
+    return (pitch, roll, elbow, pitch, -roll, elbow)
 
 
 def _leg(s: BipedSpec, side: str, hip_y: float, foot_length: float, foot_width: float) -> list[str]:
@@ -172,13 +265,18 @@ def mjcf(name: str) -> str:
     robot, gait = preset(name).robot, preset(name).gait
     mass, foot_length, foot_width = float(robot.mass), float(robot.foot_length), float(robot.foot_width)
     hip_y = float(gait.coronal_distance) / 2
-    legs_mass = 2 * sum(s.link_masses)
-    torso_mass = mass - legs_mass
+    limbs_mass = 2 * sum(s.link_masses) + 2 * sum(s.arm_masses)
+    torso_mass = mass - limbs_mass
     if torso_mass <= 0:
-        raise ValueError(f"{name}: leg masses {legs_mass} kg exceed the preset mass {mass} kg")
-    # torso CoM height that puts the whole-body CoM com_above_hip over the hip axis (straight legs)
+        raise ValueError(f"{name}: leg and arm masses {limbs_mass} kg exceed the preset mass {mass} kg")
+    # torso CoM that puts the whole-body CoM com_above_hip over the hip axis (straight legs, arms held): the
+    # legs hang below the hip axis, the arms' CoMs sit above it and (elbows bent) forward of it
     leg_moment = 2 * sum(mi * di for mi, di in zip(s.link_masses, _link_depths(s)))
-    torso_com = (s.com_above_hip * mass + leg_moment) / torso_mass
+    arm_points = _arm_depths(s)
+    arm_z = 2 * sum(mi * p[2] for mi, p in zip(s.arm_masses, arm_points))
+    arm_x = 2 * sum(mi * p[0] for mi, p in zip(s.arm_masses, arm_points))
+    torso_com = (s.com_above_hip * mass + leg_moment - arm_z) / torso_mass
+    torso_x = -arm_x / torso_mass
     standing = s.thigh_length + s.shank_length + s.ankle_height
     lo, hi = s.knee_range
     # servo target ranges [rad]; wide on the crouching side (negative hip and ankle pitch): NAO at
@@ -205,12 +303,14 @@ def mjcf(name: str) -> str:
         '    <light pos="0 0 3" dir="0 0 -1" directional="true"/>',
         f'    <body name="pelvis" pos="0 0 {standing:.6g}">',
         '      <freejoint name="root"/>',
-        f"      {_inertial(torso_mass, (0, 0, torso_com), s.torso_size)}",
-        f'      <geom type="box" pos="0 0 {torso_com:.6g}" size="{_vec(x / 2 for x in s.torso_size)}"/>',
+        f"      {_inertial(torso_mass, (torso_x, 0, torso_com), s.torso_size)}",
+        f'      <geom type="box" pos="{torso_x:.6g} 0 {torso_com:.6g}" size="{_vec(x / 2 for x in s.torso_size)}"/>',
         f'      <geom type="box" size="{_vec((s.link_radius, hip_y + s.link_radius, s.link_radius))}"/>',
     ]
     for side, sign in zip(SIDES, (1.0, -1.0)):
         out += _leg(s, side, sign * hip_y, foot_length, foot_width)
+    for side, sign in zip(SIDES, (1.0, -1.0)):
+        out += _arm(s, side, sign)
     out += ["    </body>", "  </worldbody>", "  <contact>"]
     for side in SIDES:
         out.append(f'    <pair geom1="{side}_foot" geom2="floor" condim="3" friction="{s.friction:.6g} {s.friction:.6g} 0.005 0.0001 0.0001"/>')
@@ -219,11 +319,16 @@ def mjcf(name: str) -> str:
         for joint in LEG_JOINTS:
             jlo, jhi = joint_range[joint]
             out.append(f'    <position name="{side}_{joint}" joint="{side}_{joint}" ctrlrange="{jlo:.6g} {jhi:.6g}"/>')
+    for side in SIDES:
+        for joint in ARM_JOINTS:
+            out.append(f'    <position name="{side}_{joint}" joint="{side}_{joint}" kp="{s.arm_kp:.6g}" kv="{s.arm_kv:.6g}" '
+                       f'ctrlrange="-3 3" forcerange="{-s.arm_max_torque:.6g} {s.arm_max_torque:.6g}"/>')
     out += ["  </actuator>", "  <sensor>", '    <subtreecom name="com" body="pelvis"/>']
     for side in SIDES:
         # up to 4 sole corners; "found" masks empty slots, force[0] is the normal force, pos is world
         out.append(f'    <contact name="{side}_sole_contact" geom1="{side}_foot" geom2="floor" data="found force pos" reduce="mindist" num="4"/>')
-    out += ["  </sensor>", "</mujoco>", ""]
+    out += ["  </sensor>", "  <custom>", f'    <numeric name="arm_posture" data="{_vec(arm_posture(name))}"/>', "  </custom>",
+            "</mujoco>", ""]
     return "\n".join(out)
 
 

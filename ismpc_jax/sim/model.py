@@ -17,11 +17,13 @@ from mujoco import mjx
 
 from ismpc_jax._pytree import field, pytree_dataclass
 from ismpc_jax.sim import mjcf
-from ismpc_jax.sim.mjcf import JOINT_AXES, LEG_JOINTS, LEG_LINKS, SIDES
+from ismpc_jax.sim.mjcf import ARM_JOINTS, ARM_LINKS, JOINT_AXES, LEG_JOINTS, LEG_LINKS, SIDES
 
 __all__ = [
     "ROBOTS",
     "JOINT_NAMES",
+    "LEG_JOINT_NAMES",
+    "ARM_JOINT_NAMES",
     "load_mj_model",
     "load_mjx_model",
     "load",
@@ -32,8 +34,10 @@ __all__ = [
 ]
 
 ROBOTS = tuple(mjcf.SPECS)
-# actuator, joint and qpos order after the 7 free-joint coordinates: left leg, then right leg
-JOINT_NAMES = tuple(f"{side}_{joint}" for side in SIDES for joint in LEG_JOINTS)
+# actuator, joint and qpos order after the 7 free-joint coordinates: left leg, right leg, left arm, right arm
+LEG_JOINT_NAMES = tuple(f"{side}_{joint}" for side in SIDES for joint in LEG_JOINTS)
+ARM_JOINT_NAMES = tuple(f"{side}_{joint}" for side in SIDES for joint in ARM_JOINTS)
+JOINT_NAMES = LEG_JOINT_NAMES + ARM_JOINT_NAMES
 
 
 def load_mj_model(name: str) -> mujoco.MjModel:
@@ -70,10 +74,11 @@ class LegGeometry:
     foot_length: Array = field()  # () sole size along the foot's x axis
     foot_width: Array = field()  # () sole size along the foot's y axis
     knee_range: Array = field()  # (2,) [min, max] knee angle the IK may return [rad], the servo ctrlrange
-    pelvis_mass: Array = field()  # ()
-    pelvis_com: Array = field()  # (3,) in the pelvis frame
+    pelvis_mass: Array = field()  # () the upper body: pelvis, trunk and the arms held at ``arm_posture``
+    pelvis_com: Array = field()  # (3,) its CoM in the pelvis frame
     link_mass: Array = field()  # (2, 6)
     link_com: Array = field()  # (2, 6, 3) each in its own body frame
+    arm_posture: Array = field()  # (6,) the held arm joint angles [rad], ARM_JOINT_NAMES order
 
     @property
     def mass(self) -> Array:
@@ -90,8 +95,9 @@ def _name2id(m: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
 
 def _check_layout(m: mujoco.MjModel) -> None:
     """Raise unless ``m`` has the kinematic layout the closed-form IK assumes."""
-    if m.nq != 7 + 12 or m.nu != 12 or m.jnt_type[0] != mujoco.mjtJoint.mjJNT_FREE:
-        raise ValueError(f"expected a free joint and 12 hinges with 12 actuators, got nq={m.nq}, nu={m.nu}")
+    n = len(JOINT_NAMES)
+    if m.nq != 7 + n or m.nu != n or m.jnt_type[0] != mujoco.mjtJoint.mjJNT_FREE:
+        raise ValueError(f"expected a free joint and {n} hinges with {n} actuators, got nq={m.nq}, nu={m.nu}")
     pelvis = _name2id(m, mujoco.mjtObj.mjOBJ_BODY, "pelvis")
     for k, name in enumerate(JOINT_NAMES):
         j = _name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
@@ -111,6 +117,28 @@ def _check_layout(m: mujoco.MjModel) -> None:
             if not (lateral_ok and vertical_ok):
                 raise ValueError(f"body {side}_{link} at {pos}: hip and ankle axes would not intersect")
             parent = b
+        parent = pelvis
+        for link in ARM_LINKS:
+            b = _name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{side}_{link}")
+            if m.body_parentid[b] != parent:
+                raise ValueError(f"body {side}_{link}: wrong parent")
+            parent = b
+    posture = _name2id(m, mujoco.mjtObj.mjOBJ_NUMERIC, "arm_posture")
+    if m.numeric_size[posture] != len(ARM_JOINT_NAMES):
+        raise ValueError(f"numeric 'arm_posture' must hold {len(ARM_JOINT_NAMES)} angles")
+
+
+def _upper_body(m: mujoco.MjModel, arms: np.ndarray) -> tuple[float, np.ndarray]:
+    """Mass [kg] and CoM (3,) in the pelvis frame of the pelvis and the arms at the joint angles ``arms`` (6,)."""
+    data = mujoco.MjData(m)
+    data.qpos[3] = 1.0
+    data.qpos[7 + len(LEG_JOINT_NAMES):] = arms
+    mujoco.mj_kinematics(m, data)
+    pelvis = _name2id(m, mujoco.mjtObj.mjOBJ_BODY, "pelvis")
+    bodies = [pelvis] + [_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{side}_{link}") for side in SIDES for link in ARM_LINKS]
+    mass = m.body_mass[bodies]
+    com = mass @ data.xipos[bodies] / mass.sum()
+    return float(mass.sum()), com - data.xpos[pelvis]
 
 
 def leg_geometry(m: mujoco.MjModel) -> LegGeometry:
@@ -131,8 +159,11 @@ def leg_geometry(m: mujoco.MjModel) -> LegGeometry:
     if np.any(m.site_pos[sole, :2]) or m.geom_type[foot_geom] != mujoco.mjtGeom.mjGEOM_BOX:
         raise ValueError("the sole site must lie under the ankle point of a box foot")
     knee = _name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "left_knee")
-    pelvis = _name2id(m, mujoco.mjtObj.mjOBJ_BODY, "pelvis")
     ids = np.array([[body(side, link) for link in LEG_LINKS] for side in SIDES])
+    numeric = _name2id(m, mujoco.mjtObj.mjOBJ_NUMERIC, "arm_posture")
+    adr = m.numeric_adr[numeric]
+    arms = np.array(m.numeric_data[adr : adr + len(ARM_JOINT_NAMES)], dtype=np.float64)
+    upper_mass, upper_com = _upper_body(m, arms)
     return LegGeometry(
         hip_offset=np.array([m.body_pos[body(side, "hip_yaw_link")] for side in SIDES]),
         thigh_length=np.float64(thigh),
@@ -141,10 +172,11 @@ def leg_geometry(m: mujoco.MjModel) -> LegGeometry:
         foot_length=np.float64(2 * m.geom_size[foot_geom, 0]),
         foot_width=np.float64(2 * m.geom_size[foot_geom, 1]),
         knee_range=np.array(m.actuator_ctrlrange[knee], dtype=np.float64),
-        pelvis_mass=np.float64(m.body_mass[pelvis]),
-        pelvis_com=np.array(m.body_ipos[pelvis]),
+        pelvis_mass=np.float64(upper_mass),
+        pelvis_com=np.array(upper_com),
         link_mass=np.array(m.body_mass[ids]),
         link_com=np.array(m.body_ipos[ids]),
+        arm_posture=arms,
     )
 
 

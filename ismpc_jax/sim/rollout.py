@@ -294,7 +294,7 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
     # zero depth the contact's activation is decided by rounding, and batched and single runs part ways
     ref0 = replace(ref0, soles=ref0.soles - INITIAL_DEPTH * floor.rotation[:, 2])
     posture0 = controller.joint_targets(geometry, ref0, floor, None, 8)
-    data0 = mjx.make_data(m).replace(qpos=posture0.qpos.astype(dtype), ctrl=posture0.joints.astype(dtype))
+    data0 = mjx.make_data(m).replace(qpos=posture0.qpos.astype(dtype), ctrl=posture0.qpos[7:].astype(dtype))
     height0 = posture0.qpos[2] - floor.height(posture0.qpos[:2])
 
     def known_disturbance(t: Array) -> Array:
@@ -327,7 +327,7 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
             posture = controller.joint_targets(geometry, controller.references(tk, t + opts.reference_lead, floor), floor,
                                                pelvis, opts.ik_iterations)
             ref = controller.references(tk, t, floor)
-            ctrl = posture.joints
+            ctrl = posture.qpos[7:]  # the legs' IK and the held arms
             ideal = jnp.zeros(3, dtype)
             if opts.ideal_zmp or feedforward_on:
                 motion = controller.commanded_motion(geometry, tk, t, floor, posture.pelvis_position, opts.ik_iterations)

@@ -14,8 +14,8 @@
     <light pos="0 0 3" dir="0 0 -1" directional="true"/>
     <body name="pelvis" pos="0 0 0.693">
       <freejoint name="root"/>
-      <inertial pos="0 0 0.327785" mass="26" diaginertia="0.975 0.866667 0.281667"/>
-      <geom type="box" pos="0 0 0.327785" size="0.1 0.15 0.3"/>
+      <inertial pos="-0.00371511 0 0.343708" mass="21" diaginertia="0.7875 0.7 0.2275"/>
+      <geom type="box" pos="-0.00371511 0 0.343708" size="0.1 0.15 0.3"/>
       <geom type="box" size="0.05 0.14 0.05"/>
       <body name="left_hip_yaw_link" pos="0 0.09 0">
         <joint name="left_hip_yaw" axis="0 0 1"/>
@@ -73,6 +73,34 @@
           </body>
         </body>
       </body>
+      <body name="left_shoulder_link" pos="0 0.18 0.45">
+        <joint name="left_shoulder_pitch" axis="0 1 0"/>
+        <inertial pos="0 0 0" mass="0.4" diaginertia="0.000426667 0.000426667 0.000426667"/>
+        <body name="left_upper_arm" pos="0 0 0">
+          <joint name="left_shoulder_roll" axis="1 0 0"/>
+          <inertial pos="0 0 -0.11" mass="1" diaginertia="0.00456667 0.00456667 0.00106667"/>
+          <geom type="capsule" fromto="0 0 0 0 0 -0.22" size="0.04"/>
+          <body name="left_forearm" pos="0 0 -0.22">
+            <joint name="left_elbow" axis="0 1 0"/>
+            <inertial pos="0 0 -0.12" mass="1.1" diaginertia="0.00586667 0.00586667 0.00117333"/>
+            <geom type="capsule" fromto="0 0 0 0 0 -0.24" size="0.032"/>
+          </body>
+        </body>
+      </body>
+      <body name="right_shoulder_link" pos="0 -0.18 0.45">
+        <joint name="right_shoulder_pitch" axis="0 1 0"/>
+        <inertial pos="0 0 0" mass="0.4" diaginertia="0.000426667 0.000426667 0.000426667"/>
+        <body name="right_upper_arm" pos="0 0 0">
+          <joint name="right_shoulder_roll" axis="1 0 0"/>
+          <inertial pos="0 0 -0.11" mass="1" diaginertia="0.00456667 0.00456667 0.00106667"/>
+          <geom type="capsule" fromto="0 0 0 0 0 -0.22" size="0.04"/>
+          <body name="right_forearm" pos="0 0 -0.22">
+            <joint name="right_elbow" axis="0 1 0"/>
+            <inertial pos="0 0 -0.12" mass="1.1" diaginertia="0.00586667 0.00586667 0.00117333"/>
+            <geom type="capsule" fromto="0 0 0 0 0 -0.24" size="0.032"/>
+          </body>
+        </body>
+      </body>
     </body>
   </worldbody>
   <contact>
@@ -92,10 +120,19 @@
     <position name="right_knee" joint="right_knee" ctrlrange="0 2.3"/>
     <position name="right_ankle_pitch" joint="right_ankle_pitch" ctrlrange="-1.7 1"/>
     <position name="right_ankle_roll" joint="right_ankle_roll" ctrlrange="-0.8 0.8"/>
+    <position name="left_shoulder_pitch" joint="left_shoulder_pitch" kp="800" kv="40" ctrlrange="-3 3" forcerange="-60 60"/>
+    <position name="left_shoulder_roll" joint="left_shoulder_roll" kp="800" kv="40" ctrlrange="-3 3" forcerange="-60 60"/>
+    <position name="left_elbow" joint="left_elbow" kp="800" kv="40" ctrlrange="-3 3" forcerange="-60 60"/>
+    <position name="right_shoulder_pitch" joint="right_shoulder_pitch" kp="800" kv="40" ctrlrange="-3 3" forcerange="-60 60"/>
+    <position name="right_shoulder_roll" joint="right_shoulder_roll" kp="800" kv="40" ctrlrange="-3 3" forcerange="-60 60"/>
+    <position name="right_elbow" joint="right_elbow" kp="800" kv="40" ctrlrange="-3 3" forcerange="-60 60"/>
   </actuator>
   <sensor>
     <subtreecom name="com" body="pelvis"/>
     <contact name="left_sole_contact" geom1="left_foot" geom2="floor" data="found force pos" reduce="mindist" num="4"/>
     <contact name="right_sole_contact" geom1="right_foot" geom2="floor" data="found force pos" reduce="mindist" num="4"/>
   </sensor>
+  <custom>
+    <numeric name="arm_posture" data="0 0.15 -0.3 0 -0.15 -0.3"/>
+  </custom>
 </mujoco>

@@ -14,8 +14,8 @@
     <light pos="0 0 3" dir="0 0 -1" directional="true"/>
     <body name="pelvis" pos="0 0 0.32">
       <freejoint name="root"/>
-      <inertial pos="0 0 0.157158" mass="2.92" diaginertia="0.0281293 0.0243333 0.00866267"/>
-      <geom type="box" pos="0 0 0.157158" size="0.05 0.08 0.15"/>
+      <inertial pos="-0.00617637 0 0.206872" mass="1.8" diaginertia="0.01734 0.015 0.00534"/>
+      <geom type="box" pos="-0.00617637 0 0.206872" size="0.05 0.08 0.15"/>
       <geom type="box" size="0.025 0.075 0.025"/>
       <body name="left_hip_yaw_link" pos="0 0.05 0">
         <joint name="left_hip_yaw" axis="0 0 1"/>
@@ -73,6 +73,34 @@
           </body>
         </body>
       </body>
+      <body name="left_shoulder_link" pos="0 0.098 0.185">
+        <joint name="left_shoulder_pitch" axis="0 1 0"/>
+        <inertial pos="0 0 0" mass="0.07" diaginertia="1.86667e-05 1.86667e-05 1.86667e-05"/>
+        <body name="left_upper_arm" pos="0 0 0">
+          <joint name="left_shoulder_roll" axis="1 0 0"/>
+          <inertial pos="0 0 -0.0525" mass="0.16" diaginertia="0.000168333 0.000168333 4.26667e-05"/>
+          <geom type="capsule" fromto="0 0 0 0 0 -0.105" size="0.02"/>
+          <body name="left_forearm" pos="0 0 -0.105">
+            <joint name="left_elbow" axis="0 1 0"/>
+            <inertial pos="0 0 -0.057" mass="0.33" diaginertia="0.00040139 0.00040139 8.8e-05"/>
+            <geom type="capsule" fromto="0 0 0 0 0 -0.114" size="0.016"/>
+          </body>
+        </body>
+      </body>
+      <body name="right_shoulder_link" pos="0 -0.098 0.185">
+        <joint name="right_shoulder_pitch" axis="0 1 0"/>
+        <inertial pos="0 0 0" mass="0.07" diaginertia="1.86667e-05 1.86667e-05 1.86667e-05"/>
+        <body name="right_upper_arm" pos="0 0 0">
+          <joint name="right_shoulder_roll" axis="1 0 0"/>
+          <inertial pos="0 0 -0.0525" mass="0.16" diaginertia="0.000168333 0.000168333 4.26667e-05"/>
+          <geom type="capsule" fromto="0 0 0 0 0 -0.105" size="0.02"/>
+          <body name="right_forearm" pos="0 0 -0.105">
+            <joint name="right_elbow" axis="0 1 0"/>
+            <inertial pos="0 0 -0.057" mass="0.33" diaginertia="0.00040139 0.00040139 8.8e-05"/>
+            <geom type="capsule" fromto="0 0 0 0 0 -0.114" size="0.016"/>
+          </body>
+        </body>
+      </body>
     </body>
   </worldbody>
   <contact>
@@ -92,10 +120,19 @@
     <position name="right_knee" joint="right_knee" ctrlrange="0 2.5"/>
     <position name="right_ankle_pitch" joint="right_ankle_pitch" ctrlrange="-1.7 1"/>
     <position name="right_ankle_roll" joint="right_ankle_roll" ctrlrange="-0.8 0.8"/>
+    <position name="left_shoulder_pitch" joint="left_shoulder_pitch" kp="30" kv="0.4" ctrlrange="-3 3" forcerange="-5 5"/>
+    <position name="left_shoulder_roll" joint="left_shoulder_roll" kp="30" kv="0.4" ctrlrange="-3 3" forcerange="-5 5"/>
+    <position name="left_elbow" joint="left_elbow" kp="30" kv="0.4" ctrlrange="-3 3" forcerange="-5 5"/>
+    <position name="right_shoulder_pitch" joint="right_shoulder_pitch" kp="30" kv="0.4" ctrlrange="-3 3" forcerange="-5 5"/>
+    <position name="right_shoulder_roll" joint="right_shoulder_roll" kp="30" kv="0.4" ctrlrange="-3 3" forcerange="-5 5"/>
+    <position name="right_elbow" joint="right_elbow" kp="30" kv="0.4" ctrlrange="-3 3" forcerange="-5 5"/>
   </actuator>
   <sensor>
     <subtreecom name="com" body="pelvis"/>
     <contact name="left_sole_contact" geom1="left_foot" geom2="floor" data="found force pos" reduce="mindist" num="4"/>
     <contact name="right_sole_contact" geom1="right_foot" geom2="floor" data="found force pos" reduce="mindist" num="4"/>
   </sensor>
+  <custom>
+    <numeric name="arm_posture" data="0 0.15 -0.3 0 -0.15 -0.3"/>
+  </custom>
 </mujoco>
