@@ -43,7 +43,7 @@ from ismpc_jax.sim import controller, dynamics, feedforward, measure, model, var
 from ismpc_jax.sim.model import LegGeometry, SensorLayout
 from ismpc_jax.sim.options import Mjx, substeps, validate
 
-__all__ = ["Robot", "robot", "from_mj_model", "instance_model", "disturbance_force", "Stats", "Summary", "Record",
+__all__ = ["FELL", "MPC_FAILED", "IK_UNREACHABLE", "TORQUE_SATURATED", "STATUS_BITS", "Robot", "robot", "from_mj_model", "instance_model", "disturbance_force", "Stats", "Summary", "Record",
            "Rollout", "rollout", "simulate", "step_schedule", "push_time", "to_numpy"]
 
 
@@ -148,10 +148,16 @@ class Stats:
                      jnp.zeros((2, 4), dtype), jnp.zeros(nu, dtype), z)
 
 
+# bits of Summary.status: what an instance could not follow (0: it followed every command)
+FELL, MPC_FAILED, IK_UNREACHABLE, TORQUE_SATURATED = 1, 2, 4, 8
+STATUS_BITS = {"fell": FELL, "mpc_failed": MPC_FAILED, "ik_unreachable": IK_UNREACHABLE, "torque_saturated": TORQUE_SATURATED}
+
+
 @pytree_dataclass
 class Summary:
     """Per-instance outcome of a rollout."""
 
+    status: Array  # int32 bit set of STATUS_BITS: fell, MPC failed, an IK target out of reach, an actuator saturated
     fallen: Array  # bool
     fall_time: Array  # [s], −1 when it did not fall
     mpc_failed: Array  # bool: a QP failed (the MPC's references froze there)
@@ -413,8 +419,10 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
     s = final.stats
     ss_n, ds_n = jnp.maximum(s.ss[0], 1.0), jnp.maximum(s.ds[0], 1.0)
     failed_t = jnp.where(final.mpc.failed, final.mpc.failed_step.astype(dtype) * period, -1.0)
+    status = (jnp.where(final.fallen, FELL, 0) | jnp.where(final.mpc.failed, MPC_FAILED, 0)
+              | jnp.where(s.unreachable > 0, IK_UNREACHABLE, 0) | jnp.where(s.saturated > 0, TORQUE_SATURATED, 0))
     summary = Summary(
-        fallen=final.fallen, fall_time=final.fall_time, mpc_failed=final.mpc.failed, mpc_failed_time=failed_t,
+        status=status.astype(jnp.int32), fallen=final.fallen, fall_time=final.fall_time, mpc_failed=final.mpc.failed, mpc_failed_time=failed_t,
         survived=~final.fallen & ~final.mpc.failed, duration=jnp.asarray(K * period, dtype),
         zmp_inside_fraction=s.inside / jnp.maximum(s.samples, 1.0),
         zmp_error_ss_mean=s.ss[1] / ss_n, zmp_error_ss_rms=jnp.sqrt(s.ss[2] / ss_n), zmp_error_ss_max=s.ss[3],
