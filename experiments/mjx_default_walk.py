@@ -31,7 +31,7 @@ def main(argv=None) -> int:
     from ismpc_jax.sim import cli, options, plots, rollout
 
     cfg, opts = options.load(args.config)
-    changes = cli._changes(args.set)
+    changes = cli.parse_changes(args.set)
     if changes:
         cfg, opts = options.override(cfg, opts, changes)
     out = args.out / args.name

@@ -72,10 +72,10 @@ def test_cli_parsers_and_overrides():
     args = parser.parse_args(["simulate", "--config", "c.toml", "--out", "o", "--set", "mjx.push_force=30",
                               "--set", 'mjx.feedback="com"', "--set", "mjx.force_constant=[1.0, 2.0]"])
     assert args.func is cli.simulate
-    assert cli._changes(args.set) == {"mjx.push_force": 30, "mjx.feedback": "com", "mjx.force_constant": [1.0, 2.0]}
-    assert cli._changes(["mjx.slope_mode=floor"]) == {"mjx.slope_mode": "floor"}
+    assert cli.parse_changes(args.set) == {"mjx.push_force": 30, "mjx.feedback": "com", "mjx.force_constant": [1.0, 2.0]}
+    assert cli.parse_changes(["mjx.slope_mode=floor"]) == {"mjx.slope_mode": "floor"}
     with pytest.raises(ValueError, match="section.key=value"):
-        cli._changes(["push_force=3"])
+        cli.parse_changes(["push_force=3"])
     args = parser.parse_args(["render", "--out", "x.gif", "--trajectory", "t.npz"])
     assert args.func is cli.render and args.fps == 30.0
 

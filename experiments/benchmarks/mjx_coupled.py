@@ -42,6 +42,8 @@ def parse(argv=None):
     p.add_argument("--repeats", type=int, default=None, help="timed runs per batch size (default CPU 5, GPU 3)")
     p.add_argument("--budget", type=float, default=None,
                    help="wall-time budget [s] for all batch sizes (default: none on the CPU, 240 on the GPU)")
+    p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                   help="override a setting of the walk config (repeatable), e.g. mjx.ideal_zmp=true")
     p.add_argument("--out", type=Path, default=None, help="Markdown file (default results/benchmarks/mjx_coupled[_gpu].md)")
     return p.parse_args(argv)
 
@@ -86,8 +88,15 @@ def main(argv=None) -> int:
     budget = args.budget if args.budget is not None else (240.0 if args.gpu else float("inf"))
     out_path = args.out or ROOT / "results" / "benchmarks" / f"mjx_coupled{'_gpu' if args.gpu else ''}.md"
     out_path.parent.mkdir(parents=True, exist_ok=True)
+    from ismpc_jax.sim import cli
+
     cfg, opts = options.load(CONFIGS[args.robot])
-    opts = options.from_dict({"record": False}, base=opts)
+    # the control loop only: no recording, and no ideal-ZMP measurement unless the inner loop needs its inverse
+    # dynamics anyway (mjx.inner_loop = "feedforward") or --set asks for it
+    opts = options.from_dict({"record": False, "ideal_zmp": False}, base=opts)
+    changes = cli.parse_changes(args.set)
+    if changes:
+        cfg, opts = options.override(cfg, opts, changes)
     rb = rollout.robot(cfg.robot.name)
     n_sub = options.substeps(cfg, opts)
     env_steps = periods * n_sub
@@ -122,7 +131,8 @@ def main(argv=None) -> int:
             "",
             f"Robot {cfg.robot.name} ({CONFIGS[args.robot].name}): MPC period {cfg.mpc.period} s, C = {cfg.mpc.control_samples}, "
             f"physics timestep {opts.timestep} s ({n_sub} substeps), {periods} MPC periods = {env_steps} env-steps per instance "
-            f"per run, dtype {jnp.dtype(dtype).name}, IK iterations {opts.ik_iterations}. Median of {repeats} runs; "
+            f"per run, dtype {jnp.dtype(dtype).name}, IK iterations {opts.ik_iterations}, inner loop {opts.inner_loop}, "
+            f"ideal-ZMP measurement {'on' if opts.ideal_zmp else 'off'}. Median of {repeats} runs; "
             "compile (lower + compile) timed separately. Coupled/raw is the throughput ratio (target >= 50 % at B >= 1024 on a GPU).",
             "",
             "| B | raw env-steps/s | coupled env-steps/s | coupled/raw | raw run [ms] | coupled run [ms] | raw compile [s] | coupled compile [s] | MPC failed / fallen |",

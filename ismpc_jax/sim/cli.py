@@ -13,10 +13,10 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ["add_parsers", "simulate", "render", "main"]
+__all__ = ["add_parsers", "parse_changes", "simulate", "render", "main"]
 
 
-def _changes(items: list[str]) -> dict:
+def parse_changes(items: list[str]) -> dict:
     """``key=value`` pairs (values parsed as TOML values, e.g. 0.1, "com", [1.0, 2.0], true)."""
     import tomllib
 
@@ -36,7 +36,7 @@ def _load(args: argparse.Namespace):
     from ismpc_jax.sim import options
 
     cfg, opts = options.load(args.config)
-    changes = _changes(args.set)
+    changes = parse_changes(args.set)
     if getattr(args, "duration", None) is not None:
         changes["simulation.duration"] = args.duration
     if changes:

@@ -75,6 +75,11 @@ class BipedSpec:
     arm_kv: float = 0.0
     arm_max_torque: float = 0.0
     friction: float = 1.0  # sliding friction of the sole–floor pairs
+    # time constant [s] of the sole–floor contact (MuJoCo's solref, critically damped). MuJoCo's default 0.02 s
+    # makes the CoP a 20 ms low-pass of the one the motion asks for: the CoP moves only as fast as the sole sinks
+    # in at toe or heel (measured: a 7 mm rms tracking error on the NAO-like walk). 0.005 s is 2 timesteps of the
+    # HRP-4-like model, the least MuJoCo allows (it clamps solref to 2 timesteps)
+    contact_timeconst: float = 0.005
 
 
 SPECS: dict[str, BipedSpec] = {
@@ -313,7 +318,8 @@ def mjcf(name: str) -> str:
         out += _arm(s, side, sign)
     out += ["    </body>", "  </worldbody>", "  <contact>"]
     for side in SIDES:
-        out.append(f'    <pair geom1="{side}_foot" geom2="floor" condim="3" friction="{s.friction:.6g} {s.friction:.6g} 0.005 0.0001 0.0001"/>')
+        out.append(f'    <pair geom1="{side}_foot" geom2="floor" condim="3" friction="{s.friction:.6g} {s.friction:.6g} 0.005 0.0001 0.0001" '
+                   f'solref="{s.contact_timeconst:.6g} 1"/>')
     out += ["  </contact>", "  <actuator>"]
     for side in SIDES:
         for joint in LEG_JOINTS:

@@ -104,8 +104,8 @@
     </body>
   </worldbody>
   <contact>
-    <pair geom1="left_foot" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001"/>
-    <pair geom1="right_foot" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001"/>
+    <pair geom1="left_foot" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.005 1"/>
+    <pair geom1="right_foot" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.005 1"/>
   </contact>
   <actuator>
     <position name="left_hip_yaw" joint="left_hip_yaw" ctrlrange="-1 1"/>

@@ -1,0 +1,63 @@
+"""The MJX humanoids realize the MPC's plan (issue 12), at reduced size: one vmapped rollout per robot.
+
+Each robot's walk config (inner loop "feedforward", feedback "com") runs four instances in one compiled batch:
+feedback gain 0 (open loop: the MPC propagates its own LIP), gain 1 (the MPC starts from the measured CoM), and
+two commands the robot cannot follow (a CoM out of the legs' reach; a robot 4x heavier than its model), which
+must come back as status bits, not NaN.
+"""
+
+import jax
+import numpy as np
+import pytest
+from sim_helpers import ROBOTS
+
+from ismpc_jax.sim import options, rollout
+
+CONFIGS = {"nao": "configs/mjx_nao_walk.toml", "hrp4": "configs/mjx_hrp4_walk.toml"}
+DURATION = {"nao": 2.0, "hrp4": 1.5}  # [s]: the initial double support and 3 single supports
+# issue 12's targets for the single-support tracking error rms and its max (the touchdown oscillation) [m]
+TRACKING_SS_RMS = {"nao": 0.003, "hrp4": 0.006}
+TRACKING_MAX = {"nao": 0.010, "hrp4": 0.020}
+COM_RMS = 0.005  # [m]
+
+
+@pytest.fixture(scope="module", params=ROBOTS)
+def batch(request):
+    robot = request.param
+    cfg, opts = options.load(CONFIGS[robot])
+    cfg, opts = options.override(cfg, opts, {"simulation.duration": DURATION[robot], "mjx.feedback": "com",
+                                             "mjx.record": False})
+    instances = [
+        options.from_dict({"feedback_gain": 0.0}, base=opts),
+        options.from_dict({"feedback_gain": 1.0}, base=opts),
+        options.from_dict({"feedback_gain": 0.0, "com_height_error": 0.2}, base=opts),  # beyond the stretched legs
+        options.from_dict({"feedback_gain": 0.0, "mass_scale": 4.0}, base=opts),
+    ]
+    run = jax.jit(jax.vmap(rollout.rollout, in_axes=(None, None, 0)))
+    summary = run(rollout.robot(robot), cfg, options.stack(instances)).summary
+    return robot, jax.tree.map(np.asarray, summary)
+
+
+def test_the_open_loop_walk_realizes_the_commanded_zmp(batch):
+    robot, s = batch
+    assert s.status[0] == 0 and s.survived[0]
+    assert s.tracking_error_ss_rms[0] <= TRACKING_SS_RMS[robot]
+    assert max(s.tracking_error_ss_max[0], s.tracking_error_ds_max[0]) <= TRACKING_MAX[robot]
+    assert s.com_error_rms[0] <= COM_RMS
+    # what is left of the ZMP error is the LIP's model error (the swing leg)
+    assert s.model_error_ss_rms[0] > s.tracking_error_ss_rms[0]
+
+
+def test_the_mpc_running_from_the_measured_com_survives(batch):
+    robot, s = batch
+    assert s.status[1] == 0 and s.survived[1]
+    assert s.tracking_error_ss_rms[1] <= TRACKING_SS_RMS[robot]
+    assert s.com_error_rms[1] <= COM_RMS
+
+
+def test_commands_the_robot_cannot_follow_are_status_bits_not_nan(batch):
+    _, s = batch
+    assert s.status[2] & rollout.IK_UNREACHABLE
+    assert s.status[3] & (rollout.TORQUE_SATURATED | rollout.FELL)
+    for name in s.__dataclass_fields__:
+        assert np.all(np.isfinite(getattr(s, name))), name
