@@ -126,7 +126,8 @@ def restriction(times: Array, slope: Array, half_size: Array, kind: str, margin:
     raise ValueError(f"restriction = {kind!r}: must be 'none', 'linear' or 'saturated'")
 
 
-def zmp_bounds(tl: Timeline, zmp: Array, C: int, shrink: Array | None = None) -> tuple[Array, Array, Array]:
+def zmp_bounds(tl: Timeline, zmp: Array, C: int, shrink: Array | None = None, half_size: Array | None = None,
+               offset: Array | None = None) -> tuple[Array, Array, Array]:
     """Bounds of the ZMP rows for samples 1…C and their angles.
 
     Row layout (qp.structured): rotated-x rows for i = 1…C, then rotated-y rows. Row i bounds
@@ -136,11 +137,16 @@ def zmp_bounds(tl: Timeline, zmp: Array, C: int, shrink: Array | None = None) ->
     Args:
         zmp: x_z^k (2,).
         shrink: (C, 2) restriction subtracted from the half sizes, or None.
+        half_size: (C, 2) half sizes to use instead of the timeline's (``zmp_geometry.ZmpBox.half_size``,
+            already restricted: then ``shrink`` must be None).
+        offset: (C, 2) world-frame offset of the box centres (``zmp_geometry.ZmpBox.offset``), or None.
     Returns (l (2C,), u (2C,), angles (C,)).
     """
     centre = tl.center[1:C + 1]
+    if offset is not None:
+        centre = centre + offset
     angle = tl.angle[1:C + 1]
-    half = tl.half_size[1:C + 1]
+    half = tl.half_size[1:C + 1] if half_size is None else half_size
     if shrink is not None:
         half = jnp.maximum(half - shrink, 0.0)
     c, s = jnp.cos(angle), jnp.sin(angle)

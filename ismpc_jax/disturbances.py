@@ -16,8 +16,9 @@ cause in the LIP state over a period. Classes:
 A :class:`Scenario` pairs a signal with what the controller is told, which is separate from the
 true value: the true w, the mid-range w_m^k, an affine "partially known" gain·w + bias, or
 nothing (the observer of ``ismpc_jax.observer`` then estimates it, or the scheme is nominal).
-``ismpc.simulate(cfg, scenario)`` evaluates it once per re-solve period: the plant sees w(t_k)
-held over the period (sample and hold), pushes act at their exact time inside the period.
+``ismpc.rollout(cfg, scenario)`` evaluates it once per re-solve period through :func:`sample_at`:
+the plant sees w(t_k) held over the period (sample and hold), pushes act at their exact time
+inside the period.
 
 All parameters are traced leaves (only :attr:`Scenario.seen` is static), so a batch of
 scenarios (pushes of different magnitudes, directions and times, random realizations from
@@ -47,6 +48,7 @@ __all__ = [
     "Sum",
     "Scenario",
     "Sample",
+    "sample_at",
     "bounded",
     "push_from_impulse",
     "slope_range",
@@ -366,3 +368,29 @@ def from_config(cfg: Config, key: Array | None = None) -> Scenario:
         terms.append(bounded(key, cfg.simulation.duration, cfg.mpc.sampling_time, cfg.mpc.period, d.random_range,
                              d.random, d.random_bias, d.random_limit))
     return Scenario(Sum(tuple(terms)), as_array(d.seen_gain), as_array(d.seen_bias), d.seen)
+
+
+def sample_at(scenario, time: ArrayLike, period: ArrayLike, eta: ArrayLike, dtype=None, state=None) -> Sample:
+    """(true w (2,), known w (2,), jump (2, 3)) over [time, time + period), in ``dtype``; zeros for None.
+
+    ``scenario``: None, a :class:`Scenario` (a pytree: it can be a jit/vmap argument), a function
+    ``f(t, state) -> (true w, known w or None)`` (called with ``state``), or a tuple/list of these,
+    summed. ``dtype`` defaults to that of ``time``.
+    """
+    dtype = jnp.result_type(time, float) if dtype is None else dtype
+    true, known, jump = jnp.zeros(2, dtype), jnp.zeros(2, dtype), jnp.zeros((2, 3), dtype)
+    parts = scenario if isinstance(scenario, (tuple, list)) else (scenario,)
+    for part in parts:
+        if part is None:
+            continue
+        if hasattr(part, "sample"):
+            s = part.sample(time, period, eta)
+            true, known, jump = true + s.true.astype(dtype), known + s.known.astype(dtype), jump + s.jump.astype(dtype)
+        elif callable(part):
+            w_true, w_known = part(time, state)
+            true = true + jnp.asarray(w_true, dtype)
+            known = known if w_known is None else known + jnp.asarray(w_known, dtype)
+        else:
+            raise TypeError(f"scenario = {part!r}: must be None, a disturbances.Scenario, a function f(t, state) -> "
+                            "(true w, known w), or a tuple of these")
+    return Sample(true, known, jump)

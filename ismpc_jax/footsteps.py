@@ -297,7 +297,8 @@ def initial_gait_state(cfg: Config) -> GaitState:
                      jnp.asarray(first, dtype), support)
 
 
-def plan(cfg: Config, state: GaitState, t: Array, method: str | None = None, given: Array | None = None) -> Plan:
+def plan(cfg: Config, state: GaitState, t: Array, method: str | None = None, given: Array | None = None,
+         tolerance: float = 1e-9) -> Plan:
     """The footstep plan at time t (Sect. 5.1), from the gait state.
 
     ``method``: "qp" (our solver on the two QPs of Sect. 5.1.2) or "closed_form"; default
@@ -306,6 +307,9 @@ def plan(cfg: Config, state: GaitState, t: Array, method: str | None = None, giv
 
     ``given`` (N, 3): a given footstep sequence (``footsteps.mode = "given"``) indexed by the
     step count; beyond its end the last footstep repeats (the robot stands).
+
+    ``tolerance`` [s]: of the preview count's comparison of step starts with t + T_p
+    (``timeline.switch_tolerance`` in the closed loop).
     """
     F = cfg.mpc.max_footsteps
     g, delta = cfg.gait, cfg.mpc.sampling_time
@@ -358,13 +362,13 @@ def plan(cfg: Config, state: GaitState, t: Array, method: str | None = None, giv
     ds_start = jnp.concatenate([ds_start, inf[None]])
     ds_end = jnp.concatenate([ds_end, inf[None]])
     starts = jnp.concatenate([state.step_start[None], ds_end[:-1]])
-    count = jnp.sum(starts <= t + cfg.mpc.preview_horizon + 1e-9).astype(jnp.int32)
+    count = jnp.sum(starts <= t + cfg.mpc.preview_horizon + tolerance).astype(jnp.int32)
     return Plan(poses, side, _half_sizes(cfg, state, F), ds_start, ds_end, count, candidates)
 
 
-def advance(state: GaitState, current: Plan, t_next: Array) -> GaitState:
-    """Move to the next support when its double support has ended by t_next."""
-    switch = t_next >= current.ds_end[0] - 1e-9
+def advance(state: GaitState, current: Plan, t_next: Array, tolerance: float = 1e-9) -> GaitState:
+    """Move to the next support when its double support has ended by t_next (``tolerance`` [s]: see ``timeline``)."""
+    switch = t_next >= current.ds_end[0] - tolerance
     was_virtual = state.support_side == 0
     new_support = current.pose[1]
     new_side = jnp.where(was_virtual, state.first_side, -state.support_side)

@@ -58,15 +58,16 @@ def footstep_weights(tl: Timeline, C: int, M: int) -> tuple[Array, Array]:
     return W.astype(s.dtype), w0.astype(s.dtype)
 
 
-def fixed_slots(plan: Plan, virtual: Array, t: Array, M: int) -> Array:
+def fixed_slots(plan: Plan, virtual: Array, t: Array, M: int, tolerance: float = 1e-9) -> Array:
     """(M,) bool: slots whose foot is on the ground (first support foot while virtual; p_1 after touchdown)."""
-    landed = t >= plan.ds_start[0] - 1e-9
+    landed = t >= plan.ds_start[0] - tolerance
     m = jnp.arange(1, M + 1)
     return (m == 1) & (virtual | landed)
 
 
 def build(cfg: Config, plan: Plan, tl: Timeline, zmp: Array, weights: Array, stability_rhs: Array, rho: Array,
-          t: Array, previous: Array, goal_heading: Array | None = None, shrink: Array | None = None) -> PlacementQP:
+          t: Array, previous: Array, goal_heading: Array | None = None, shrink: Array | None = None,
+          offset: Array | None = None, tolerance: float = 1e-9) -> PlacementQP:
     """Assemble the automatic-placement QP at t_k.
 
     Args:
@@ -76,6 +77,8 @@ def build(cfg: Config, plan: Plan, tl: Timeline, zmp: Array, weights: Array, sta
         rho: ρ to start from; t: current time; previous: (M, 3) footsteps chosen at the last step
             (the value of slots that are fixed because their foot has landed).
         shrink: (C, 2) ZMP restriction (Ch. 7), or None.
+        offset: (C, 2) world-frame offset of the box centres (``zmp_geometry.ZmpBox.offset``), or None.
+        tolerance: [s] of the touchdown test (``timeline.switch_tolerance`` in the closed loop).
     """
     fp, g, mpc = cfg.footstep_placement, cfg.gait, cfg.mpc
     C, delta, M = mpc.control_samples, mpc.sampling_time, fp.max_moving
@@ -98,7 +101,7 @@ def build(cfg: Config, plan: Plan, tl: Timeline, zmp: Array, weights: Array, sta
     if shrink is not None:
         half = jnp.maximum(half - shrink, 0.0)
     W, w0 = footstep_weights(tl, C, M)
-    fixed = fixed_slots(plan, virtual, t, M)
+    fixed = fixed_slots(plan, virtual, t, M, tolerance)
     # a fixed slot keeps the foot where it stands: the candidate (the first support foot) while p_0 is the
     # initial midpoint, else the landing spot chosen at the previous step. Fixed slots are eliminated:
     # their part of the box centres goes into the bounds (no equality rows, which slow ADMM down).
@@ -107,6 +110,8 @@ def build(cfg: Config, plan: Plan, tl: Timeline, zmp: Array, weights: Array, sta
     W_var = W * (~fixed)[None, :]
     # the box centre is w0 p_0 + W f + (slots beyond M, at their candidates): keep all but the free W f in the bounds
     fixed_centre = tl.center[1:C + 1] - W @ cand[:, :2] + (W * fixed[None, :]) @ fixed_pose[:, :2]
+    if offset is not None:
+        fixed_centre = fixed_centre + offset
     c, s = jnp.cos(angles), jnp.sin(angles)
     rel = fixed_centre - zmp
     rx, ry = c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]

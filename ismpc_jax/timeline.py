@@ -4,11 +4,19 @@ For each sample time t_{k+i} = t_k + iδ, i = 0…P: the support index j, the do
 fraction s, and the ZMP box (centre, orientation, half sizes). In single support the box is
 that of p_j (5.10). In double support it slides from p_j to p_{j+1} (5.12): at the n-th of D
 double-support samples the centre is ((D+1−n) p_j + n p_{j+1})/(D+1). (5.12) prints the
-weights the other way round; NOTES.md: the box must move from the current support to the
+weights the other way round; docs/errata.md: the box must move from the current support to the
 next.) The orientation is interpolated the same way, so the box turns with the feet.
+
+Phase switches compare sample times with the plan's transition times. Both lie on a grid (the
+gait rounds durations to multiples of δ; the closed loop's t_k is k·period), so the comparison
+tolerates half its spacing (:func:`switch_tolerance`): float32 rounding of t or of the
+transition times then never moves a switch by a sample, while no time off the grid by a full
+spacing is mistaken for a switch.
 """
 
 from __future__ import annotations
+
+from fractions import Fraction
 
 import jax.numpy as jnp
 from jax import Array
@@ -16,7 +24,7 @@ from jax import Array
 from ismpc_jax._pytree import pytree_dataclass
 from ismpc_jax.footsteps import Plan
 
-__all__ = ["Timeline", "timeline", "wrap_angle"]
+__all__ = ["Timeline", "timeline", "wrap_angle", "time_grid", "switch_tolerance"]
 
 
 @pytree_dataclass
@@ -37,11 +45,39 @@ def wrap_angle(a: Array) -> Array:
     return jnp.arctan2(jnp.sin(a), jnp.cos(a))
 
 
-def timeline(plan: Plan, t: Array, delta: float, samples: int, step: float | None = None) -> Timeline:
-    """Geometry at t + iδ, i = 0…samples (samples + 1 entries)."""
+def time_grid(delta: float, period: float | None = None) -> float:
+    """Spacing [s] of the grid that sample times t_k + iδ and transition times (multiples of δ) share: gcd(δ, period).
+
+    Static (Python floats); δ and the period are read as fractions with denominators up to 10⁹.
+    """
+    d = Fraction(delta).limit_denominator(10**9)
+    if period is None:
+        return float(d)
+    p = Fraction(period).limit_denominator(10**9)
+    den = d.denominator * p.denominator // _gcd(d.denominator, p.denominator)
+    return _gcd(int(d * den), int(p * den)) / den
+
+
+def _gcd(a: int, b: int) -> int:
+    while b:
+        a, b = b, a % b
+    return a
+
+
+def switch_tolerance(delta: float, period: float | None = None) -> float:
+    """Half the spacing of ``time_grid``: the tolerance [s] of a time comparison between grid points."""
+    return 0.5 * time_grid(delta, period)
+
+
+def timeline(plan: Plan, t: Array, delta: float, samples: int, tolerance: float | None = None) -> Timeline:
+    """Geometry at t + iδ, i = 0…samples (samples + 1 entries).
+
+    ``tolerance`` [s] of the phase-switch comparisons: ``switch_tolerance(δ, period)`` in the closed loop;
+    None keeps 1e-6·δ, which is exact only where t and the transition times carry no rounding (float64).
+    """
     times = t + delta * jnp.arange(samples + 1)
     F = plan.pose.shape[0]
-    tol = 1e-6 * delta
+    tol = 1e-6 * delta if tolerance is None else tolerance
     # j: transitions completed by time τ
     done = times[:, None] >= plan.ds_end[None, :] - tol
     j = jnp.clip(jnp.sum(done, axis=1), 0, F - 1)

@@ -1,0 +1,20 @@
+"""MPC schemes behind one seam: each builds its QP at t_k and reads its first input and footsteps back.
+
+A scheme (``base.Scheme``) is registered by name (``registry``); ``ismpc.mpc_step`` runs whichever
+one the config (or ``StepOptions.scheme``) names, with the orthogonal options around it: the robust
+compensation w and restriction (the ZMP box of ``zmp_geometry``) and the solve path
+(``StepOptions``). Registered here:
+
+* ``ismpc``: IS-MPC (Sect. 5.5), ZMP rows (5.10)/(5.12) and one stability row (5.19) per axis;
+* ``standard``: the standard MPC of Sect. 5.6.4 (no stability row, ‖CoM jerk‖² cost);
+* ``placement``: IS-MPC with automatic footstep placement (Ch. 6).
+"""
+
+from ismpc_jax.schemes import ismpc as _ismpc_scheme  # noqa: F401  (registers "ismpc")
+from ismpc_jax.schemes import placement as _placement_scheme  # noqa: F401  (registers "placement")
+from ismpc_jax.schemes import standard as _standard_scheme  # noqa: F401  (registers "standard")
+from ismpc_jax.schemes.base import QpParts, Scheme
+from ismpc_jax.schemes.options import SOLVES, StepOptions
+from ismpc_jax.schemes.registry import get, names, register, scheme_name
+
+__all__ = ["Scheme", "QpParts", "StepOptions", "SOLVES", "register", "get", "names", "scheme_name"]
