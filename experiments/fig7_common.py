@@ -61,26 +61,23 @@ def region_along(cfg, data):
     import jax
     import jax.numpy as jnp
 
-    from ismpc_jax import config, constraints, feasibility, footsteps, lip, robust, timeline
+    from ismpc_jax import config, feasibility, footsteps, lip, timeline, zmp_geometry
 
     def fn(c, zmp, comp):
         m = c.mpc
         C, P, delta = m.control_samples, m.preview_samples, m.sampling_time
         eta = lip.eta(c.robot.com_height, c.robot.gravity)
         given = footsteps.given_sequence(c) if c.footsteps.mode == "given" else None
-        slope = robust.restriction_slope(c, eta)
+        tol = timeline.switch_tolerance(delta, m.period)  # as ismpc.mpc_step
 
         def body(gait, inputs):
             t, z, w = inputs
-            plan = footsteps.plan(c, gait, t, given=given)
-            tl = timeline.timeline(plan, t, delta, P)
-            shrink = None
-            if c.robust.restriction != "none":
-                shrink = constraints.restriction(tl.time[1:C + 1] - t, slope, tl.half_size[1:C + 1], c.robust.restriction,
-                                                 c.robust.restriction_margin)
+            plan = footsteps.plan(c, gait, t, given=given, tolerance=tol)
+            tl = timeline.timeline(plan, t, delta, P, tol)
+            shrink = zmp_geometry.restriction(c, tl, eta, C)
             w = None if c.robust.compensation == "none" else w
             lo, hi = feasibility.region(tl, z, eta, delta, C, P, m.tail, m.residual_tail, w, shrink)
-            return footsteps.advance(gait, plan, t + m.period), (lo, hi)
+            return footsteps.advance(gait, plan, t + m.period, tol), (lo, hi)
 
         times = m.period * jnp.arange(zmp.shape[0], dtype=zmp.dtype)
         _, out = jax.lax.scan(body, footsteps.initial_gait_state(c), (times, zmp, comp))

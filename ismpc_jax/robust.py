@@ -10,7 +10,7 @@ what the disturbance and the tail can take, 𝓦 + 𝒯 (7.16):
 
 * 𝓡 = r δ (1 − e^{−ηT_c}) for R(t) = r t (7.18);
 * 𝓦 ≤ Δ_max e^{ηδ}/η² (7.20), or Δ_max (e^{ηδ} − 1)/η² when the mid-range is constant
-  (7.22, as corrected in NOTES.md: the printed extra factor e^{ηδ} does not follow from (7.21));
+  (7.22, as corrected in docs/errata.md: the printed extra factor e^{ηδ} does not follow from (7.21));
 * 𝒯 ≤ e^{−ηT_p} (1 − e^{−ηδ}) v_z^max / η (7.19).
 
 The linear R must also stay within the box, r ≤ d/(2T_c) (7.7). With the nao-robust numbers

@@ -136,3 +136,23 @@ def test_from_config_converts_forces_with_the_mass():
     g = 9.81 * math.sin(0.01)
     np.testing.assert_allclose(w, [3.2 / 4.5 + g, 0.9 / 4.5 * math.sin(3.0)], rtol=1e-12)
     np.testing.assert_allclose(sc.signal(jnp.asarray(0.5)), [g, 0.0], atol=1e-15)
+
+
+def test_sample_at_sums_scenarios_and_functions_in_the_dtype_and_zeros_for_none():
+    push = disturbances.Push(jnp.asarray(0.105), jnp.asarray(0.0), jnp.asarray(0.1))
+    a = disturbances.Scenario(disturbances.Sum((disturbances.Constant(jnp.array([0.1, -0.2])), push)))
+    f = lambda t, state: (jnp.array([0.01, 0.02]), None)  # noqa: E731
+    eta = jnp.asarray(6.0)
+    s = disturbances.sample_at((a, f, None), jnp.asarray(0.1), 0.01, eta, jnp.float32)
+    ref = a.sample(jnp.asarray(0.1), 0.01, eta)
+    assert s.true.dtype == s.known.dtype == s.jump.dtype == jnp.float32
+    np.testing.assert_allclose(s.true, ref.true + jnp.array([0.01, 0.02]), rtol=1e-6)
+    np.testing.assert_allclose(s.known, ref.known, rtol=1e-6)  # the function tells nothing
+    np.testing.assert_allclose(s.jump, ref.jump, rtol=1e-6)
+    assert float(s.jump[0, 1]) > 0  # the push lies in [0.1, 0.11)
+    none = disturbances.sample_at(None, jnp.asarray(0.0), 0.01, eta)
+    assert not np.any(np.asarray(none.true)) and none.jump.shape == (2, 3)
+    batch = jax.jit(jax.vmap(lambda t: disturbances.sample_at(a, t, 0.01, eta).jump))(jnp.array([0.09, 0.1, 0.11]))
+    assert np.count_nonzero(np.asarray(batch)[:, 0, 1]) == 1
+    with pytest.raises(TypeError, match="scenario = 3"):
+        disturbances.sample_at(3, jnp.asarray(0.0), 0.01, eta)

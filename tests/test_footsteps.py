@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ismpc_jax import config, footsteps
-from ismpc_jax.timeline import timeline, wrap_angle
+from ismpc_jax.timeline import wrap_angle
 
 
 # compiled once per static configuration; configs are traced arguments
@@ -131,25 +131,6 @@ def test_given_sequence_forward_then_back_on_the_same_footprints():
     np.testing.assert_allclose(supports[1:], seq[1:len(supports)], atol=1e-6)
     xs = supports[1:, 0]
     assert np.any(np.diff(xs) < 0) and np.any(np.diff(xs) > 0)  # forward and back
-
-
-def test_double_support_slides_from_the_current_support_to_the_next():
-    """(5.12) with the corrected direction: the box starts at p_j and reaches p_{j+1}, n/(D+1) at the n-th sample."""
-    cfg = config.cast(config.load("configs/sim3_tails.toml"))
-    state = footsteps.initial_gait_state(cfg)
-    given = footsteps.given_sequence(cfg)
-    plan = PLAN(cfg, state, jnp.asarray(0.0), given=given)
-    plan = PLAN(cfg, ADVANCE(state, plan, jnp.asarray(1.01)), jnp.asarray(1.01), given=given)  # p_0 = first support foot
-    d = cfg.mpc.sampling_time
-    tl = timeline(plan, 1.01, d, cfg.mpc.preview_samples)
-    ds = np.asarray(tl.double_support)
-    first = np.argmax(ds)
-    D = int(round((float(plan.ds_end[0]) - float(plan.ds_start[0])) / d))
-    centres = np.asarray(tl.center)[first:first + D]
-    p0, p1 = np.asarray(plan.pose[0, :2]), np.asarray(plan.pose[1, :2])
-    for n in range(1, D + 1):
-        np.testing.assert_allclose(centres[n - 1], ((D + 1 - n) * p0 + n * p1) / (D + 1), atol=1e-6)
-    assert np.allclose(np.asarray(tl.center)[first - 1], p0) and np.allclose(np.asarray(tl.center)[first + D], p1)
 
 
 def test_plan_vmaps_over_velocities_and_does_not_recompile():

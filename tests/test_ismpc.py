@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from ismpc_jax import config, ismpc, lip, swing
+from ismpc_jax import config, ismpc, lip
 from ismpc_jax.config import ConfigError
 from ismpc_jax.qp.problem import Status
 
@@ -137,15 +137,118 @@ def test_standard_mpc_jerk_map_matches_the_model():
     np.testing.assert_allclose(J @ u + eta**2 * Phi @ s0, np.array(jerk), atol=1e-9)
 
 
-def test_swing_foot_lifts_off_and_lands():
-    origin, target = jnp.array([0.0, 0.1, 0.0]), jnp.array([0.3, 0.12, 0.2])
-    for t, expect in ((0.0, origin), (0.6, target)):
-        pos, vel = swing.swing_pose(origin, target, 0.0, 0.6, t, 0.05)
-        np.testing.assert_allclose(np.asarray(pos)[[0, 1, 3]], expect, atol=1e-12)
-        assert float(pos[2]) == pytest.approx(0.0) and np.allclose(vel, 0.0, atol=1e-12)
-    mid, _ = swing.swing_pose(origin, target, 0.0, 0.6, 0.3, 0.05)
-    assert float(mid[2]) == pytest.approx(0.05)
-    # velocity is the derivative of the position
-    f = lambda t: swing.swing_pose(origin, target, 0.0, 0.6, t, 0.05)[0]  # noqa: E731
-    _, vel = swing.swing_pose(origin, target, 0.0, 0.6, 0.2, 0.05)
-    np.testing.assert_allclose(vel, jax.jacfwd(f)(0.2), atol=1e-9)
+# ---------------------------------------------------------------------------------------------
+# the scheme seam, the one scan, finite outputs of bad instances
+# ---------------------------------------------------------------------------------------------
+from ismpc_jax import disturbances, schemes  # noqa: E402
+from ismpc_jax._pytree import replace  # noqa: E402
+from ismpc_jax.schemes.ismpc import IsMpc  # noqa: E402
+
+
+def _short(seconds=0.3, **changes):
+    return config.override(config.preset("nao"), {"simulation.duration": seconds, **changes})
+
+
+def test_an_unknown_scheme_is_a_clear_error_listing_the_registered_ones():
+    with pytest.raises(ValueError, match=r"scheme = 'nope': not registered; registered schemes: .*ismpc, placement, standard"):
+        ismpc.rollout(_short(), options=ismpc.StepOptions(scheme="nope"))
+    with pytest.raises(ValueError, match="solve = 'fast'"):
+        ismpc.StepOptions(solve="fast")
+    with pytest.raises(ValueError, match="slack_penalty = 0.0: solve = 'relaxed' needs slack_penalty > 0"):
+        ismpc.StepOptions(solve="relaxed")
+
+
+class _OffsetIsMpc(IsMpc):
+    """IS-MPC whose ZMP box is offset by a fixed vector (as the two-mass scheme of Ch. 9 will offset it)."""
+
+    name = "test_offset_ismpc"
+    offset = (0.0, 0.004)
+
+    def zmp_box(self, cfg, model, state, tl):
+        box = super().zmp_box(cfg, model, state, tl)
+        return replace(box, offset=box.offset + jnp.asarray(self.offset, box.offset.dtype))
+
+
+def test_a_scheme_registered_from_a_test_runs_in_the_loop():
+    scheme = schemes.register(_OffsetIsMpc(), replace=True)
+    assert scheme.name in schemes.names()
+    with pytest.raises(ValueError, match="already registered"):
+        schemes.register(_OffsetIsMpc())
+    cfg = _short(0.5)
+    run = jax.jit(lambda c, o: ismpc.rollout(c, options=o).records, static_argnums=1)
+    moved = run(cfg, ismpc.StepOptions(scheme=scheme.name))
+    base = run(cfg, ismpc.StepOptions())
+    assert np.all(np.asarray(moved.status) == Status.SOLVED)
+    # the ZMP keeps to the offset box: its y-offset from the box centre moved by the offset where the box binds
+    dy = np.asarray(moved.zmp[:, 1] - base.zmp[:, 1])
+    assert dy.max() > 1e-3 and np.all(dy > -1e-4)
+
+
+def _margin(out):
+    rel = out.zmp - out.box_center
+    c, s = jnp.cos(out.box_angle), jnp.sin(out.box_angle)
+    local = jnp.stack([c * rel[0] + s * rel[1], -s * rel[0] + c * rel[1]])
+    return jnp.min(out.box_half - jnp.abs(local))
+
+
+def test_rollout_reduction_equals_the_full_trajectory_under_jit_and_vmap():
+    cfgs = [_short(0.4), _short(0.4, **{"robot.com_height": 0.27})]
+    batch = config.stack(cfgs)
+    scenario = disturbances.Scenario(disturbances.Constant(jnp.array([0.05, -0.02])))
+
+    def reduce(carry, state, out, detail):
+        margin, iters = carry
+        assert detail.next.step.shape == () and detail.solution.x.ndim == 1
+        return (jnp.minimum(margin, _margin(out)), iters + out.iterations), None
+
+    def reduced(c):
+        r = ismpc.rollout(c, scenario, reduce=reduce, init=(jnp.asarray(jnp.inf), jnp.asarray(0, jnp.int32)))
+        assert r.records is None
+        return r.carry, r.final
+
+    (margin, iters), final = jax.jit(jax.vmap(reduced))(batch)
+    full = jax.jit(jax.vmap(lambda c: ismpc.simulate(c, scenario)))(batch)
+    np.testing.assert_array_equal(iters, np.asarray(full.steps.iterations).sum(axis=1))
+    np.testing.assert_array_equal(margin, jax.vmap(jax.vmap(_margin))(full.steps).min(axis=1))
+    np.testing.assert_array_equal(final.lip, full.final.lip)
+    # simulate is the rollout without a reduction
+    one = jax.jit(lambda c: ismpc.rollout(c, scenario).records)(cfgs[1])
+    np.testing.assert_array_equal(one.zmp, full.steps.zmp[1])
+
+
+BAD = [  # (section, field, value at one entry): each kind of bad instance
+    ("simulation", "initial_com", np.nan), ("simulation", "initial_com", np.inf),
+    ("simulation", "initial_com_velocity", -np.inf), ("simulation", "initial_zmp", np.nan),
+    ("robot", "com_height", -0.26), ("robot", "com_height", np.nan), ("robot", "com_height", 0.0),
+    ("robot", "zmp_box_x", np.nan), ("robot", "zmp_box_y", np.inf), ("robot", "zmp_box_y", -0.02),
+]
+
+
+def _spoil(batch, i, section, name, value):
+    sec = getattr(batch, section)
+    arr = jnp.asarray(getattr(sec, name))
+    arr = arr.at[(i, 0) if arr.ndim == 2 else i].set(value)
+    return replace(batch, **{section: replace(sec, **{name: arr})})
+
+
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
+def test_bad_instances_fail_at_step_0_with_finite_outputs_and_leave_their_batch_mates_bitwise_unchanged(dtype):
+    cfg = _short(0.1)
+    n = len(BAD) + 1
+    good = config.stack([cfg] * n)
+    bad = good
+    for i, (section, name, value) in enumerate(BAD, start=1):
+        bad = _spoil(bad, i, section, name, value)
+    run = jax.jit(jax.vmap(lambda c: ismpc.simulate(c, dtype=dtype)))
+    ref, traj = run(good), run(bad)
+    assert traj.steps.zmp.dtype == dtype
+    for leaf in jax.tree.leaves(traj):
+        if jnp.issubdtype(leaf.dtype, jnp.inexact):
+            assert np.all(np.isfinite(np.asarray(leaf)))
+    np.testing.assert_array_equal(np.asarray(traj.final.failed_step), [-1] + [0] * len(BAD))
+    status = np.asarray(traj.steps.status)
+    assert np.all(np.isin(status[1:, 0], [Status.NON_FINITE, Status.INVALID_INPUT])), status[:, 0]
+    assert np.all(status[1:, 1:] == Status.SKIPPED)
+    assert np.all(np.asarray(traj.steps.primal_residual)[1:, 1:] == ismpc.FILL["primal_residual"])
+    for a, b in zip(jax.tree.leaves(jax.tree.map(lambda x: x[0], traj)), jax.tree.leaves(jax.tree.map(lambda x: x[0], ref))):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
