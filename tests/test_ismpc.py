@@ -179,9 +179,10 @@ def test_a_scheme_registered_from_a_test_runs_in_the_loop():
     moved = run(cfg, ismpc.StepOptions(scheme=scheme.name))
     base = run(cfg, ismpc.StepOptions())
     assert np.all(np.asarray(moved.status) == Status.SOLVED)
-    # the ZMP keeps to the offset box: its y-offset from the box centre moved by the offset where the box binds
-    dy = np.asarray(moved.zmp[:, 1] - base.zmp[:, 1])
-    assert dy.max() > 1e-3 and np.all(dy > -1e-4)
+    # the ZMP keeps to the offset box (to the solver's tolerance), and the offset changed the gait
+    shifted = replace(moved, box_center=moved.box_center + jnp.asarray(_OffsetIsMpc.offset))
+    assert float(jax.vmap(_margin)(shifted)[1:].min()) >= -2e-4
+    assert float(jnp.max(jnp.abs(moved.zmp[:, 1] - base.zmp[:, 1]))) > 1e-3
 
 
 def _margin(out):
@@ -211,9 +212,9 @@ def test_rollout_reduction_equals_the_full_trajectory_under_jit_and_vmap():
     np.testing.assert_array_equal(iters, np.asarray(full.steps.iterations).sum(axis=1))
     np.testing.assert_array_equal(margin, jax.vmap(jax.vmap(_margin))(full.steps).min(axis=1))
     np.testing.assert_array_equal(final.lip, full.final.lip)
-    # simulate is the rollout without a reduction
+    # simulate is the rollout without a reduction (one instance: batched products round differently)
     one = jax.jit(lambda c: ismpc.rollout(c, scenario).records)(cfgs[1])
-    np.testing.assert_array_equal(one.zmp, full.steps.zmp[1])
+    np.testing.assert_allclose(one.zmp, full.steps.zmp[1], atol=1e-12)
 
 
 BAD = [  # (section, field, value at one entry): each kind of bad instance

@@ -25,5 +25,5 @@ def test_swing_foot_lifts_off_and_lands():
 def test_quintic_has_zero_velocity_at_both_ends_and_vmaps():
     s, ds = jax.vmap(swing.quintic)(jnp.array([0.0, 0.5, 1.0]))
     np.testing.assert_allclose(s, [0.0, 0.5, 1.0], atol=1e-12)
-    np.testing.assert_allclose(ds[[0, 2]], 0.0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(ds)[[0, 2]], 0.0, atol=1e-12)
     np.testing.assert_allclose(jax.grad(lambda t: swing.quintic(t)[0])(0.3), swing.quintic(0.3)[1], atol=1e-12)
