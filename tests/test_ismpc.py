@@ -8,6 +8,7 @@ import pytest
 from ismpc_jax import config, ismpc, lip
 from ismpc_jax.config import ConfigError
 from ismpc_jax.qp.problem import Status
+from ismpc_jax.schemes import standard
 
 SIMULATE = jax.jit(ismpc.simulate, static_argnames=("steps",))
 
@@ -128,8 +129,8 @@ def test_standard_mpc_jerk_map_matches_the_model():
     rng = np.random.default_rng(0)
     u = rng.normal(size=C) * 0.2
     s0 = jnp.array([0.01, 0.05, -0.02])
-    J = ismpc._jerk_map(eta, delta, C)
-    Phi = ismpc._velocity_map(eta, delta, C)
+    J = standard.jerk_map(eta, delta, C)
+    Phi = standard.velocity_map(eta, delta, C)
     state, jerk = s0, []
     for i in range(C):
         jerk.append(eta**2 * (state[1] - u[i]))

@@ -48,7 +48,7 @@ class IsMpc(Scheme):
         C, delta = cfg.mpc.control_samples, cfg.mpc.sampling_time
         l_z, u_z, angles = zmp_rows(self, cfg, model, state, tl)
         b = stability_rhs(cfg, model, state, tl, w)
-        op = structured.zmp_operator(angles, delta, model.weights, cfg.solver, rho=state.rho)
+        op = structured.zmp_operator(angles, delta, model.weights, cfg.solver, coordinates=self.axes, rho=state.rho)
         ref = reference_velocities(tl, state.lip[:, 2], delta, C)
         q = jnp.zeros(self.axes * C, state.lip.dtype)
         return QpParts(op, q, jnp.concatenate([l_z, b]), jnp.concatenate([u_z, b]), ref,

@@ -60,7 +60,8 @@ class Standard(Scheme):
         C, delta = cfg.mpc.control_samples, cfg.mpc.sampling_time
         J = jerk_map(eta, delta, C)
         H = 2 * cfg.mpc.jerk_weight * J.T @ J
-        return StandardData(velocity_map(eta, delta, C), structured.dense_cost_zmp_operator(H, delta, None, cfg.solver), J)
+        baseline = structured.dense_cost_zmp_operator(H, delta, None, cfg.solver, coordinates=self.axes)
+        return StandardData(velocity_map(eta, delta, C), baseline, J)
 
     def qp_size(self, cfg: Config) -> tuple[int, int]:
         C = cfg.mpc.control_samples
