@@ -18,25 +18,20 @@ __all__ = ["restriction_failure", "slope_bisection"]
 
 
 def restriction_failure(cfg: Config, scenario, slope: Array) -> tuple[Array, Array]:
-    """One closed loop (``ismpc.mpc_step`` under ``lax.scan``) with the restriction slope r = ``slope`` [m/s].
+    """One closed loop (``ismpc.rollout``) with the restriction slope r = ``slope`` [m/s].
 
     Returns (failed_step, status): the first infeasible step (−1: feasible throughout) and its
     QP status (−1: none). ``cfg.robust.restriction`` picks the shape of R; its slope rule is ignored.
     """
     dtype = jnp.result_type(cfg.robust.restriction_margin)
     cfg = replace(cfg, robust=replace(cfg.robust, slope_rule="given", restriction_slope=jnp.asarray(slope, dtype)))
-    model = ismpc.prepare(cfg)
-    state0 = ismpc.initial_state(cfg)
 
-    def body(carry, _):
-        state, status = carry
-        w_true, w_known, jump = ismpc._disturbance_at(scenario, state, cfg.mpc.period, model.eta)
-        nxt, _, _, sol = ismpc.mpc_step(cfg, model, state, w_true, w_known, jump)
-        newly = nxt.failed & ~state.failed
-        return (nxt, jnp.where(newly, sol.status.astype(jnp.int32), status)), None
+    def reduce(status, state, out, detail):
+        newly = detail.next.failed & ~state.failed
+        return jnp.where(newly, out.status.astype(jnp.int32), status), None
 
-    (final, status), _ = jax.lax.scan(body, (state0, jnp.asarray(-1, jnp.int32)), None, length=ismpc.steps_in(cfg))
-    return final.failed_step, status
+    run = ismpc.rollout(cfg, scenario, reduce=reduce, init=jnp.asarray(-1, jnp.int32), dtype=dtype)
+    return run.final.failed_step, run.carry
 
 
 def slope_bisection(cfg: Config, scenario, probes: Array, top: Array, iterations: Array) -> dict[str, Array]:

@@ -14,10 +14,6 @@ ROOT = Path(__file__).resolve().parent.parent / PACKAGE
 
 # Reach-ins other helpers' work removes (module, "target._name"); each entry names who removes it.
 ALLOWED_REACH_INS = {
-    # ismpc._disturbance_at: the closed-loop helper gives ismpc a public scan and disturbances.sample_at;
-    # the integrator ports these callers to it (issue 10, "One loop").
-    ("ismpc_jax.sweep.closed_loop", "ismpc_jax.ismpc._disturbance_at"),
-    ("ismpc_jax.restriction_search", "ismpc_jax.ismpc._disturbance_at"),
     # qp/structured's cumulative sums used by qp/bordered: qp/ belongs to the QP helper, who gives them public
     # names (or moves them into a shared qp module) in the solver-settings move.
     ("ismpc_jax.qp.bordered", "ismpc_jax.qp.structured._cumsum"),

@@ -9,15 +9,14 @@ from __future__ import annotations
 
 from typing import Any, Callable, Mapping, Sequence
 
-import jax
 import jax.numpy as jnp
 from jax import Array
 
-from ismpc_jax import constraints, disturbances, feasibility, ismpc, lip, robust
+from ismpc_jax import disturbances, feasibility, ismpc, lip, zmp_geometry
 from ismpc_jax.config import Config
 from ismpc_jax.qp.problem import Status
 from ismpc_jax.sweep.registry import Task, register_task
-from ismpc_jax.timeline import timeline
+from ismpc_jax.timeline import switch_tolerance, timeline
 
 __all__ = ["closed_loop", "zmp_box_margin", "region_margin", "compose_disturbances", "task_inputs", "CLOSED_LOOP",
            "DRAWS_KEY"]
@@ -43,30 +42,14 @@ def _region(cfg: Config, model: ismpc.Model, state: ismpc.MpcState, plan, w_know
     """The Prop. 4 region (lo (2,), hi (2,)) at t_k, with (7.9)'s compensation and restriction if configured,
     and the largest |box orientation| over the control horizon (the region is exact when it is 0)."""
     C, P, delta = cfg.mpc.control_samples, cfg.mpc.preview_samples, cfg.mpc.sampling_time
-    tl = timeline(plan, state.time, delta, P)
-    shrink = None
-    if cfg.robust.restriction != "none":  # as ismpc.build_qp
-        rel_t = tl.time[1:C + 1] - tl.time[0]
-        shrink = constraints.restriction(rel_t, robust.restriction_slope(cfg, model.eta), tl.half_size[1:C + 1],
-                                         cfg.robust.restriction, cfg.robust.restriction_margin)
+    tl = timeline(plan, state.time, delta, P, switch_tolerance(delta, cfg.mpc.period))
+    shrink = zmp_geometry.restriction(cfg, tl, model.eta, C)  # the R of the step's QP
     lo, hi = feasibility.region(tl, state.lip[:, 2], model.eta, delta, C, P, cfg.mpc.tail, cfg.mpc.residual_tail,
                                 w_known, shrink)
     return lo, hi, jnp.max(jnp.abs(tl.angle[:C + 1]))
 
 
 DRAWS_KEY = "draws.key"  # task input of the ``draws`` family: the instance's PRNG key (2,) uint32
-
-
-def _sample(parts, state: ismpc.MpcState, period: float, eta: Array) -> tuple[Array, Array, Array]:
-    """(true w (2,), known w (2,), jump (2, 3)) summed over Scenarios and DisturbanceFns (None: 0)."""
-    dtype = state.lip.dtype
-    true, known, jump = jnp.zeros(2, dtype), jnp.zeros(2, dtype), jnp.zeros((2, 3), dtype)
-    for part in parts:
-        t, k, j = ismpc._disturbance_at(part, state, period, eta)
-        true = true if t is None else true + t
-        known = known if k is None else known + k
-        jump = jump if j is None else jump + j
-    return true, known, jump
 
 
 def closed_loop(cfg: Config, inputs: Mapping[str, Array] | None = None,
@@ -79,8 +62,8 @@ def closed_loop(cfg: Config, inputs: Mapping[str, Array] | None = None,
     bounded variation is drawn from ``simulation.seed``, the same draw for every instance, unless
     the ``draws`` family gives each instance its own key (``inputs["draws.key"]``).
 
-    The loop is ``ismpc.mpc_step`` under ``lax.scan``, as in ``simulate`` (tests check they
-    agree), with running reductions in the carry. Steps after a failure are frozen and skipped,
+    The loop is ``ismpc.rollout`` (the scan of ``simulate``; tests check they agree), with running
+    reductions in its ``reduce`` carry. Steps after a failure are frozen and skipped,
     so every reduction is over the steps that were attempted (the failing one included).
 
     Returns scalars:
@@ -95,9 +78,7 @@ def closed_loop(cfg: Config, inputs: Mapping[str, Array] | None = None,
         steps: steps attempted.
     """
     model = ismpc.prepare(cfg)
-    state0 = ismpc.initial_state(cfg)
-    K = ismpc.steps_in(cfg)
-    dtype = state0.lip.dtype
+    dtype = jnp.asarray(cfg.robot.com_height).dtype  # the run keeps the config's dtype (a float32 batch stays float32)
     with_region = cfg.mpc.scheme == "ismpc"
     inf = jnp.asarray(jnp.inf, dtype)
     zero = jnp.asarray(0.0, dtype)
@@ -111,10 +92,8 @@ def closed_loop(cfg: Config, inputs: Mapping[str, Array] | None = None,
     key = None if inputs is None else inputs.get(DRAWS_KEY)
     parts = (disturbances.from_config(cfg, key), disturbance)
 
-    def body(carry, _):
-        state, acc = carry
-        w_true, w_known, jump = _sample(parts, state, cfg.mpc.period, model.eta)
-        nxt, out, plan, sol = ismpc.mpc_step(cfg, model, state, w_true, w_known, jump)
+    def reduce(acc, state, out, detail):
+        nxt, plan, sol = detail.next, detail.plan, detail.solution
         live = ~state.failed
         newly = nxt.failed & live
         ok = sol.solved
@@ -142,9 +121,10 @@ def closed_loop(cfg: Config, inputs: Mapping[str, Array] | None = None,
             "box_angle_max": upd(jnp.maximum(acc["box_angle_max"], angle), acc["box_angle_max"]),
             "steps": acc["steps"] + live.astype(jnp.int32),
         }
-        return (nxt, acc), None
+        return acc, None
 
-    (final, acc), _ = jax.lax.scan(body, (state0, acc0), None, length=K)
+    run = ismpc.rollout(cfg, parts, reduce=reduce, init=acc0, dtype=dtype)
+    final, acc = run.final, dict(run.carry)
     steps = acc.pop("steps")
     it_sum = acc.pop("iterations_sum")
     failed_step = final.failed_step

@@ -23,7 +23,7 @@ from ismpc_jax.config import Config
 from ismpc_jax.qp.problem import Status
 from ismpc_jax.sweep import Family, FamilyBatch, FamilyOutput, Results, SweepSpec, Task, register_family, register_task
 from ismpc_jax.sweep.closed_loop import region_margin, task_inputs
-from ismpc_jax.timeline import timeline
+from ismpc_jax.timeline import switch_tolerance, timeline
 from ismpc_jax.verify.checks import DEFAULT_SPECS, run_study, save_figure
 
 __all__ = ["PROBE", "REGION_PROBE", "region_probe", "RegionsReport", "analyze_regions", "regions_figure", "regions"]
@@ -86,20 +86,22 @@ def region_probe(cfg: Config, inputs: Mapping[str, Array], disturbance=None) -> 
     K = ismpc.steps_in(cfg)
     k = jnp.clip(jnp.floor(p["time"] / period + 1e-9), 0, K - 1).astype(jnp.int32)
     dtype = state.lip.dtype
+    tol = switch_tolerance(delta, period)
+    at = lambda i: i.astype(dtype) * jnp.asarray(period, dtype)  # noqa: E731  (t_i from the count, as the loop)
 
     def advance(carry, _):
         i, t, gait = carry
-        nxt = footsteps.advance(gait, footsteps.plan(cfg, gait, t, given=given), t + period)
+        nxt = footsteps.advance(gait, footsteps.plan(cfg, gait, t, given=given, tolerance=tol), at(i + 1), tol)
         live = i < k
         gait = jax.tree.map(lambda a, b: jnp.where(live, a, b), nxt, gait)
-        return (i + 1, jnp.where(live, t + period, t), gait), None
+        return (i + 1, jnp.where(live, at(i + 1), t), gait), None
 
     # a scan of static length (masked past k) rather than a loop of traced length: same result,
     # and under vmap it does not wait on the batch's largest k any longer than K steps
     (_, t, gait), _ = jax.lax.scan(advance, (jnp.asarray(0, jnp.int32), jnp.asarray(0.0, dtype), state.gait),
                                    None, length=K)
-    plan = footsteps.plan(cfg, gait, t, given=given)
-    tl = timeline(plan, t, delta, P)
+    plan = footsteps.plan(cfg, gait, t, given=given, tolerance=tol)
+    tl = timeline(plan, t, delta, P, tol)
     c, s = jnp.cos(tl.angle[0]), jnp.sin(tl.angle[0])
     local = jnp.stack([p["zx"], p["zy"]]) * tl.half_size[0]
     zmp = tl.center[0] + jnp.stack([c * local[0] - s * local[1], s * local[0] + c * local[1]])
