@@ -52,8 +52,8 @@ def test_the_mjx_table_is_parsed_here_and_the_rest_by_config(tmp_path):
 @pytest.mark.parametrize("table, match", [
     ("pushforce = 1.0", "did you mean 'push_force'"),
     ('feedback = "zmp"', "must be one of 'none', 'com', 'com_zmp'"),
-    ("timestep = 0.003", "must divide the MPC period 0.01"),
-    ("timestep = 0.02", "must be <= 0.01"),
+    ("timestep = 0.0015", "must divide the MPC period 0.01"),
+    ("timestep = 0.005", "must be <= 0.0025"),
     ("fall_height = 1.5", r"mjx.fall_height = 1.5: must be in \(0, 1\)"),
     ("slope = 1.0", "mjx.slope"),
     ("feedback_gain = 2.0", r"must be in \[0, 1\]"),

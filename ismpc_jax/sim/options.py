@@ -129,8 +129,9 @@ class Mjx(Section):
     min_foot_force: float = traced_param(1.0, nonnegative, "a sole is loaded above this normal force [N]")
 
     def _check(self) -> None:
-        if self.timestep > 0.01 + 1e-12:
-            self._fail("timestep", "must be <= 0.01 s (the contacts' time constant is 0.02 s)")
+        if self.timestep > 0.0025 + 1e-12:
+            # MuJoCo clamps a contact's time constant to 2 timesteps: a longer step would soften the soles silently
+            self._fail("timestep", "must be <= 0.0025 s (the sole contact's time constant is 0.005 s, at least 2 timesteps)")
 
 
 def substeps(cfg: Config, opts: Mjx) -> int:
