@@ -1,7 +1,9 @@
-"""Default MJX walk (issue 7): HRP-4-like, 0.2 m/s forward for 10 s; no fall, measured ZMP in the support polygon >= 95 %.
+"""Default MJX walk (issues 7, 12): HRP-4-like, 0.2 m/s forward for 10 s; no fall, measured ZMP in the support polygon >= 95 %.
 
 Reads configs/mjx_hrp4_walk.toml (or --config), writes results/mjx_default_walk/{config.toml, trajectory.npz,
 summary.json, top_view.png, time_series.png}, prints the summary, exits 1 when the outcome is not met.
+time_series.png plots the measured ZMP, the ideal multibody ZMP of the commanded motion and the nominal ZMP with
+the MPC's ZMP box; the summary splits their difference into tracking and model error (docs/mjx_models.md).
 
     python experiments/mjx_default_walk.py [--config FILE] [--set mjx.kv_scale=1.5] [--out results]
 """
@@ -52,6 +54,11 @@ def main(argv=None) -> int:
     print(f"wall time {wall:.1f} s (compile included); wrote {out}/")
     ok = (not summary["fallen"]) and (not summary["mpc_failed"]) and summary["zmp_inside_fraction"] >= args.min_inside
     print("outcome:", "met" if ok else "NOT met", f"(no fall, no MPC failure, ZMP inside >= {args.min_inside:.0%})")
+    if summary["tracking_error_ss_rms"] >= 0:
+        print(f"tracking error (measured CoP - ideal ZMP): single support rms {1e3 * summary['tracking_error_ss_rms']:.2f} mm, "
+              f"max {1e3 * max(summary['tracking_error_ss_max'], summary['tracking_error_ds_max']):.2f} mm; model error "
+              f"(ideal - nominal ZMP): single support rms {1e3 * summary['model_error_ss_rms']:.2f} mm; CoM "
+              f"{1e3 * summary['com_error_rms']:.2f} mm rms; largest torque {max(summary['torque_max']):.1f} N m")
     return 0 if ok else 1
 
 

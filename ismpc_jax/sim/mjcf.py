@@ -128,7 +128,8 @@ SPECS: dict[str, BipedSpec] = {
         armature=0.5,
         max_torque=200.0,
         knee_range=(0.0, 2.3),
-        # HRP-4-like: shoulders 0.45 m above the hip axis, 0.18 m off the mid-plane, 0.22 m upper arm and forearm
+        # HRP-4-like: shoulders 0.45 m above the hip axis, 0.18 m off the mid-plane, 0.22 m upper arm, 0.24 m forearm
+        # with the hand (HRP-4 publishes no per-link masses: slim arms, 2.5 kg each)
         shoulder_height=0.45,
         shoulder_offset=0.18,
         upper_arm_length=0.22,
@@ -202,18 +203,7 @@ def _arm(s: BipedSpec, side: str, sign: float) -> list[str]:
         "forearm": (f'pos="0 0 {-u:.6g}"', _inertial(m["forearm"], (0, 0, -f / 2), (2 * r, 2 * r, f)),
                     [f'<geom type="capsule" fromto="0 0 0 0 0 {-f:.6g}" size="{0.8 * r:.6g}"/>']),
     }
-    lines, depth = [], 3
-    for link, joint in zip(ARM_LINKS, ARM_JOINTS):
-        pos, inertial, extra = body[link]
-        pad = "  " * depth
-        lines.append(f'{pad}<body name="{side}_{link}" {pos}>')
-        lines.append(f'{pad}  <joint name="{side}_{joint}" axis="{_vec(JOINT_AXES[joint])}"/>')
-        lines.append(f"{pad}  {inertial}")
-        lines += [f"{pad}  {e}" for e in extra]
-        depth += 1
-    for d in range(depth - 1, 2, -1):
-        lines.append("  " * d + "</body>")
-    return lines
+    return _chain(side, ARM_LINKS, ARM_JOINTS, body)
 
 
 def arm_posture(name: str) -> tuple[float, ...]:
@@ -250,8 +240,13 @@ def _leg(s: BipedSpec, side: str, hip_y: float, foot_length: float, foot_width: 
             ],
         ),
     }
+    return _chain(side, LEG_LINKS, LEG_JOINTS, body)
+
+
+def _chain(side: str, links, joints, body: dict) -> list[str]:
+    """Nested MJCF bodies of a serial chain, joint i moving link i; ``body[link]`` = (pos, inertial, geoms)."""
     lines, depth = [], 3
-    for link, joint in zip(LEG_LINKS, LEG_JOINTS):
+    for link, joint in zip(links, joints):
         pos, inertial, extra = body[link]
         pad = "  " * depth
         lines.append(f'{pad}<body name="{side}_{link}" {pos}>')
