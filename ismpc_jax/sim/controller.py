@@ -67,6 +67,7 @@ class Tick:
     gait: GaitState  # gait state at t_k
     next_footstep: Array  # (3,) p_1, the swing foot's target
     ds_start: Array  # () start of the current double support [s]
+    ds_end: Array  # () its end [s]
     eta: Array  # () η [1/s]
     com_height: Array  # () the height the IK tracks [m] (z̄_c plus any CoM-height model error)
     step_height: Array  # () swing apex [m]
@@ -74,7 +75,7 @@ class Tick:
 
 def tick(state: MpcState, out: StepOutput, plan: Plan, eta: Array, com_height: Array, step_height: Array) -> Tick:
     """The :class:`Tick` of an MPC step from its input ``state`` and its outputs ``out``, ``plan``."""
-    return Tick(out.time, state.lip, out.zmp_velocity, out.failed, state.gait, out.next_footstep, plan.ds_start[0],
+    return Tick(out.time, state.lip, out.zmp_velocity, out.failed, state.gait, out.next_footstep, plan.ds_start[0], plan.ds_end[0],
                 eta, com_height, step_height)
 
 
@@ -89,6 +90,7 @@ class References:
     torso_yaw: Array  # () [rad]
     support_side: Array  # () +1 left, −1 right in single support; 0 during the initial double support
     double_support: Array  # () bool
+    transfer: Array  # () fraction [0, 1] of the current double support elapsed (0 in single support)
 
 
 def _feet(gait: GaitState, target: Array, ds_start: Array, t: Array, height: Array) -> tuple[Array, Array, Array]:
@@ -121,7 +123,8 @@ def references(k: Tick, t: Array, floor: Floor) -> References:
     torso = yaws[0] + 0.5 * wrap_angle(yaws[1] - yaws[0])
     double = resting | (t >= k.ds_start)
     side = jnp.where(resting, 0.0, k.gait.support_side)
-    return References(com, state[:, 2], soles, yaws, torso, side, double)
+    transfer = jnp.clip((t - k.ds_start) / jnp.maximum(k.ds_end - k.ds_start, 1e-9), 0.0, 1.0)
+    return References(com, state[:, 2], soles, yaws, torso, side, double, transfer)
 
 
 def joint_targets(geometry: LegGeometry, ref: References, floor: Floor, pelvis: Array | None, iterations: int) -> ik.Posture:

@@ -239,15 +239,22 @@ class _Carry:
     stats: Stats
 
 
-def _measured_lip(rb: Robot, m: mjx.Model, data: mjx.Data, dt: float, fallback: Array) -> Array:
-    """(2, 3) (x_c, ẋ_c, x_z) per axis from the latest physics step: its sensors are one timestep old, so the
-    CoM is moved on by its velocity × timestep. A ZMP with no sole loaded keeps ``fallback``'s."""
-    com = zmp.measured_com(data.sensordata, rb.layout)
-    vel = measure.com_velocity(m, data)
+def _measured_lip(rb: Robot, m: mjx.Model, data: mjx.Data, fallback: Array) -> Array:
+    """(2, 3) (x_c, ẋ_c, x_z) per axis at the state ``data`` holds now (after the last physics step).
+
+    MuJoCo's sensors and ``cvel`` in ``data`` are those of the last step's *start*, one timestep old: the CoM
+    and its velocity are recomputed at the current qpos, qvel (kinematics, CoM, CoM velocities). A velocity one
+    timestep old lacks ẍ_c dt every MPC period, which the MPC started from it would see as a steady drift of
+    x_u. The ZMP is the last step's CoP (it depends on the contact forces); with no sole loaded it keeps
+    ``fallback``'s.
+    """
+    now = mjx.com_vel(m, mjx.com_pos(m, mjx.kinematics(m, data)))
+    com = now.subtree_com[1]  # the root body's subtree: the whole robot
+    vel = measure.com_velocity(m, now)
     readout = zmp.measured_zmp(data.sensordata, rb.layout)
     touching = readout.foot_force.sum() > 0
     z = jnp.where(touching, readout.zmp[:2], fallback[:, 2])
-    return jnp.stack([com[:2] + dt * vel[:2], vel[:2], z], axis=-1)
+    return jnp.stack([com[:2], vel[:2], z], axis=-1)
 
 
 INTEGRATORS = {"euler": mjx.IntegratorType.EULER, "implicitfast": mjx.IntegratorType.IMPLICITFAST}
@@ -294,7 +301,8 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
     state0 = ismpc.initial_state(cfg)
     gait0 = state0.gait
     tick0 = controller.Tick(jnp.zeros((), dtype), state0.lip, jnp.zeros(2, dtype), jnp.asarray(False), gait0,
-                            gait0.first_foot, jnp.asarray(jnp.inf, dtype), eta, height, cfg.gait.step_height)
+                            gait0.first_foot, jnp.asarray(jnp.inf, dtype), jnp.asarray(jnp.inf, dtype), eta, height,
+                            cfg.gait.step_height)
     ref0 = controller.references(tick0, jnp.zeros((), dtype), floor)
     # soles a little into the floor, so that every corner contact is active from the first step; at exactly
     # zero depth the contact's activation is decided by rounding, and batched and single runs part ways
@@ -314,7 +322,7 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
     def period_step(c: _Carry, k: Array):
         t_k = k.astype(dtype) * period
         # at t_0 nothing has been measured yet (the robot stands at the MPC's initial state)
-        measured = jnp.where(k == 0, c.mpc.lip, _measured_lip(rb, m, c.data, dt, c.mpc.lip))
+        measured = jnp.where(k == 0, c.mpc.lip, _measured_lip(rb, m, c.data, c.mpc.lip))
         state = replace(c.mpc, lip=c.mpc.lip + columns * (measured - c.mpc.lip))
         # "known": the true w of the force and the gravity slope; "observer": mpc_step's observer supplies ŵ
         w_known = known_disturbance(t_k) if compensation == "known" else None
@@ -340,7 +348,7 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
             if feedforward_on:
                 # the controller's model is the nominal robot (mass and friction variations are errors it does not know)
                 tau, _ = feedforward.joint_torques(nominal, data, *motion, ids.feet, ids.soles, floor.rotation[:, 2],
-                                                   ref.support_side, ref.double_support)
+                                                   ref.support_side, ref.double_support, ref.transfer)
                 ctrl = feedforward.servo_targets(motion[0][7:], motion[1][6:], tau, kp, kv)
             if opts.ideal_zmp:
                 ideal = dynamics.ideal_zmp(m, data, *motion, floor.rotation[:, 2])
