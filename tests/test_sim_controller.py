@@ -71,7 +71,7 @@ def test_com_velocity_is_mujocos_subtree_linvel():
     rng = np.random.default_rng(1)
     for _ in range(3):
         quat = rng.normal(size=4)
-        data.qpos[:] = np.r_[rng.normal(size=3), quat / np.linalg.norm(quat), rng.uniform(-0.5, 0.5, 12)]
+        data.qpos[:] = np.r_[rng.normal(size=3), quat / np.linalg.norm(quat), rng.uniform(-0.5, 0.5, mj_model.nq - 7)]
         data.qvel[:] = rng.normal(size=mj_model.nv)
         mujoco.mj_forward(mj_model, data)
         mujoco.mj_subtreeVel(mj_model, data)

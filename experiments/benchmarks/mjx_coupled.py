@@ -114,7 +114,7 @@ def main(argv=None) -> int:
                 zmp=jnp.zeros(2, dtype),
                 soles=jnp.array([[0.0, float(cfg.gait.coronal_distance) / 2, 0.0], [0.0, -float(cfg.gait.coronal_distance) / 2, 0.0]], dtype),
                 sole_yaws=jnp.zeros(2, dtype), torso_yaw=jnp.zeros((), dtype), support_side=jnp.zeros((), dtype),
-                double_support=jnp.asarray(True))
+                double_support=jnp.asarray(True), transfer=jnp.zeros((), dtype))
             floor = controller.flat_floor(dtype)
             posture = controller.joint_targets(rb.geometry, ik_ref, floor, None, 8)
             data = mjx.make_data(m).replace(qpos=posture.qpos.astype(dtype), ctrl=posture.qpos[7:].astype(dtype))
