@@ -70,15 +70,14 @@ class Mjx(Section):
     # --- physics and controller (static)
     timestep: float = static_param(0.002, positive, "physics timestep [s]; must divide mpc period (substeps = period / timestep)")
     # feedback: what replaces the MPC's own model state (x_c, ẋ_c, x_z) at t_k, blended by feedback_gain g:
-    # x ← x_model + g (x_measured − x_model). x_c is the sensor CoM one timestep old moved on by its velocity,
-    # ẋ_c the whole-body CoM velocity from cvel (not differenced, not filtered), x_z the CoP of the sole contacts;
-    # 'com' keeps x_z from the model (the MPC's input integral). Known limitation (issue 7, measured on the NAO
-    # walk, experiments/results/mjx_feedback_diagnosis.md): both modes make the QP infeasible within 0.1–1 s at the
-    # gains tried (0.05–1). p_c* restarts from the measurement every period, and a position-controlled robot
-    # accelerates its CoM only through the tracking error that builds up against p_c*: the restart discards it, the
-    # measured ẋ_c misses the LIP's η²(x_c − x_z)δ each period, x_u drifts ~0.5 mm per period, the MPC moves its ZMP
-    # further back (positive feedback) and x_u leaves the region of Prop. 4 (its margin is only 2.5 mm (y) / 6.6 mm
-    # (x) at times even in open loop). Record.mpc_state and Record.measured_state hold both states per step.
+    # x ← x_model + g (x_measured − x_model). x_c and ẋ_c are the whole-body CoM and its velocity at the current
+    # state (kinematics recomputed after the last physics step), x_z the CoP of the sole contacts; 'com' keeps x_z
+    # from the model (the MPC's input integral). Known limitation (experiments/results/mjx_feedback_diagnosis.md,
+    # experiments/results/mjx_realize.md): with the kinematic inner loop both modes make the QP infeasible within
+    # 0.1–1 s; with the feed-forward inner loop (the robot then tracks p_c* to 0.1 mm) 'com' on the NAO-like walk
+    # still loses the QP at about 1 s: x_u drifts from the open-loop one by ~0.1 mm per period (the measured
+    # ẋ_c differs from the model's by up to ±4 mm/s, the swing leg's and the soft contacts' dynamics), and the
+    # region of Prop. 4 leaves only a few mm of margin. Record.mpc_state and Record.measured_state hold both.
     feedback: str = static_param("none", choice(*FEEDBACK_MODES),
                             "MPC initial state: 'none' (open loop, the MPC's own LIP), 'com' (measured CoM position and "
                             "velocity, the model's ZMP), 'com_zmp' (measured CoM and ZMP); see the comment above")
