@@ -151,7 +151,8 @@ def test_plots_of_a_rollout(setup, walk, pushed, tmp_path):
     _, cfg, _ = setup
     for name, result in (("walk", walk), ("pushed", pushed)):
         arrays = rollout.to_numpy(result)
-        assert arrays["record_qpos"].shape == (300, 19) and arrays["fallen"].shape == ()
+        assert arrays["record_qpos"].shape == (300, 25) and arrays["fallen"].shape == ()
+        assert arrays["record_ideal_zmp"].shape == (300, 3) and arrays["status"].dtype == np.int32
         top = plots.top_view(arrays, float(cfg.robot.foot_length), float(cfg.robot.foot_width), title=name)
         assert plots.save(top, tmp_path / f"{name}_top.png").stat().st_size > 1000
         assert plots.save(plots.time_series(arrays), tmp_path / f"{name}_ts.png").stat().st_size > 1000
