@@ -9,7 +9,7 @@ Layout of ``DIR``::
     groups/gNNNN.toml    the resolved config of each static group
     chunks/gNNNN_cNNNNNN.npz   one per chunk: instance numbers, parameters, derived values, outcomes
     summary.md, *.png    written at the end
-    lock.json            while a process works on the folder
+    lock.json            while a process works on the folder: flock'ed by it, with its pid, host and start
 
 Every file is written to a hidden temporary name in the same folder, flushed to disk and then
 renamed over the target (``os.replace`` is atomic on POSIX), so a reader, or a process killed at
@@ -24,8 +24,10 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import fcntl
 import os
 import socket
+import time
 from pathlib import Path
 from typing import Any, Callable
 
@@ -88,14 +90,17 @@ def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # pragma: no cover - exists, owned by someone else
-        return True
-    return True
+def _holder(path: Path) -> str:
+    """"pid P on host H since T" from a held lock file; its holder may not have written it yet."""
+    for _ in range(20):
+        try:
+            other = json.loads(path.read_text() or "null")
+        except (OSError, json.JSONDecodeError):
+            other = None
+        if isinstance(other, dict):
+            return f"pid {other.get('pid')} on host {other.get('host')} since {other.get('since')}"
+        time.sleep(0.01)
+    return "another process (it has not recorded its pid yet)"
 
 
 class Store:
@@ -106,6 +111,7 @@ class Store:
         self.chunks = self.root / "chunks"
         self.manifest: dict[str, Any] = {}
         self._locked = False
+        self._lock_fd: int | None = None
 
     # ---- manifest
     @property
@@ -131,36 +137,42 @@ class Store:
 
     # ---- lock
     def acquire(self) -> None:
-        """Take the folder's lock; a lock left by a dead process on this host is taken over."""
+        """Take the folder's lock: ``flock`` on ``lock.json``, held until ``release`` or the process's death.
+
+        The kernel's lock is the only arbiter (atomic, and released when the holder dies, SIGKILL
+        included); the file's content (pid, host, start time) only names the holder in the error.
+        """
         path = self.root / LOCK
-        me = {"pid": os.getpid(), "host": socket.gethostname(), "since": _now()}
-        for _ in range(2):
+        while True:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
             try:
-                fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-            except FileExistsError:
-                try:
-                    other = json.loads(path.read_text())
-                except (OSError, json.JSONDecodeError):
-                    other = {}
-                pid, host = other.get("pid"), other.get("host")
-                if host == me["host"] and isinstance(pid, int) and pid != me["pid"] and _pid_alive(pid):
-                    raise SweepError(f"{self.root}: in use by process {pid} (since {other.get('since')}); "
-                                     f"wait for it, or stop it and resume") from None
-                if host not in (None, me["host"]):
-                    raise SweepError(f"{self.root}: locked by process {pid} on host {host!r}; if it is gone, "
-                                     f"delete {path} and resume") from None
-                path.unlink(missing_ok=True)  # stale: its process is gone
-                continue
-            with os.fdopen(fd, "w") as f:
-                json.dump(me, f)
-            self._locked = True
-            self.clean_temporaries()
-            return
-        raise SweepError(f"{self.root}: could not take the lock {path}")  # pragma: no cover
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                raise SweepError(f"results folder {self.root} is being written by {_holder(path)}; "
+                                 f"wait for it, or stop it and resume") from None
+            # a holder that released between our open and our flock unlinked the file we locked: start over
+            try:
+                same = os.path.samestat(os.fstat(fd), os.stat(path))
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        me = {"pid": os.getpid(), "host": socket.gethostname(), "since": _now()}
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, json.dumps(me).encode(), 0)
+        os.fsync(fd)
+        self._lock_fd = fd
+        self._locked = True
+        self.clean_temporaries()
 
     def release(self) -> None:
         if self._locked:
+            # unlink while still holding the lock, then close (which unlocks): see the inode check in acquire
             (self.root / LOCK).unlink(missing_ok=True)
+            os.close(self._lock_fd)
+            self._lock_fd = None
             self._locked = False
 
     def clean_temporaries(self) -> list[Path]:
