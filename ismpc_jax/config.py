@@ -21,6 +21,8 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ismpc_jax._pytree import field, is_static, pytree_dataclass, static_field
+from ismpc_jax.errors import ConfigError
+from ismpc_jax.qp.settings import Settings as Solver  # the [solver] section: the QP solver's own settings
 
 __all__ = [
     "ConfigError",
@@ -50,8 +52,7 @@ __all__ = [
 ]
 
 
-class ConfigError(ValueError):
-    """Invalid configuration value: the message names the field, the value and the rule."""
+# ConfigError lives in ``errors`` so that ``qp.settings`` (the [solver] section) raises it without importing config
 
 
 # --------------------------------------------------------------------------------------
@@ -95,9 +96,7 @@ nonnegative = _numeric(lambda a: a >= 0, ">= 0", -1.0)
 finite = _numeric(lambda a: np.ones_like(a, bool), "finite", float("nan"))
 open_unit = _numeric(lambda a: (a > 0) & (a < 1), "in (0, 1)", 1.0)
 unit_closed = _numeric(lambda a: (a >= 0) & (a <= 1), "in [0, 1]", 1.5)
-at_least_one = _numeric(lambda a: a >= 1, ">= 1", 0.5)
 half_turn = _numeric(lambda a: (a > 0) & (a <= math.pi), "in (0, pi] rad", 4.0)
-alpha_range = _numeric(lambda a: (a > 0) & (a < 2), "in (0, 2)", 2.0)
 negative = _numeric(lambda a: a < 0, "< 0", 1.0)
 
 
@@ -112,7 +111,6 @@ def _integer(minimum: int) -> Rule:
 
 positive_int = _integer(1)
 nonnegative_int = _integer(0)
-refinement_int = _integer(-1)
 
 
 def choice(*options: str) -> Rule:
@@ -320,35 +318,6 @@ class Mpc(_Section):
     def period(self) -> float:
         """Re-solve period [s]."""
         return self.resolve_period if self.resolve_period > 0 else self.sampling_time
-
-
-@pytree_dataclass
-class Solver(_Section):
-    """ADMM settings (static: they select the compiled solver)."""
-
-    section = "solver"
-    rho: float = _static(0.1, positive, "ADMM step ρ on inequality rows")
-    rho_eq_scale: float = _static(1e3, at_least_one, "ρ_eq = rho_eq_scale · ρ on equality rows")
-    sigma: float = _static(1e-6, positive, "proximal weight σ on x")
-    alpha: float = _static(1.6, alpha_range, "over-relaxation α")
-    max_iter: int = _static(4000, positive_int, "iteration cap")
-    inaccurate_after: int = _static(0, nonnegative_int,
-                                    "from this many iterations on, stop as SOLVED_INACCURATE once both residuals are within "
-                                    "10× the tolerances (as at the cap); 0: off. Batches: a vmapped solve runs until its "
-                                    "slowest instance stops, so this trims the stragglers (experiments/benchmarks/stragglers.py)")
-    check_every: int = _static(5, positive_int, "termination checked every k iterations")
-    eps_abs: float = _static(1e-4, positive, "absolute tolerance (∞-norm)")
-    eps_rel: float = _static(1e-4, nonnegative, "relative tolerance (∞-norm)")
-    eps_primal_infeasible: float = _static(1e-5, positive, "primal infeasibility tolerance")
-    eps_dual_infeasible: float = _static(1e-5, positive, "dual infeasibility tolerance")
-    scaling_iterations: int = _static(10, nonnegative_int, "Ruiz equilibration passes; 0 disables")
-    adaptive_rho: bool = _static(True, boolean, "OSQP-style ρ adaptation (dense: refactors, and off in solve_factored)")
-    adaptive_rho_tolerance: float = _static(5.0, at_least_one, "adapt only when ρ changes by more than this factor")
-    adaptive_rho_interval: int = _static(50, positive_int, "iterations between ρ updates (rounded up to a multiple of check_every)")
-    warm_start: bool = _static(True, boolean, "warm-start each MPC step from the shifted previous solution")
-    linear_solver: str = _static("cholesky", choice("cholesky", "inverse"), "K⁻¹r by Cholesky solves, or by an explicit inverse (mat-vec)")
-    refinement_steps: int = _static(-1, refinement_int, "iterative-refinement passes of each dense K⁻¹r; -1: one for a float32 explicit inverse, else none")
-    diff_regularization: float = _static(1e-10, positive, "relative regularization of the active-set KKT system in implicit differentiation")
 
 
 @pytree_dataclass

@@ -24,7 +24,6 @@ import jax.numpy as jnp
 from jax import Array
 
 from ismpc_jax._pytree import replace as _replace
-from ismpc_jax.config import Solver
 from ismpc_jax.qp import admm, diff
 from ismpc_jax.qp.operators import DenseOperator, factor, ruiz_equilibration, row_steps
 from ismpc_jax.qp.problem import (
@@ -38,8 +37,7 @@ from ismpc_jax.qp.problem import (
     input_status,
     is_concrete,
 )
-
-Settings = Solver
+from ismpc_jax.qp.settings import Settings
 
 __all__ = [
     "Settings",
@@ -79,7 +77,7 @@ def _warm(warm: WarmStart | None, n: int, m: int, dtype) -> tuple[Array, Array, 
 
 
 @full_precision
-def solve_operator(op, q: Array, l: Array, u: Array, settings: Solver, warm_start: WarmStart | None = None,
+def solve_operator(op, q: Array, l: Array, u: Array, settings: Settings, warm_start: WarmStart | None = None,
                    status0: Array | None = None, return_operator: bool = False, shift: Array | None = None):
     """Run ADMM on any operator (see ``operators.py``); unscaled in, unscaled out. Not differentiable.
 
@@ -121,7 +119,7 @@ def solve_operator(op, q: Array, l: Array, u: Array, settings: Solver, warm_star
 # dense solve, differentiable in (P, q, A, l, u)
 # ----------------------------------------------------------------------------------------
 @full_precision
-def _solve_dense(P, q, A, l, u, settings: Solver, warm: WarmStart | None) -> Solution:
+def _solve_dense(P, q, A, l, u, settings: Settings, warm: WarmStart | None) -> Solution:
     dtype = jnp.result_type(P, q, A, l, u, jnp.float32)
     P, q, A, l, u = (jnp.asarray(v, dtype) for v in (P, q, A, l, u))
     status0 = input_status(P, q, A, l, u)
@@ -168,14 +166,14 @@ def _bwd(res, g: Solution):
 _solve_dense_diff.defvjp(_fwd, _bwd)
 
 
-def solve(P: Array, q: Array, A: Array, l: Array, u: Array, settings: Solver | None = None,
+def solve(P: Array, q: Array, A: Array, l: Array, u: Array, settings: Settings | None = None,
           warm_start: WarmStart | tuple | None = None) -> Solution:
     """Solve one QP (dense P (n, n), A (m, n)); jit/vmap-able, differentiable in P, q, A, l, u.
 
     Called eagerly, bad input raises ValueError (shapes, l > u, NaN, inf outside l/u, asymmetric P).
     Under jit the same problems give ``Status.INVALID_INPUT`` and a zero solution.
     """
-    settings = settings or Solver()
+    settings = settings or Settings()
     check_shapes(P, q, A, l, u)
     if is_concrete(P, q, A, l, u):
         check_values(P, q, A, l, u)
@@ -228,13 +226,13 @@ def _fbwd(res, g: Solution):
 _solve_factored_diff.defvjp(_ffwd, _fbwd)
 
 
-def solve_factored(op, q: Array, l: Array, u: Array, settings: Solver | None = None,
+def solve_factored(op, q: Array, l: Array, u: Array, settings: Settings | None = None,
                    warm_start: WarmStart | tuple | None = None) -> Solution:
     """Solve with a factor from ``factor`` (or any operator with ``dense()``); differentiable in q, l, u.
 
     The settings' ρ, σ and scaling must be those the factor was built with; ``factor`` stores them.
     """
-    settings = settings or Solver()
+    settings = settings or Settings()
     n, m = op.D.shape[0], op.E.shape[0]
     for name, v, size in (("q", q, n), ("l", l, m), ("u", u, m)):
         if tuple(jnp.shape(v)) != (size,):

@@ -9,10 +9,14 @@ iteration:
 
 Termination (checked every ``check_every`` iterations) uses OSQP's unscaled ∞-norm
 criteria; primal and dual infeasibility use OSQP's certificates on the last iterate
-differences. Under ``vmap`` each instance stops on its own: JAX's batched while-loop
-keeps a finished instance's carry unchanged, but runs until the slowest instance stops;
-``Solver.inaccurate_after`` (off by default) lets instances within 10× the tolerances stop
-as SOLVED_INACCURATE from that iteration on instead of only at the cap.
+differences, with tolerances resolved from the dtype (``Settings.resolve``). At the cap the
+last check decides, as in OSQP with its 10× relaxed tolerances: PRIMAL_INFEASIBLE_INACCURATE
+or DUAL_INFEASIBLE_INACCURATE when a certificate is met to 10× its tolerance (these win, so a
+nearly infeasible problem is never reported solved), else SOLVED_INACCURATE within 10× the
+residual tolerances, else MAX_ITER. Under ``vmap`` each instance stops on its own: JAX's
+batched while-loop keeps a finished instance's carry unchanged, but runs until the slowest
+instance stops; ``Settings.inaccurate_after`` (off by default) lets an instance stop with its
+cap verdict from that iteration on instead of only at the cap.
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from ismpc_jax.config import Solver
+from ismpc_jax.qp.settings import Settings
 from ismpc_jax.qp.operators import RHO_MAX, RHO_MIN
 from ismpc_jax.qp.problem import INFINITY, Status
 
@@ -44,7 +48,7 @@ class Iterate(NamedTuple):
     primal_residual: Array
     dual_residual: Array
     rho_ratio: Array  # last ρ-update estimate (diagnostic)
-    close: Array  # bool: the last check was within 10× the tolerances
+    at_cap: Array  # int32: the status the cap would give after the last check (an *_INACCURATE one, or MAX_ITER)
 
 
 def _inf_norm(v: Array) -> Array:
@@ -63,7 +67,7 @@ def _step(op, q, l, u, x, z, y, alpha: float):
     return x_new, z_new, y_new
 
 
-def _residuals(op, q, x, z, y, s: Solver):
+def _residuals(op, q, x, z, y, s: Settings):
     """Unscaled primal/dual residuals and their tolerances; also quantities reused by the ρ update."""
     Ax = op.matvec(x)
     Px = op.pmatvec(x)
@@ -83,8 +87,8 @@ def _residuals(op, q, x, z, y, s: Solver):
     return prim, dual, eps_prim, eps_dual, rho_ratio
 
 
-def _primal_infeasible(op, l, u, dy, eps: float):
-    """OSQP certificate: ‖Aᵀδy‖ ≤ ε‖δy‖ and uᵀδy₊ + lᵀδy₋ < −ε‖δy‖ (unscaled)."""
+def _primal_certificate(op, l, u, dy):
+    """OSQP's primal infeasibility quantities (unscaled): ‖δy‖, uᵀδy₊ + lᵀδy₋ and ‖Aᵀδy‖ (each ∞-norm)."""
     upper_inf, lower_inf = u >= INFINITY, l <= -INFINITY
     dy = jnp.where(upper_inf & lower_inf, 0.0, dy)
     dy = jnp.where(upper_inf & ~lower_inf, jnp.minimum(dy, 0.0), dy)
@@ -92,36 +96,48 @@ def _primal_infeasible(op, l, u, dy, eps: float):
     norm = _inf_norm(op.E * dy)
     support = jnp.sum(jnp.where(upper_inf, 0.0, u * jnp.maximum(dy, 0.0))) + jnp.sum(jnp.where(lower_inf, 0.0, l * jnp.minimum(dy, 0.0)))
     ATdy = _inf_norm(op.rmatvec(dy) / op.D)
+    return norm, support, ATdy
+
+
+def _primal_infeasible(certificate, eps: float) -> Array:
+    """OSQP certificate: ‖Aᵀδy‖ ≤ ε‖δy‖ and uᵀδy₊ + lᵀδy₋ < −ε‖δy‖."""
+    norm, support, ATdy = certificate
     return (norm > _DIVISION_TOL) & (support < -eps * norm) & (ATdy < eps * norm)
 
 
-def _dual_infeasible(op, q, l, u, dx, eps: float):
-    """OSQP certificate: ‖Pδx‖ ≤ ε‖δx‖, qᵀδx < −ε‖δx‖ and Aδx in the recession cone of [l, u]."""
+def _dual_certificate(op, q, l, u, dx):
+    """OSQP's dual infeasibility quantities: ‖δx‖, c·qᵀδx, c‖Pδx‖ (c the cost scale) and the worst recession-cone violation of Aδx."""
     norm = _inf_norm(op.D * dx)
-    cost = jnp.dot(q, dx) < -op.c * eps * norm
-    pdx = _inf_norm(op.pmatvec(dx) / op.D) < op.c * eps * norm
+    cost = jnp.dot(q, dx)
+    pdx = _inf_norm(op.pmatvec(dx) / op.D)
     adx = op.matvec(dx) / op.E
     upper_inf, lower_inf = u >= INFINITY, l <= -INFINITY
-    tol = eps * norm
-    ok_rows = jnp.where(upper_inf & lower_inf, True,
-              jnp.where(upper_inf, adx >= -tol, jnp.where(lower_inf, adx <= tol, jnp.abs(adx) <= tol)))
-    return (norm > _DIVISION_TOL) & cost & pdx & jnp.all(ok_rows)
+    # how far Aδx leaves the recession cone of [l, u]: 0 on free rows, its wrong-signed part on one-sided rows
+    cone = jnp.where(upper_inf & lower_inf, 0.0,
+           jnp.where(upper_inf, jnp.maximum(-adx, 0.0), jnp.where(lower_inf, jnp.maximum(adx, 0.0), jnp.abs(adx))))
+    return norm, cost, pdx, _inf_norm(cone)
+
+
+def _dual_infeasible(certificate, c: Array, eps: float) -> Array:
+    """OSQP certificate: ‖Pδx‖ ≤ ε‖δx‖, qᵀδx < −ε‖δx‖ and Aδx in the recession cone of [l, u] (to ε‖δx‖); c the cost scale."""
+    norm, cost, pdx, cone = certificate
+    return (norm > _DIVISION_TOL) & (cost < -c * eps * norm) & (pdx < c * eps * norm) & (cone <= eps * norm)
 
 
 def _finite(*arrays) -> Array:
     return jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in arrays]))
 
 
-def run(op, q: Array, l: Array, u: Array, settings: Solver, x0: Array, z0: Array, y0: Array,
+def run(op, q: Array, l: Array, u: Array, settings: Settings, x0: Array, z0: Array, y0: Array,
         status0: Array | None = None) -> tuple[Iterate, object]:
     """Iterate from scaled (x0, z0, y0) until a status is reached; returns the final iterate and operator."""
-    s = settings
     dtype = q.dtype
+    s = settings.resolve(dtype)  # "auto" tolerances for this dtype
     k = max(1, min(s.check_every, s.max_iter))
     zero = jnp.asarray(0.0, dtype)
     start = jnp.asarray(Status.UNSOLVED, jnp.int32) if status0 is None else status0
     init = Iterate(x0, jnp.clip(z0, l, u), y0, start, jnp.asarray(0, jnp.int32),
-                   jnp.asarray(jnp.inf, dtype), jnp.asarray(jnp.inf, dtype), jnp.asarray(1.0, dtype), jnp.asarray(False))
+                   zero, zero, jnp.asarray(1.0, dtype), jnp.asarray(Status.MAX_ITER, jnp.int32))  # residuals: 0 until checked
 
     def cond(carry):
         it, _ = carry
@@ -139,13 +155,23 @@ def run(op, q: Array, l: Array, u: Array, settings: Solver, x0: Array, z0: Array
         prim, dual, eps_p, eps_d, ratio = _residuals(op_c, q, x_new, z_new, y_new, s)
         finite = _finite(x_new, z_new, y_new, prim, dual)
         solved = (prim <= eps_p) & (dual <= eps_d)
-        p_inf = _primal_infeasible(op_c, l, u, y_new - y, s.eps_primal_infeasible)
-        d_inf = _dual_infeasible(op_c, q, l, u, x_new - x, s.eps_dual_infeasible)
-        close = finite & (prim <= INACCURATE * eps_p) & (dual <= INACCURATE * eps_d)
+        p_cert = _primal_certificate(op_c, l, u, y_new - it.y)
+        d_cert = _dual_certificate(op_c, q, l, u, x_new - it.x)
+        p_inf = _primal_infeasible(p_cert, s.eps_primal_infeasible)
+        d_inf = _dual_infeasible(d_cert, op_c.c, s.eps_dual_infeasible)
+        close = (prim <= INACCURATE * eps_p) & (dual <= INACCURATE * eps_d)
+        # the cap's verdict, as OSQP's, except that an almost-met infeasibility certificate wins over an almost-met
+        # solution: a problem within 10× the tolerances of infeasible is never reported solved. A certificate is a property of δy (δx) alone, valid whenever it is met, so it is remembered:
+        # in float32 the late iterate differences of a nearly infeasible problem are rounding noise
+        p_near = _primal_infeasible(p_cert, INACCURATE * s.eps_primal_infeasible) | (it.at_cap == Status.PRIMAL_INFEASIBLE_INACCURATE)
+        d_near = _dual_infeasible(d_cert, op_c.c, INACCURATE * s.eps_dual_infeasible) | (it.at_cap == Status.DUAL_INFEASIBLE_INACCURATE)
+        at_cap = jnp.where(p_near, Status.PRIMAL_INFEASIBLE_INACCURATE,
+                 jnp.where(d_near, Status.DUAL_INFEASIBLE_INACCURATE,
+                 jnp.where(close, Status.SOLVED_INACCURATE, Status.MAX_ITER))).astype(jnp.int32)
         undecided = Status.UNSOLVED
         if s.inaccurate_after:
             # early acceptance: what the cap would return, sooner (a batch stops waiting on its slowest instance)
-            undecided = jnp.where(close & (it.iterations + k >= s.inaccurate_after), Status.SOLVED_INACCURATE,
+            undecided = jnp.where((at_cap != Status.MAX_ITER) & (it.iterations + k >= s.inaccurate_after), at_cap,
                                   Status.UNSOLVED)
         status = jnp.where(~finite, Status.NON_FINITE,
                  jnp.where(solved, Status.SOLVED,
@@ -155,19 +181,18 @@ def run(op, q: Array, l: Array, u: Array, settings: Solver, x0: Array, z0: Array
         keep = lambda new, old: jnp.where(finite, new, old)  # noqa: E731
         new = Iterate(keep(x_new, it.x), keep(z_new, it.z), keep(y_new, it.y), status,
                       it.iterations + k, keep(prim, it.primal_residual), keep(dual, it.dual_residual),
-                      jnp.where(finite, ratio, it.rho_ratio), close)
-        if s.adaptive_rho and hasattr(op_c, "with_rho"):
+                      jnp.where(finite, ratio, it.rho_ratio), jnp.where(finite, at_cap, it.at_cap))
+        if s.adaptive_rho:
             interval = k * max(1, -(-s.adaptive_rho_interval // k))
             op_c = _adapt_rho(op_c, new, ratio, s, (new.iterations % interval) == 0)
         return new, op_c
 
     final, op_final = jax.lax.while_loop(cond, body, (init, op))
-    capped = jnp.where(final.close, Status.SOLVED_INACCURATE, Status.MAX_ITER)
-    status = jnp.where(final.status == Status.UNSOLVED, capped, final.status).astype(jnp.int32)
+    status = jnp.where(final.status == Status.UNSOLVED, final.at_cap, final.status).astype(jnp.int32)
     return final._replace(status=status), op_final
 
 
-def _adapt_rho(op, it: Iterate, ratio: Array, s: Solver, due: Array):
+def _adapt_rho(op, it: Iterate, ratio: Array, s: Settings, due: Array):
     """OSQP's ρ update: scale every row's ρ by the residual ratio when it moves by more than the tolerance."""
     ratio = jnp.where(jnp.isfinite(ratio) & (ratio > 0), ratio, 1.0)
     # free rows (both bounds infinite) keep RHO_MIN, as in OSQP

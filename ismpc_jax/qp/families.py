@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["dense", "equality_only", "with_infinite_bounds", "degenerate", "ismpc_shaped", "ismpc_infeasible"]
+__all__ = ["dense", "equality_only", "with_infinite_bounds", "degenerate", "primal_infeasible", "dual_infeasible",
+           "ismpc_shaped", "ismpc_infeasible"]
 
 
 def _psd(rng: np.random.Generator, n: int, strict: bool = True) -> np.ndarray:
@@ -59,6 +60,38 @@ def degenerate(rng: np.random.Generator, n: int, m: int) -> dict:
     prob["l"][-k:] = prob["l"][idx]
     prob["u"][-k:] = prob["u"][idx]
     return prob
+
+
+def primal_infeasible(rng: np.random.Generator, n: int, m: int, gap: float) -> dict:
+    """A dense QP made infeasible by its last row: a positive combination of two rows, bounded ``gap`` beyond their reach.
+
+    With a = w₀a₀ + w₁a₁ (w > 0) the rows force aᵀx ≥ w₀l₀ + w₁l₁; the last row asks aᵀx ≤ that − gap·‖w‖₁,
+    so ``gap`` is the (row-normalized) distance to feasibility. m ≥ 3.
+    """
+    prob = dense(rng, n, m)
+    w = rng.uniform(0.2, 1.0, 2)
+    A, lo = prob["A"], prob["l"]
+    A[-1] = w[0] * A[0] + w[1] * A[1]
+    reach = w[0] * lo[0] + w[1] * lo[1]
+    prob["u"][-1] = reach - gap * (w[0] + w[1])
+    prob["l"][-1] = -np.inf if rng.uniform() < 0.5 else prob["u"][-1] - rng.uniform(0.1, 2.0)
+    return prob
+
+
+def dual_infeasible(rng: np.random.Generator, n: int, m: int) -> dict:
+    """A feasible QP unbounded below along a direction d: Pd = 0, every row of A orthogonal to d, qᵀd < 0."""
+    d = rng.normal(size=n)
+    d /= np.linalg.norm(d)
+    project = np.eye(n) - np.outer(d, d)
+    M = project @ rng.normal(size=(n, n))
+    P = M @ M.T / n
+    A = rng.normal(size=(m, n)) @ project
+    x0 = rng.normal(size=n)
+    center = A @ x0
+    width = rng.uniform(0.1, 2.0, size=m)
+    q = rng.normal(size=n)
+    q -= (q @ d + rng.uniform(0.5, 2.0)) * d  # qᵀd < 0: the cost falls without bound along d
+    return dict(P=(P + P.T) / 2, q=q, A=A, l=center - width, u=center + width)
 
 
 def _walk(rng: np.random.Generator, count: int, length: float, width: float, turn: float) -> np.ndarray:

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from ismpc_jax._pytree import pytree_dataclass, replace, static_field
-from ismpc_jax.config import Solver
+from ismpc_jax.qp.settings import Settings
 from ismpc_jax.qp.problem import INFINITY, full_precision
 
 __all__ = ["DenseOperator", "factor", "row_steps", "ruiz_equilibration"]
@@ -135,7 +135,7 @@ def _factorize(P: Array, A: Array, rho: Array, sigma: float, linear_solver: str)
 
 
 @full_precision
-def factor(P: Array, A: Array, l: Array | None = None, u: Array | None = None, settings: Solver | None = None,
+def factor(P: Array, A: Array, l: Array | None = None, u: Array | None = None, settings: Settings | None = None,
            *, equality: Array | None = None) -> DenseOperator:
     """Scale the data (Ruiz) and factor the ADMM matrix once; reuse it with ``solve_factored``.
 
@@ -143,9 +143,9 @@ def factor(P: Array, A: Array, l: Array | None = None, u: Array | None = None, s
         P: (n, n) symmetric positive semidefinite cost matrix.
         A: (m, n) constraint matrix.
         l, u: (m,) bounds, used only to classify rows (equality rows get ρ_eq); or give ``equality`` (m,) bool.
-        settings: solver settings (``config.Solver``); defaults if None.
+        settings: solver settings (``qp.Settings``, the [solver] section of a config); defaults if None.
     """
-    settings = settings or Solver()
+    settings = settings or Settings()
     P, A = jnp.asarray(P), jnp.asarray(A)
     dtype = jnp.result_type(P, A, jnp.float32)
     P, A = P.astype(dtype), A.astype(dtype)

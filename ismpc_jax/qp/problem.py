@@ -47,6 +47,8 @@ class Status(enum.IntEnum):
     INVALID_INPUT = 6
     SKIPPED = 7  # not attempted: the caller marked the instance as already failed
     SOLVED_INACCURATE = 8  # iteration cap reached within 10× the tolerances (OSQP's "solved inaccurate")
+    PRIMAL_INFEASIBLE_INACCURATE = 9  # iteration cap reached with the primal infeasibility certificate met to 10× its tolerance
+    DUAL_INFEASIBLE_INACCURATE = 10  # iteration cap reached with the dual infeasibility certificate met to 10× its tolerance
 
 
 @pytree_dataclass

@@ -35,7 +35,7 @@ import numpy as np
 from jax import Array
 
 from ismpc_jax._pytree import pytree_dataclass, replace, static_field
-from ismpc_jax.config import Solver
+from ismpc_jax.qp.settings import Settings
 from ismpc_jax.qp.problem import full_precision
 
 __all__ = ["ZmpOperator", "DenseCostZmpOperator", "zmp_operator", "dense_cost_zmp_operator", "cumsum_eigenbasis"]
@@ -279,10 +279,10 @@ def _dense_cost_factor(Hs: Array, rho: Array, sigma: float, rho_eq_scale: float,
 
 
 @full_precision
-def dense_cost_zmp_operator(H: Array, delta: float, weights: Array | None, settings: Solver | None = None,
+def dense_cost_zmp_operator(H: Array, delta: float, weights: Array | None, settings: Settings | None = None,
                             coordinates: int = 2, angles: Array | None = None) -> DenseCostZmpOperator:
     """Factor the structured rows with a dense cost block H (C, C), the same for every coordinate."""
-    s = settings or Solver()
+    s = settings or Settings()
     H = jnp.asarray(H)
     dtype = jnp.result_type(H, jnp.float32)
     C, k = H.shape[-1], coordinates
@@ -306,7 +306,7 @@ def dense_cost_zmp_operator(H: Array, delta: float, weights: Array | None, setti
 
 
 @full_precision
-def zmp_operator(angles: Array, delta: float, weights: Array | None, settings: Solver | None = None,
+def zmp_operator(angles: Array, delta: float, weights: Array | None, settings: Settings | None = None,
                  cost0: Array | float = 1.0, cost1: Array | float = 0.0, coordinates: int = 2,
                  rho: Array | float | None = None) -> ZmpOperator:
     """Build the structured operator.
@@ -321,7 +321,7 @@ def zmp_operator(angles: Array, delta: float, weights: Array | None, settings: S
         rho: initial ρ on the ZMP rows (scaled space); default ``settings.rho``. May be traced
             (e.g. carried over from the previous MPC step).
     """
-    s = settings or Solver()
+    s = settings or Settings()
     angles = jnp.asarray(angles)
     dtype = jnp.result_type(angles, jnp.float32)
     C, k = angles.shape[-1], coordinates
