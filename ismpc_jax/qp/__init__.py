@@ -25,7 +25,7 @@ from jax import Array
 
 from ismpc_jax._pytree import replace as _replace
 from ismpc_jax.qp import admm, diff
-from ismpc_jax.qp.operators import DenseOperator, factor, ruiz_equilibration, row_steps
+from ismpc_jax.qp.operators import DenseOperator, Operator, StructuredOperator, factor, ruiz_equilibration, row_steps
 from ismpc_jax.qp.problem import (
     INFINITY,
     Solution,
@@ -33,6 +33,7 @@ from ismpc_jax.qp.problem import (
     WarmStart,
     check_shapes,
     check_values,
+    check_warm_start,
     full_precision,
     input_status,
     is_concrete,
@@ -44,6 +45,8 @@ __all__ = [
     "Solution",
     "Status",
     "WarmStart",
+    "Operator",
+    "StructuredOperator",
     "DenseOperator",
     "factor",
     "solve",
@@ -77,9 +80,9 @@ def _warm(warm: WarmStart | None, n: int, m: int, dtype) -> tuple[Array, Array, 
 
 
 @full_precision
-def solve_operator(op, q: Array, l: Array, u: Array, settings: Settings, warm_start: WarmStart | None = None,
+def solve_operator(op: Operator, q: Array, l: Array, u: Array, settings: Settings, warm_start: WarmStart | None = None,
                    status0: Array | None = None, return_operator: bool = False, shift: Array | None = None):
-    """Run ADMM on any operator (see ``operators.py``); unscaled in, unscaled out. Not differentiable.
+    """Run ADMM on any ``Operator`` (see ``operators.py``); unscaled in, unscaled out. Not differentiable.
 
     Args:
         shift: a reference point x_ref (n,). ADMM then runs on x' = x − x_ref (q' = q + P x_ref,
@@ -91,6 +94,7 @@ def solve_operator(op, q: Array, l: Array, u: Array, settings: Settings, warm_st
     """
     n = op.D.shape[0]
     m = op.E.shape[0]
+    check_warm_start(warm_start, n, m)
     dtype = q.dtype
     l, u = _clean_bounds(l, u)
     x0, z0, y0 = _warm(warm_start, n, m, dtype)
@@ -170,15 +174,18 @@ def solve(P: Array, q: Array, A: Array, l: Array, u: Array, settings: Settings |
           warm_start: WarmStart | tuple | None = None) -> Solution:
     """Solve one QP (dense P (n, n), A (m, n)); jit/vmap-able, differentiable in P, q, A, l, u.
 
-    Called eagerly, bad input raises ValueError (shapes, l > u, NaN, inf outside l/u, asymmetric P).
-    Under jit the same problems give ``Status.INVALID_INPUT`` and a zero solution.
+    Called eagerly, bad input raises ValueError (shapes, l > u, NaN, inf outside l/u, |P|, |q| or |A| entries
+    at or beyond ``INFINITY``, asymmetric P beyond ``symmetry_tolerance``). Under jit the same problems give
+    ``Status.INVALID_INPUT`` at iteration 0 and the warm start (zeros without one) as the solution. Shapes,
+    the warm start's included, are checked under jit too (they are static).
     """
     settings = settings or Settings()
-    check_shapes(P, q, A, l, u)
+    n, m = check_shapes(P, q, A, l, u)
     if is_concrete(P, q, A, l, u):
         check_values(P, q, A, l, u)
     if warm_start is not None and not isinstance(warm_start, WarmStart):
         warm_start = WarmStart(*warm_start)
+    check_warm_start(warm_start, n, m)  # shapes are static: checked under jit too
     return _solve_dense_diff(P, q, A, l, u, settings, warm_start)
 
 
@@ -192,7 +199,8 @@ def _solve_factored(op, q, l, u, settings, warm):
         settings = _replace(settings, adaptive_rho=False)
     dtype = op.D.dtype
     q, l, u = (jnp.asarray(v, dtype) for v in (q, l, u))
-    bad = ~jnp.all(jnp.isfinite(q)) | jnp.any(jnp.isnan(l)) | jnp.any(jnp.isnan(u)) | jnp.any(l > u)
+    bad = ~jnp.all(jnp.isfinite(q)) | jnp.any(jnp.abs(q) >= INFINITY) | jnp.any(jnp.isnan(l)) | jnp.any(jnp.isnan(u))
+    bad |= jnp.any(l > u)
     bad |= jnp.any(l == jnp.inf) | jnp.any(u == -jnp.inf)
     status0 = jnp.where(bad, Status.INVALID_INPUT, Status.UNSOLVED).astype(jnp.int32)
     q_ = jnp.where(bad, 0.0, q)
@@ -226,9 +234,9 @@ def _fbwd(res, g: Solution):
 _solve_factored_diff.defvjp(_ffwd, _fbwd)
 
 
-def solve_factored(op, q: Array, l: Array, u: Array, settings: Settings | None = None,
+def solve_factored(op: Operator, q: Array, l: Array, u: Array, settings: Settings | None = None,
                    warm_start: WarmStart | tuple | None = None) -> Solution:
-    """Solve with a factor from ``factor`` (or any operator with ``dense()``); differentiable in q, l, u.
+    """Solve with a factor from ``factor`` (or any ``Operator``); differentiable in q, l, u.
 
     The settings' ρ, σ and scaling must be those the factor was built with; ``factor`` stores them.
     """
@@ -241,4 +249,5 @@ def solve_factored(op, q: Array, l: Array, u: Array, settings: Settings | None =
         check_values(jnp.zeros((n, n)), q, jnp.zeros((m, n)), l, u)
     if warm_start is not None and not isinstance(warm_start, WarmStart):
         warm_start = WarmStart(*warm_start)
+    check_warm_start(warm_start, n, m)
     return _solve_factored_diff(op, q, l, u, settings, warm_start)

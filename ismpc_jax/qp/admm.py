@@ -28,7 +28,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from ismpc_jax.qp.settings import Settings
-from ismpc_jax.qp.operators import RHO_MAX, RHO_MIN
+from ismpc_jax.qp.operators import RHO_MAX, RHO_MIN, Operator
 from ismpc_jax.qp.problem import INFINITY, Status
 
 __all__ = ["Iterate", "run"]
@@ -128,8 +128,8 @@ def _finite(*arrays) -> Array:
     return jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in arrays]))
 
 
-def run(op, q: Array, l: Array, u: Array, settings: Settings, x0: Array, z0: Array, y0: Array,
-        status0: Array | None = None) -> tuple[Iterate, object]:
+def run(op: Operator, q: Array, l: Array, u: Array, settings: Settings, x0: Array, z0: Array, y0: Array,
+        status0: Array | None = None) -> tuple[Iterate, Operator]:
     """Iterate from scaled (x0, z0, y0) until a status is reached; returns the final iterate and operator."""
     dtype = q.dtype
     s = settings.resolve(dtype)  # "auto" tolerances for this dtype

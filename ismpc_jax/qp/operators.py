@@ -1,14 +1,17 @@
 """Linear-algebra back ends of the ADMM iteration.
 
 An operator holds the *scaled* problem data P̄ = c D P D, Ā = E A D, the per-row step ρ and
-a factorization of the ADMM matrix K = P̄ + σI + Āᵀ diag(ρ) Ā. The iteration in
-``admm.py`` only calls ``matvec`` (Āx), ``rmatvec`` (Āᵀy), ``pmatvec`` (P̄x) and
-``kkt_solve`` (K⁻¹r), so structured problems (IS-MPC's cumulative sums and shared factors)
-plug in with their own operator. An operator built outside ``jax.vmap`` and passed with
+a factorization of the ADMM matrix K = P̄ + σI + Āᵀ diag(ρ) Ā. ``Operator`` states what the
+iteration in ``admm.py`` and the solves use: ``matvec`` (Āx), ``rmatvec`` (Āᵀy), ``pmatvec``
+(P̄x), ``kkt_solve`` (K⁻¹r), ``with_rho`` (ρ adaptation), ``dense`` (implicit
+differentiation) and the scalings D, E, c, σ, ρ; so structured problems (IS-MPC's cumulative
+sums and shared factors) plug in with their own operator. An operator built outside ``jax.vmap`` and passed with
 ``in_axes=None`` is shared by the batch: its mat-vecs become matrix-matrix products.
 """
 
 from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
 
 import jax
 import jax.numpy as jnp
@@ -18,11 +21,63 @@ from ismpc_jax._pytree import pytree_dataclass, replace, static_field
 from ismpc_jax.qp.settings import Settings
 from ismpc_jax.qp.problem import INFINITY, full_precision
 
-__all__ = ["DenseOperator", "factor", "row_steps", "ruiz_equilibration"]
+__all__ = ["Operator", "StructuredOperator", "DenseOperator", "factor", "row_steps", "ruiz_equilibration"]
 
 # OSQP's limits on scaling factors and on ρ.
 _MIN_SCALING, _MAX_SCALING = 1e-4, 1e4
 RHO_MIN, RHO_MAX = 1e-6, 1e6
+
+
+@runtime_checkable
+class Operator(Protocol):
+    """A scaled QP ½x̄ᵀP̄x̄ + q̄ᵀx̄ s.t. l̄ ≤ Āx̄ ≤ ū (P̄ = c D P D, Ā = E A D) as the ADMM iteration uses it."""
+
+    @property
+    def D(self) -> Array:
+        """(n,) column scaling."""
+
+    @property
+    def E(self) -> Array:
+        """(m,) row scaling."""
+
+    @property
+    def c(self) -> Array:
+        """() cost scaling."""
+
+    @property
+    def sigma(self) -> float:
+        """Proximal weight σ (static)."""
+
+    @property
+    def rho(self) -> Array:
+        """(m,) per-row ADMM step ρ (scaled space)."""
+
+    def matvec(self, x: Array) -> Array:
+        """Āx: (n,) → (m,)."""
+
+    def rmatvec(self, y: Array) -> Array:
+        """Āᵀy: (m,) → (n,)."""
+
+    def pmatvec(self, x: Array) -> Array:
+        """P̄x: (n,) → (n,)."""
+
+    def kkt_solve(self, rhs: Array) -> Array:
+        """K⁻¹r with K = P̄ + σI + Āᵀ diag(ρ) Ā: (n,) → (n,)."""
+
+    def with_rho(self, rho: Array) -> "Operator":
+        """The same problem with a new per-row ρ (m,), refactored as needed (traceable)."""
+
+    def dense(self) -> tuple[Array, Array]:
+        """Unscaled dense (P (n, n), A (m, n)), for implicit differentiation."""
+
+
+@runtime_checkable
+class StructuredOperator(Operator, Protocol):
+    """An IS-MPC operator (``structured``, ``bordered``): one ρ on its ZMP rows, which a receding-horizon loop carries."""
+
+    @property
+    def step(self) -> Array:
+        """() ρ on the ZMP rows (scaled space); the other rows keep fixed ratios to it."""
 
 
 def _limit(norms: Array) -> Array:

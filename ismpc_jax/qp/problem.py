@@ -12,8 +12,8 @@ from jax import Array
 
 from ismpc_jax._pytree import pytree_dataclass
 
-__all__ = ["Status", "Solution", "WarmStart", "INFINITY", "check_shapes", "check_values", "input_status", "is_concrete",
-           "full_precision"]
+__all__ = ["Status", "Solution", "WarmStart", "INFINITY", "check_shapes", "check_warm_start", "check_values", "input_status",
+           "is_concrete", "full_precision", "symmetry_tolerance"]
 
 def full_precision(fn):
     """Trace ``fn`` with full-precision matrix products.
@@ -31,8 +31,13 @@ def full_precision(fn):
     return wrapped
 
 
-# Bounds at or beyond this magnitude are infinite (as in OSQP).
+# Bounds at or beyond this magnitude are infinite (as in OSQP); entries of P, q and A must stay below it.
 INFINITY = 1e20
+
+
+def symmetry_tolerance(dtype) -> float:
+    """Largest accepted |P − Pᵀ| relative to max(1, |P|): 1e-8, or 1000 rounding units where the dtype is coarser."""
+    return max(1e-8, 1000 * float(np.finfo(np.dtype(dtype)).eps))
 
 
 class Status(enum.IntEnum):
@@ -97,14 +102,29 @@ def check_shapes(P, q, A, l, u) -> tuple[int, int]:
     return n, m
 
 
+def check_warm_start(warm, n: int, m: int) -> None:
+    """Raise ValueError naming the argument unless warm.x is (n,) and warm.z, warm.y are (m,) (None allowed)."""
+    if warm is None:
+        return
+    for name, v, size in (("x", warm.x, n), ("z", warm.z, m), ("y", warm.y, m)):
+        if v is not None and tuple(jnp.shape(v)) != (size,):
+            what = "n" if name == "x" else "m"
+            raise ValueError(f"warm_start.{name} has shape {list(jnp.shape(v))}; expected [{size}] ({what} = {size})")
+
+
 def check_values(P, q, A, l, u) -> None:
-    """Eager checks: finite P, q, A; l ≤ u; no NaN bounds; P symmetric. Raises ValueError."""
+    """Eager checks: finite P, q, A below INFINITY in magnitude; l ≤ u; no NaN bounds; P symmetric. Raises ValueError."""
     for name, v in (("P", P), ("q", q), ("A", A)):
         arr = np.asarray(v)
         if not np.all(np.isfinite(arr)):
             idx = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
             where = f"[{', '.join(map(str, idx))}]"
             raise ValueError(f"{name}{where} = {arr[idx]}: must be finite (only l and u may be ±inf)")
+        if np.any(np.abs(arr) >= INFINITY):
+            idx = tuple(int(i) for i in np.argwhere(np.abs(arr) >= INFINITY)[0])
+            where = f"[{', '.join(map(str, idx))}]"
+            raise ValueError(f"{name}{where} = {arr[idx]:g}: must be below {INFINITY:g} in magnitude (qp.INFINITY; "
+                             f"rescale the problem)")
     lo, hi = np.asarray(l), np.asarray(u)
     for name, arr in (("l", lo), ("u", hi)):
         if np.any(np.isnan(arr)):
@@ -120,14 +140,22 @@ def check_values(P, q, A, l, u) -> None:
         i = int(np.argwhere(lo > hi)[0][0])
         raise ValueError(f"row {i}: l[{i}] = {lo[i]} > u[{i}] = {hi[i]}; need l <= u on every row")
     p = np.asarray(P)
-    scale = max(1.0, float(np.max(np.abs(p)))) if p.size else 1.0
-    if p.size and np.max(np.abs(p - p.T)) > 1e-8 * scale:
-        raise ValueError("P must be symmetric (P = Pᵀ)")
+    if p.size:
+        scale = max(1.0, float(np.max(np.abs(p))))
+        gap = float(np.max(np.abs(p - p.T)))
+        tol = symmetry_tolerance(np.result_type(p.dtype, np.float32))
+        if gap > tol * scale:
+            raise ValueError(f"P must be symmetric (P = Pᵀ): max |P − Pᵀ| = {gap:g} > {tol:g} · max(1, max |P|)")
 
 
 def input_status(P, q, A, l, u) -> Array:
     """Traced counterpart of ``check_values``: INVALID_INPUT where inputs break the rules, else UNSOLVED."""
     bad = ~jnp.all(jnp.isfinite(P)) | ~jnp.all(jnp.isfinite(q)) | ~jnp.all(jnp.isfinite(A))
+    bad |= jnp.any(jnp.abs(P) >= INFINITY) | jnp.any(jnp.abs(q) >= INFINITY)
+    bad |= jnp.any(jnp.abs(A) >= INFINITY)
     bad |= jnp.any(jnp.isnan(l)) | jnp.any(jnp.isnan(u)) | jnp.any(l > u)
     bad |= jnp.any(l == jnp.inf) | jnp.any(u == -jnp.inf)
+    if P.size:  # a cheap symmetry check: the ADMM iteration would otherwise run to the cap on an asymmetric P
+        scale = jnp.maximum(1.0, jnp.max(jnp.abs(P)))
+        bad |= jnp.max(jnp.abs(P - P.T)) > symmetry_tolerance(P.dtype) * scale
     return jnp.where(bad, Status.INVALID_INPUT, Status.UNSOLVED).astype(jnp.int32)

@@ -1,4 +1,4 @@
-"""Structured operator for IS-MPC QPs in the ZMP velocities (DESIGN.md, "The QP's structure").
+"""Structured operator for IS-MPC QPs in the ZMP velocities (docs/architecture.md, "The QP's structure").
 
 Decision variables: u = (U_0, …, U_{k−1}), U_c ∈ R^C the ZMP velocities of coordinate c over
 the control horizon (k = 2 on flat ground, 3 with the vertical ZMP of Ch. 8).
