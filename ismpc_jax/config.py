@@ -21,7 +21,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ismpc_jax._pytree import field, is_static, pytree_dataclass, static_field
-from ismpc_jax.errors import ConfigError
+from ismpc_jax.errors import ConfigError  # defined there so that qp.settings raises it without importing config
 from ismpc_jax.qp.settings import Settings as Solver  # the [solver] section: the QP solver's own settings
 
 __all__ = [
@@ -50,9 +50,6 @@ __all__ = [
     "stack",
     "cast",
 ]
-
-
-# ConfigError lives in ``errors`` so that ``qp.settings`` (the [solver] section) raises it without importing config
 
 
 # --------------------------------------------------------------------------------------

@@ -33,7 +33,7 @@ def obj(prob, x):
     return 0.5 * x @ prob["P"] @ x + prob["q"] @ x
 
 
-def batch(probs):
+def stack_problems(probs):
     return {k: np.stack([p[k] for p in probs]) for k in "PqAlu"}
 
 

@@ -8,7 +8,7 @@ import pytest
 from ismpc_jax import qp
 from ismpc_jax.qp import families, structured
 from ismpc_jax.qp.problem import Status
-from qp_helpers import batch, check_against_osqp, infeasible_dense, osqp_reference, solve_all
+from qp_helpers import check_against_osqp, infeasible_dense, osqp_reference, solve_all, stack_problems
 
 
 FAMILIES = [
@@ -69,7 +69,7 @@ def test_vmap_equals_loop_and_one_infeasible_instance_leaves_others_correct():
     probs = [families.dense(rng, 10, 14) for _ in range(6)]
     probs[3] = infeasible_dense(rng, 10, 14)
     settings = qp.Settings(eps_abs=1e-8, eps_rel=1e-8, max_iter=20000)
-    batch = batch(probs)
+    batch = stack_problems(probs)
     sols = jax.vmap(lambda P, q, A, l, u: qp.solve(P, q, A, l, u, settings))(*(batch[k] for k in "PqAlu"))
     for i, prob in enumerate(probs):
         one = qp.solve(*(prob[k] for k in "PqAlu"), settings)
