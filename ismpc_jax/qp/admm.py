@@ -15,8 +15,9 @@ or DUAL_INFEASIBLE_INACCURATE when a certificate is met to 10× its tolerance (t
 nearly infeasible problem is never reported solved), else SOLVED_INACCURATE within 10× the
 residual tolerances, else MAX_ITER. Under ``vmap`` each instance stops on its own: JAX's
 batched while-loop keeps a finished instance's carry unchanged, but runs until the slowest
-instance stops; ``Settings.inaccurate_after`` (off by default) lets an instance stop with its
-cap verdict from that iteration on instead of only at the cap.
+instance stops; ``Settings.inaccurate_after`` (off by default) lets an instance stop as
+SOLVED_INACCURATE from that iteration on instead of only at the cap (not one whose
+infeasibility certificate is almost met: that one iterates on).
 """
 
 from __future__ import annotations
@@ -170,9 +171,11 @@ def run(op: Operator, q: Array, l: Array, u: Array, settings: Settings, x0: Arra
                  jnp.where(close, Status.SOLVED_INACCURATE, Status.MAX_ITER))).astype(jnp.int32)
         undecided = Status.UNSOLVED
         if s.inaccurate_after:
-            # early acceptance: what the cap would return, sooner (a batch stops waiting on its slowest instance)
-            undecided = jnp.where((at_cap != Status.MAX_ITER) & (it.iterations + k >= s.inaccurate_after), at_cap,
-                                  Status.UNSOLVED)
+            # early acceptance of an inaccurate solution (a batch stops waiting on its slowest instance); an almost-met
+            # certificate is not accepted early: this early it is weak evidence (it stopped feasible float32 IS-MPC
+            # QPs), so such an instance iterates on to a strict certificate, a solution or the cap
+            undecided = jnp.where((at_cap == Status.SOLVED_INACCURATE) & (it.iterations + k >= s.inaccurate_after),
+                                  Status.SOLVED_INACCURATE, Status.UNSOLVED)
         status = jnp.where(~finite, Status.NON_FINITE,
                  jnp.where(solved, Status.SOLVED,
                  jnp.where(p_inf, Status.PRIMAL_INFEASIBLE,
