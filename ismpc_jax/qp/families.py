@@ -1,4 +1,4 @@
-"""Random QP families for tests and benchmarks (NumPy, float64): dense, equality-only, IS-MPC-shaped.
+"""Random QP families for tests and benchmarks (NumPy, float64): dense, equality-only, infeasible, IS-MPC-shaped.
 
 Each generator returns ``dict(P=..., q=..., A=..., l=..., u=...)``. The IS-MPC-shaped family
 mirrors the condensed IS-MPC QP in the ZMP velocities: rotated cumulative-sum ZMP rows
