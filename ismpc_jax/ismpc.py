@@ -335,7 +335,7 @@ def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array
     failed = state.failed | ~ok
     newly = failed & ~state.failed
     keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(failed, b, a), new, old)  # noqa: E731
-    rho = op_final.step if hasattr(op_final, "step") else state.rho
+    rho = op_final.step  # every scheme's operator is a qp.StructuredOperator: its adapted ρ
     nxt = MpcState(
         keep(new_lip, state.lip), keep(new_gait, state.gait), t_next,  # time runs on; the rest freezes
         keep(sol.x, state.warm_x), keep(warm_y, state.warm_y), keep(jnp.asarray(rho, state.rho.dtype), state.rho),
@@ -348,7 +348,9 @@ def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array
     out = StepOutput(
         t, scheme.com(cfg, state.lip), state.lip[:, 1], state.lip[:, 2],
         applied, lip.unstable_component(state.lip, model.eta), sol.status, sol.iterations,
-        jnp.where(jnp.isfinite(sol.primal_residual), sol.primal_residual, FILL["primal_residual"]).astype(dtype),
+        # no residual was computed for a skipped or refused QP (qp fills 0 there): say so with FILL's −1
+        jnp.where(jnp.isfinite(sol.primal_residual) & (sol.status != Status.SKIPPED) & ~refused, sol.primal_residual,
+                  FILL["primal_residual"]).astype(dtype),
         plan.pose[0], plan.side[0], plan.pose[1], swing, tl.center[0], tl.angle[0], tl.half_size[0], failed,
         w, w_used, prediction, violation.astype(dtype),
     )

@@ -3,6 +3,7 @@
 import json
 import os
 import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -46,14 +47,22 @@ def test_resume_refuses_other_sweeps_edited_folders_and_live_locks(tmp_path):
     sweep.run(toy_spec(1), tmp_path / "a", progress=False, plots=False, max_chunks=1)
     with pytest.raises(SweepError, match=r"holds another sweep .* Choose a new --out"):
         sweep.run(toy_spec(2), tmp_path / "a", progress=False)
-    sleeper = subprocess.Popen(["sleep", "60"])
+    # a live holder: another process with the folder's lock.json flock'ed (a pid written by hand is no lock)
+    holder = subprocess.Popen([sys.executable, "-c",
+                               "import fcntl, os, sys, time\n"
+                               "fd = os.open(sys.argv[1], os.O_RDWR | os.O_CREAT)\n"
+                               "fcntl.flock(fd, fcntl.LOCK_EX)\n"
+                               "os.write(fd, ('{\"pid\": %d, \"host\": \"h\", \"since\": \"t\"}' % os.getpid()).encode())\n"
+                               "print('ready', flush=True)\n"
+                               "time.sleep(60)\n", str(tmp_path / "a" / "lock.json")], stdout=subprocess.PIPE, text=True)
     try:
-        (tmp_path / "a" / "lock.json").write_text(json.dumps({"pid": sleeper.pid, "host": os.uname().nodename}))
-        with pytest.raises(SweepError, match=f"in use by process {sleeper.pid}"):
+        assert holder.stdout.readline().strip() == "ready"
+        with pytest.raises(SweepError, match=f"is being written by pid {holder.pid}"):
             sweep.resume(tmp_path / "a", progress=False)
     finally:
-        sleeper.kill()
-        sleeper.wait()
+        holder.kill()
+        holder.wait()
+        holder.stdout.close()
     assert sweep.resume(tmp_path / "a", progress=False, plots=False).complete  # the dead holder's lock is taken over
     text = (tmp_path / "a" / "sweep.toml").read_text()
     (tmp_path / "a" / "sweep.toml").write_text(text.replace("seed = 1", "seed = 5"))
