@@ -13,9 +13,12 @@
   by gradient (``ismpc_jax.tune``; float64) and writes config.toml, tune.toml, history.npz,
   summary.json, tune.md and tune.png under DIR (default results/<config stem>).
 
-Only what the user passes is overridden (``--duration`` sets ``simulation.duration``). Exit status: 0
-when the gait stays feasible, 1 when its QP fails during the run, 2 for a bad config or bad
-arguments (one line ``ismpc: error: ...``).
+Only what the user passes is overridden (``--duration`` sets ``simulation.duration``). A config is a
+file or a preset name (``ismpc walk --config nao``). Before anything is traced, the run's memory is
+estimated (``ismpc_jax.memory``) and refused above the limit. Every error is one line
+``ismpc: error: ...`` with its own exit status (``ismpc_jax.exit_codes``, printed by ``--help``):
+0 ok, 1 the gait's QP failed during the run (the results are written), 2 usage or config error,
+3 output error, 4 memory, 5 damaged results folder, 6 missing system facility, 70 a bug (traceback).
 """
 
 from __future__ import annotations
@@ -24,6 +27,9 @@ import argparse
 import sys
 import time
 from pathlib import Path
+
+from ismpc_jax.exit_codes import EPILOG, ExitCode, HelpFormatter, OutputError, add_memory_limit, prepare_output, subcommand
+from ismpc_jax.exit_codes import run as run_command
 
 __all__ = ["main", "build_parser", "walk", "summary"]
 
@@ -58,19 +64,26 @@ def summary(data, cfg, timing: dict[str, float], source: str) -> str:
     return "\n".join(lines)
 
 
-def walk(cfg, out: Path, source: str, dtype: str | None = None) -> int:
-    """Run the closed loop of ``cfg``, write the results under ``out`` and print a summary. Returns the exit status."""
+def walk(cfg, out: Path, source: str, dtype: str | None = None, memory_limit: float | None = None) -> int:
+    """Run the closed loop of ``cfg``, write the results under ``out`` and print a summary. Returns the exit status.
+
+    Before tracing: the config's eager checks, the memory estimate against ``memory_limit`` [GiB] (default:
+    ``memory.limit_bytes``) and the output folder; each raises an error the CLI maps to its exit code.
+    """
     import jax
     import numpy as np
 
-    from ismpc_jax import config, ismpc, plots
+    from ismpc_jax import config, ismpc, memory, plots
 
     if dtype == "float64":
         jax.config.update("jax_enable_x64", True)
     ismpc.validate(cfg)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "config.toml").write_text(config.to_toml(cfg))
+    memory.check(cfg, batch=1, itemsize=np.dtype(dtype or jax.numpy.zeros(()).dtype).itemsize, limit_gib=memory_limit)
+    out = prepare_output(out)
+    try:
+        (out / "config.toml").write_text(config.to_toml(cfg))
+    except OSError as exc:
+        raise OutputError(f"--out {out}: cannot write config.toml ({exc.strerror or exc})") from None
     t0 = time.perf_counter()
     compiled = jax.jit(lambda c: ismpc.simulate(c, dtype=dtype)).lower(cfg).compile()
     t1 = time.perf_counter()
@@ -84,7 +97,7 @@ def walk(cfg, out: Path, source: str, dtype: str | None = None) -> int:
     plots.save(plots.time_series(data, cfg, title=f"{source}: ZMP and CoM against the ZMP constraint"), out / "time_series.png")
     print(summary(data, cfg, {"compile_s": t1 - t0, "run_s": t2 - t1}, source))
     print(f"  wrote {out}/{{walk.npz, config.toml, top_view.png, time_series.png}}")
-    return 0 if int(data["failed_step"]) < 0 else 1
+    return ExitCode.OK if int(data["failed_step"]) < 0 else ExitCode.RUN_FAILED
 
 
 def _overrides(args: argparse.Namespace) -> dict:
@@ -97,12 +110,12 @@ def _overrides(args: argparse.Namespace) -> dict:
 def _walk(args: argparse.Namespace) -> int:
     from ismpc_jax import config
 
-    cfg = config.load(args.config)
+    cfg = config.load(args.config)  # a file, or a preset name
     changes = _overrides(args)
     if changes:
         cfg = config.override(cfg, changes)
     out = args.out if args.out is not None else Path("results") / Path(args.config).stem
-    return walk(cfg, out, str(args.config), args.dtype)
+    return walk(cfg, out, str(args.config), args.dtype, args.memory_limit)
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -113,7 +126,7 @@ def _demo(args: argparse.Namespace) -> int:
     if changes:
         cfg = config.override(cfg, changes)
     out = args.out if args.out is not None else Path("results") / "demo"
-    return walk(cfg, out, "demo (preset hrp4)", args.dtype)
+    return walk(cfg, out, "demo (preset hrp4)", args.dtype, args.memory_limit)
 
 
 def _tune(args: argparse.Namespace) -> int:
@@ -124,12 +137,14 @@ def _tune(args: argparse.Namespace) -> int:
     jax.config.update("jax_enable_x64", True)  # the implicit gradients are checked in float64
     from ismpc_jax import tune
 
-    spec = tune.load_spec(args.config)
+    from ismpc_jax import config
+
+    spec = tune.load_spec(config.find_config(args.config, "tune"))  # a file, or a shipped tune spec's name
     changes = {k: getattr(args, k) for k in ("steps", "batch", "seed") if getattr(args, k) is not None}
     if changes:
         spec = dataclasses.replace(spec, **changes)
         tune._check(spec)
-    out = args.out if args.out is not None else Path("results") / Path(args.config).stem
+    out = prepare_output(args.out if args.out is not None else Path("results") / Path(args.config).stem)
 
     def progress(step, hist):
         if not args.quiet:
@@ -149,22 +164,26 @@ def _common_options(p: argparse.ArgumentParser, default_out: str) -> None:
     p.add_argument("--out", type=Path, default=None, metavar="DIR", help=f"output directory (default {default_out})")
     p.add_argument("--dtype", choices=("float32", "float64"), default=None,
                    help="floating dtype of the run (default: JAX's, float32 unless x64 is enabled)")
+    add_memory_limit(p)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="ismpc", description="Intrinsically Stable MPC gait generation in JAX")
+    parser = argparse.ArgumentParser(prog="ismpc", description="Intrinsically Stable MPC gait generation in JAX",
+                                     epilog=EPILOG, formatter_class=HelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
-    walk_p = sub.add_parser("walk", help="run the closed loop of a config file and write trajectories, config and plots")
-    walk_p.add_argument("--config", required=True, metavar="FILE", help="TOML config (may extend a preset)")
+    walk_p = subcommand(sub, "walk", help="run the closed loop of a config file and write trajectories, config and plots")
+    walk_p.add_argument("--config", required=True, metavar="FILE|PRESET",
+                        help="TOML config (may extend a preset), or a preset name: " + ", ".join(_preset_names()))
     _common_options(walk_p, "results/<config stem>")
     walk_p.set_defaults(func=_walk)
-    demo = sub.add_parser("demo", help="run the main job on the embedded default configuration (HRP-4 L-walk)")
+    demo = subcommand(sub, "demo", help="run the main job on the embedded default configuration (HRP-4 L-walk)")
     _common_options(demo, "results/demo")
     demo.set_defaults(func=_demo)
-    tune_p = sub.add_parser("tune", help="tune the ZMP restriction slope r by gradient (optax) over sampled disturbances",
-                            description="Minimize the slack surrogate of ismpc_jax.tune over a seeded batch of "
-                                        "disturbances of the class (7.1)/(7.2); report r against Prop. 7.")
-    tune_p.add_argument("config", metavar="CONFIG", help="tune TOML (e.g. configs/tune_restriction_slope.toml)")
+    tune_p = subcommand(sub, "tune", help="tune the ZMP restriction slope r by gradient (optax) over sampled disturbances",
+                        description="Minimize the slack surrogate of ismpc_jax.tune over a seeded batch of "
+                                    "disturbances of the class (7.1)/(7.2); report r against Prop. 7.")
+    tune_p.add_argument("config", metavar="CONFIG",
+                        help="tune TOML, or the name of a shipped one: " + ", ".join(_preset_names("tune")))
     tune_p.add_argument("--out", type=Path, default=None, metavar="DIR", help="output directory (default results/<stem>)")
     tune_p.add_argument("--steps", type=int, default=None, help="Adam iterations (overrides [tune] steps)")
     tune_p.add_argument("--batch", type=int, default=None, help="disturbance draws (overrides [tune] batch)")
@@ -180,23 +199,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _preset_names(kind: str = "") -> list[str]:
+    from ismpc_jax import config
+
+    return config.preset_names(kind)
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Parse ``argv`` and run the sub-command; returns its exit status (``exit_codes.ExitCode``)."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except Exception as exc:  # noqa: BLE001 - the CLI reports errors in one line
-        from ismpc_jax.config import ConfigError
-
-        render_error = ()
-        if getattr(args, "command", None) == "render":
-            from ismpc_jax.sim.render import RenderError  # no GL backend: the message names OSMesa/EGL
-
-            render_error = (RenderError,)
-        if isinstance(exc, (ConfigError, FileNotFoundError, ValueError) + render_error):
-            print(f"ismpc: error: {exc}", file=sys.stderr)
-            return 2
-        raise
+    return run_command(lambda: args.func(args))
 
 
 if __name__ == "__main__":

@@ -9,6 +9,8 @@ user input, before anything is traced; the error names the field, the value and 
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import copy
 import dataclasses
 import difflib
@@ -41,6 +43,11 @@ __all__ = [
     "loads",
     "preset",
     "preset_names",
+    "preset_path",
+    "find_config",
+    "read_toml",
+    "check_footstep_capacity",
+    "PRESET_KINDS",
     "from_dict",
     "to_dict",
     "to_toml",
@@ -52,6 +59,11 @@ __all__ = [
 
 class ConfigError(ValueError):
     """Invalid configuration value: the message names the field, the value and the rule."""
+
+
+# True while ``override(..., batch=True)`` builds sections whose fields carry one leading batch axis
+_BATCHED: contextvars.ContextVar[bool] = contextvars.ContextVar("ismpc_config_batched", default=False)
+_SCALAR_TYPES = ("float", "int")  # annotations of the fields that hold one number
 
 
 # --------------------------------------------------------------------------------------
@@ -187,6 +199,8 @@ class _Section:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
+            if f.type in _SCALAR_TYPES:
+                self._check_scalar(f, value)
             if isinstance(value, (list, tuple)) and not is_static(f):
                 value = np.asarray(value, dtype=float)
                 object.__setattr__(self, f.name, value)
@@ -202,6 +216,19 @@ class _Section:
                     raise ConfigError(f"{self.section}.{f.name} = {_show(value)}: {msg}")
         self._check()
 
+    def _check_scalar(self, f: dataclasses.Field, value: Any) -> None:
+        """A field of one number given a list: rejected (a batch is built with ``stack``, not by lists)."""
+        if isinstance(value, (str, bool)) or _concrete(value) is None and not isinstance(value, (list, tuple)):
+            return
+        try:
+            ndim = np.ndim(value)
+        except Exception:  # noqa: BLE001 - ragged lists
+            ndim = 2
+        allowed = 1 if (_BATCHED.get() and not is_static(f)) else 0
+        if ndim > allowed:
+            raise ConfigError(f"{self.section}.{f.name} = {_show(value)}: must be a single number, not a list "
+                              f"(to run several values, batch configs with config.stack or sweep over the field)")
+
     def _check(self) -> None:
         """Cross-field rules of this section."""
 
@@ -210,6 +237,8 @@ class _Section:
 
 
 def _show(value: Any) -> str:
+    if isinstance(value, (bool, np.bool_)):
+        return "true" if value else "false"  # as TOML spells it
     if isinstance(value, np.ndarray):
         return np.array2string(value, separator=", ", threshold=8)
     return repr(value)
@@ -503,6 +532,11 @@ class Terrain(_Section):
     goal_radius: float = _traced(0.5, positive, "goal region radius [m]")
     max_iterations: int = _static(5000, positive_int, "planner iteration cap i_max")
 
+    def _check(self) -> None:
+        _refuse_unimplemented(self, "uneven ground (Ch. 8: 3D LIP, box ZMP constraint, footstep tree planner)",
+                              "the ground is flat; a constant ground inclination enters as a disturbance "
+                              "(disturbance.slope_angle, disturbance.slope_heading, Sect. 7.4)")
+
 
 @pytree_dataclass
 class TwoMass(_Section):
@@ -513,6 +547,25 @@ class TwoMass(_Section):
     secondary_mass_fraction: float = _traced(0.3, unit_closed, "m / (m + M)")
     velocity_gain: float = _traced(10.0, nonnegative, "k_v on (ẋ_M - v_x)²")
     swing_apex: float = _traced(0.02, nonnegative, "z_m^max [m]")
+
+    def _check(self) -> None:
+        _refuse_unimplemented(self, "the two-mass model (Ch. 9)",
+                              "the model is the LIP of one mass at the constant height robot.com_height; "
+                              "the swing foot's height is gait.step_height")
+
+
+def _refuse_unimplemented(section: _Section, feature: str, instead: str) -> None:
+    """A section of a chapter not implemented yet: only its defaults (enabled = false) are accepted."""
+    for f in dataclasses.fields(section):
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
+        value = getattr(section, f.name)
+        arr, ref = _concrete(value), _concrete(default)
+        same = value == default if isinstance(default, (str, bool)) else (
+            arr is None or (arr.shape == np.shape(ref) and np.array_equal(arr, ref)))
+        if not same:
+            raise ConfigError(f"{section.section}.{f.name} = {_show(value)}: {feature} is not implemented yet, so "
+                              f"[{section.section}] would change nothing; {instead}. Remove [{section.section}] "
+                              f"(or keep its defaults, enabled = false)")
 
 
 _SECTIONS: dict[str, type] = {
@@ -572,13 +625,35 @@ class Config:
                 raise ConfigError(f"gait.cruise_step_duration = {_show(g.cruise_step_duration)}: must be >= mpc.sampling_time = {d}")
         if self.simulation.duration < d - 1e-12:
             raise ConfigError(f"simulation.duration = {self.simulation.duration!r}: must be >= mpc.sampling_time = {d}")
-        needed = self.footsteps_in_preview()
-        if needed is not None and needed > m.max_footsteps:
+        duration, period = self.simulation.duration, m.period
+        if not _is_multiple(duration, period):
+            below = math.floor(duration / period) * period
             raise ConfigError(
-                f"mpc.max_footsteps = {m.max_footsteps}: too small, a preview horizon of {m.preview_horizon} s "
-                f"can hold {needed} footsteps (current support, previous swing origin and the steps that start "
-                f"in T_p) with the shortest step of this config; set it to >= {needed}"
-            )
+                f"simulation.duration = {duration!r}: must be a whole number of MPC periods of {period:g} s "
+                f"({'mpc.resolve_period' if m.resolve_period > 0 else 'mpc.sampling_time'}); the nearest valid "
+                f"durations are {_round_g(below)} and {_round_g(below + period)} s")
+        check_footstep_capacity(self)
+
+    def speed_limit(self) -> float | None:
+        """Largest reference speed [m/s] whose shortest step (5.1) leaves mpc.max_footsteps enough for T_p.
+
+        None with traced values or fixed timing (the speed does not change the steps then); +inf when no
+        speed is too fast.
+        """
+        g, m = self.gait, self.mpc
+        vals = [_concrete(v) for v in (g.cruise_step_duration, g.cruise_velocity, g.timing_alpha)]
+        if g.timing != "rule" or any(v is None for v in vals):
+            return None
+        if m.max_footsteps <= 2:
+            return 0.0
+        t_bar, v_bar, alpha = (float(np.min(v)) for v in vals)
+        # ceil(T_p / T_s) + 2 <= M  ⇔  T_s >= T_p / (M − 2), with T_s rounded to δ (footsteps_in_preview)
+        d = m.sampling_time
+        samples = math.ceil(m.preview_horizon / (m.max_footsteps - 2) / d - 1e-9)
+        shortest_allowed = (samples - 0.5) * d  # the shortest T_s that rounds to `samples` samples
+        if shortest_allowed <= 0:
+            return math.inf
+        return max(0.0, t_bar * (alpha + v_bar) / shortest_allowed - alpha)
 
     def shortest_step(self) -> float | None:
         """Shortest step duration [s] this config can produce, or None when traced."""
@@ -602,6 +677,38 @@ class Config:
         d = self.mpc.sampling_time
         shortest = max(d, round(shortest / d) * d)
         return int(math.ceil(self.mpc.preview_horizon / shortest - 1e-9)) + 2
+
+
+def _round_g(x: float) -> str:
+    return f"{round(x, 9):g}"
+
+
+def check_footstep_capacity(cfg: Config) -> None:
+    """mpc.max_footsteps must hold the footsteps of the preview; when the reference speed causes the
+    shortage (the timing rule (5.1) shortens the steps), the error names the reference velocity first."""
+    m = cfg.mpc
+    needed = cfg.footsteps_in_preview()
+    if needed is None or needed <= m.max_footsteps:
+        return
+    ref = cfg.reference
+    speeds = np.hypot(np.asarray(ref.vx, float), np.asarray(ref.vy, float))
+    limit = cfg.speed_limit()
+    cruise = _concrete(cfg.gait.cruise_velocity)
+    if limit is not None and np.max(speeds) > max(limit, float(np.min(cruise))):
+        name = "vx" if np.max(np.abs(np.asarray(ref.vx, float))) >= np.max(np.abs(np.asarray(ref.vy, float))) else "vy"
+        kinematic = float(np.min(_concrete(cfg.gait.kinematic_box_x))) / 2
+        raise ConfigError(
+            f"reference.{name} = {_show(getattr(ref, name))}: a reference speed of {float(np.max(speeds)):.6g} m/s is "
+            f"too fast for this gait: the timing rule (5.1) makes its steps {cfg.shortest_step():.4g} s long, so the "
+            f"preview horizon of {m.preview_horizon:g} s holds {needed} footsteps and mpc.max_footsteps = "
+            f"{m.max_footsteps} allows at most {limit:.4g} m/s (raise mpc.max_footsteps to {needed} to keep this "
+            f"speed). Note that the kinematic constraint (5.3) lets a footstep advance at most "
+            f"gait.kinematic_box_x / 2 = {kinematic:.4g} m per step.")
+    raise ConfigError(
+        f"mpc.max_footsteps = {m.max_footsteps}: too small, a preview horizon of {m.preview_horizon} s "
+        f"can hold {needed} footsteps (current support, previous swing origin and the steps that start "
+        f"in T_p) with the shortest step of this config; set it to >= {needed}"
+    )
 
 
 # --------------------------------------------------------------------------------------
@@ -711,19 +818,43 @@ def _resolve(data: dict, origin: Path | None, seen: tuple[str, ...] = ()) -> dic
     if parent in seen:
         raise ConfigError(f"extends = {parent!r}: circular chain {' -> '.join(seen + (parent,))}")
     if parent in preset_names():
-        parent_data = tomllib.loads(_preset_text(parent))
-        parent_origin = None
+        parent_origin = preset_path(parent)
     else:
         path = Path(parent)
         if not path.is_absolute() and origin is not None:
             path = origin.parent / path
         if not path.exists():
             raise ConfigError(f"extends = {parent!r}: neither a preset ({', '.join(preset_names())}) nor an existing file")
-        parent_data = tomllib.loads(path.read_text())
+        if not path.is_file():
+            raise ConfigError(f"extends = {parent!r}: {path} is a folder, not a TOML file")
         parent_origin = path
+    try:
+        parent_data = read_toml(parent_origin)
+    except ConfigError as exc:
+        raise ConfigError(f"extends = {parent!r}: {exc}") from None
     parent_data = _resolve(parent_data, parent_origin, seen + (parent,))
     child = {k: v for k, v in data.items() if k != "extends"}
     return _deep_merge({k: v for k, v in parent_data.items() if k != "extends"}, child)
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """The tables of a TOML file; any failure (missing, unreadable, not UTF-8, bad TOML) is a ConfigError
+    naming the file, and the line where the parser gives one."""
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the file ({exc.strerror or exc})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise ConfigError(f"{path}: not UTF-8 text (byte {raw[exc.start]:#04x} at line {line}); "
+                          "save the file as UTF-8") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:  # its message ends with "(at line L, column C)"
+        raise ConfigError(f"{path}: invalid TOML: {exc}") from None
 
 
 def loads(text: str, *, origin: Path | None = None) -> Config:
@@ -737,43 +868,93 @@ def loads(text: str, *, origin: Path | None = None) -> Config:
 
 
 def load(path: str | Path) -> Config:
-    """Load and validate a TOML config file."""
-    path = Path(path)
-    if not path.exists():
-        raise ConfigError(f"config file {str(path)!r} does not exist")
+    """Load and validate a TOML config file, or a preset given by name (``load("nao")``)."""
+    path = find_config(path)
+    data = read_toml(path)
     try:
-        return loads(path.read_text(), origin=path)
+        return from_dict(_resolve(data, path))
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
 
 
-def preset_names() -> list[str]:
-    """Names of the presets embedded in the package."""
-    folder = resources.files("ismpc_jax") / "presets"
+_PRESETS = "presets"  # package folder of the shipped configs: robots at the top, mjx/, sweeps/, tune/ below
+PRESET_KINDS = ("", "mjx", "sweeps", "tune")
+
+
+def preset_names(kind: str = "") -> list[str]:
+    """Names of the presets shipped in the package: core configs (``kind = ""``), or those of
+    ``"mjx"`` experiments, ``"sweeps"`` specs or ``"tune"`` specs."""
+    if kind not in PRESET_KINDS:
+        raise ConfigError(f"preset kind {kind!r}: must be one of {', '.join(repr(k) for k in PRESET_KINDS)}")
+    folder = resources.files("ismpc_jax") / _PRESETS
+    if kind:
+        folder = folder / kind
+    if not folder.is_dir():
+        return []
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
-def _preset_text(name: str) -> str:
-    return (resources.files("ismpc_jax") / "presets" / f"{name}.toml").read_text()
+def preset_path(name: str) -> Path:
+    """File of a shipped preset: ``"nao"``, ``"sweeps/verify_prop7"``, ``"mjx/mjx_nao_walk"``, ``"tune/…"``.
+
+    The presets are installed as plain files (``pip install .`` unpacks them), so the path can be read and
+    used as the origin of relative ``extends``/``base`` paths.
+    """
+    kind, _, stem = name.rpartition("/")
+    names = preset_names(kind)
+    if stem not in names:
+        raise _unknown(f"{kind + ' ' if kind else ''}preset", stem, names)
+    return Path(str(resources.files("ismpc_jax") / _PRESETS / kind / f"{stem}.toml"))
+
+
+def find_config(name: str | Path, kind: str = "") -> Path:
+    """The file of a config argument: an existing file, else a shipped preset of ``kind`` (an MJX
+    experiment may also be a core preset); else a ConfigError listing the presets."""
+    path = Path(name)
+    if path.is_file():
+        return path
+    if path.exists():
+        raise ConfigError(f"config {str(name)!r}: is a folder, not a TOML file")
+    kinds = [kind, ""] if kind == "mjx" else [kind]
+    for k in kinds:
+        if str(name) in preset_names(k):
+            return preset_path(f"{k}/{name}" if k else str(name))
+    names = [n for k in kinds for n in preset_names(k)]
+    raise ConfigError(f"config file {str(name)!r} does not exist, and it is not the name of a preset "
+                      f"({', '.join(names) or 'none shipped'})")
 
 
 def preset(name: str) -> Config:
     """An embedded preset by name, e.g. ``preset("hrp4")``."""
-    names = preset_names()
-    if name not in names:
-        raise _unknown("preset", name, names)
-    return loads(_preset_text(name))
+    path = preset_path(name)
+    return from_dict(_resolve(read_toml(path), path))
 
 
-def override(cfg: Config, changes: Mapping[str, Any]) -> Config:
-    """Apply dotted-key changes (``{"mpc.control_horizon": 1.0}``) with full validation."""
+def override(cfg: Config, changes: Mapping[str, Any], *, batch: bool = False) -> Config:
+    """Apply dotted-key changes (``{"mpc.control_horizon": 1.0}``) with full validation.
+
+    ``batch``: the changed traced fields may carry one leading batch axis (a field of one number takes a
+    1-D array), to validate a batch of values in one call; the rules apply elementwise.
+    """
     data: dict[str, dict[str, Any]] = {}
     for dotted, value in changes.items():
         section, _, key = dotted.partition(".")
         if not key:
             raise ConfigError(f"override {dotted!r}: expected 'section.key'")
         data.setdefault(section, {})[key] = value
-    return from_dict(data, base=cfg)
+    if not batch:
+        return from_dict(data, base=cfg)
+    with _batched():
+        return from_dict(data, base=cfg)
+
+
+@contextlib.contextmanager
+def _batched():
+    token = _BATCHED.set(True)
+    try:
+        yield
+    finally:
+        _BATCHED.reset(token)
 
 
 def stack(configs: list[Config], what: str = "config") -> Config:

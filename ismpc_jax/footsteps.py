@@ -21,7 +21,7 @@ from jax import Array
 
 from ismpc_jax import qp
 from ismpc_jax._pytree import pytree_dataclass
-from ismpc_jax.config import Config, ConfigError, Solver
+from ismpc_jax.config import Config, ConfigError, Solver, check_footstep_capacity
 
 __all__ = [
     "Plan",
@@ -377,10 +377,15 @@ def advance(state: GaitState, current: Plan, t_next: Array) -> GaitState:
 
 
 def check_inputs(cfg: Config) -> None:
-    """Eager checks before tracing: a usable schedule, footsteps that fit, a finite initial state."""
+    """Eager checks before tracing: a usable schedule, footsteps that fit, a finite initial state.
+
+    Also for stacked configs (``config.stack`` skips the constructors' checks): the footstep slots against
+    the reference speed, which is named first when it is the cause.
+    """
     ref = cfg.reference
     if np.size(ref.times) == 0:
         raise ConfigError("reference.times = []: the velocity schedule is empty; give at least one piece")
+    check_footstep_capacity(cfg)
     for name in ("initial_com", "initial_com_velocity", "initial_zmp"):
         value = np.asarray(getattr(cfg.simulation, name), float)
         if not np.all(np.isfinite(value)):

@@ -7,6 +7,10 @@ Wire into the main parser with ``sweep_cli.add_parsers(subparsers)``; each sub-c
     ismpc sweep --resume DIR            continue an interrupted sweep from its own files
     ismpc sweep --summary DIR           print the summary of a results folder
     ismpc verify regions|preview|prop7|all [--config TOML] [--out DIR] [--quick]
+
+CONFIG is a file or the name of a shipped spec (``ismpc_jax/presets/sweeps``); the default specs of
+``verify`` are shipped too. Errors are one line with their own exit status (``ismpc_jax.exit_codes``):
+a results folder that cannot be read (no manifest.json, a corrupted chunk) exits 5.
 """
 
 from __future__ import annotations
@@ -16,6 +20,10 @@ import json
 import sys
 import tomllib
 from pathlib import Path
+
+from ismpc_jax.exit_codes import (EPILOG, ExitCode, HelpFormatter, ResultsError, UsageError, check_writable_folder,
+                                  prepare_output, subcommand)
+from ismpc_jax.exit_codes import run as run_command
 
 __all__ = ["add_parsers", "main"]
 
@@ -44,34 +52,86 @@ def _peek_dtype_from_folder(folder: Path) -> str | None:
         return None
 
 
+def _results_folder(folder: Path, option: str) -> Path:
+    """An existing results folder with a readable manifest.json, else ResultsError (exit 5)."""
+    if not folder.is_dir():
+        raise ResultsError(f"{option} {folder}: no such results folder")
+    manifest = folder / "manifest.json"
+    if not manifest.is_file():
+        raise ResultsError(f"{option} {folder}: not a sweep results folder, or an incomplete one (no manifest.json); "
+                           "start it again with a sweep CONFIG and --out")
+    try:
+        json.loads(manifest.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ResultsError(f"{option} {folder}: manifest.json is unreadable ({exc})") from None
+    return folder
+
+
+def _unreadable_chunks(folder: Path) -> list[str]:
+    """Chunk files of ``folder`` that do not open as .npz archives with a ``meta`` entry."""
+    import numpy as np
+
+    bad = []
+    for path in sorted((folder / "chunks").glob("*.npz")):
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                json.loads(str(data["meta"]))
+                for key in data.files:
+                    data[key]  # noqa: B018 - reading each array checks its CRC
+        except Exception as exc:  # noqa: BLE001 - whatever numpy raises on a damaged archive
+            bad.append(f"{path.relative_to(folder)} ({type(exc).__name__}: {exc})")
+    return bad
+
+
+def _load_results(folder: Path):
+    """``sweep.load`` of a results folder; a damaged folder is a ResultsError naming the damaged files."""
+    from ismpc_jax import sweep
+
+    _results_folder(folder, "--summary")
+    try:
+        return sweep.load(folder)
+    except Exception as exc:  # noqa: BLE001 - any failure to read the folder is a damaged folder
+        bad = _unreadable_chunks(folder)
+        what = f"unreadable chunk(s): {'; '.join(bad)}" if bad else f"{type(exc).__name__}: {exc}"
+        raise ResultsError(f"--summary {folder}: corrupted results folder, {what}. `ismpc sweep --resume {folder}` "
+                           "recomputes damaged chunks") from None
+
+
 def _sweep(args: argparse.Namespace) -> int:
     given = [x for x in (args.config, args.resume, args.summary) if x is not None]
     if len(given) != 1:
-        raise ValueError("give exactly one of CONFIG (with --out), --resume DIR or --summary DIR")
+        raise UsageError("give exactly one of CONFIG (with --out), --resume DIR or --summary DIR")
     if args.summary is not None:
         from ismpc_jax import sweep
 
-        print(sweep.summarize(sweep.load(args.summary)), end="")
-        return 0
+        print(sweep.summarize(_load_results(Path(args.summary))), end="")
+        return ExitCode.OK
+    from ismpc_jax import config
+
     if args.resume is not None:
-        folder = Path(args.resume)
+        folder = _results_folder(Path(args.resume), "--resume")
+        check_writable_folder(folder, "--resume")
         _enable_x64_if(_peek_dtype_from_folder(folder))
     else:
         if args.out is None:
-            raise ValueError("--out DIR is required with a sweep CONFIG")
-        folder = Path(args.out)
-        _enable_x64_if(_peek_dtype_from_toml(Path(args.config)))
+            raise UsageError("--out DIR is required with a sweep CONFIG")
+        spec_path = config.find_config(args.config, "sweeps")
+        folder = prepare_output(Path(args.out))
+        _enable_x64_if(_peek_dtype_from_toml(spec_path))
     from ismpc_jax import sweep
 
     kwargs = dict(devices=args.devices, progress=not args.quiet, plots=not args.no_plots, max_chunks=args.max_chunks)
     try:
         if args.resume is not None:
-            results = sweep.resume(folder, **kwargs)
+            try:
+                results = sweep.resume(folder, **kwargs)
+            except sweep.SweepError as exc:  # the folder is the only input: its state is at fault
+                raise ResultsError(f"--resume {folder}: {exc}") from None
         else:
-            results = sweep.run(args.config, folder, **kwargs)
+            results = sweep.run(spec_path, folder, **kwargs)
     except KeyboardInterrupt:
         print(f"\ninterrupted; continue with: ismpc sweep --resume {folder}", file=sys.stderr)
-        return 130
+        return ExitCode.INTERRUPTED
     if results.complete:
         print(sweep.summarize(results), end="")
         print(f"results in {folder}")
@@ -86,32 +146,39 @@ def _verify(args: argparse.Namespace) -> int:
     jax.config.update("jax_enable_x64", True)  # the checks run in float64 (their configs say so)
     from ismpc_jax import verify
 
+    from ismpc_jax import config
+
     checks = ["regions", "preview", "prop7"] if args.check == "all" else [args.check]
-    status = 0
+    status = ExitCode.OK
     for check in checks:
-        spec_path = Path(args.config) if args.config else Path(verify.DEFAULT_SPECS[check])
+        # the default specs ship with the package, so verify runs outside a checkout
+        spec_path = config.find_config(args.config, "sweeps") if args.config else config.preset_path(f"sweeps/verify_{check}")
         changes = {}
         if args.quick:
             changes = verify.QUICK[check]
         spec = verify.load_spec_with(spec_path, changes)
-        out = Path(args.out) / check if args.out else Path("results") / f"verify_{check}{'_quick' if args.quick else ''}"
+        out = prepare_output(Path(args.out) / check if args.out else
+                             Path("results") / f"verify_{check}{'_quick' if args.quick else ''}")
         fn = {"regions": verify.regions, "preview": verify.preview, "prop7": verify.prop7}[check]
         report, _ = fn(spec, out, devices=args.devices, progress=not args.quiet)
         print(report.table())
         print(f"report and figure in {out}")
         if check == "preview" and report.above.k > 0:
-            status = 1  # a failure above the (5.48) bound contradicts Prop. 5
+            status = ExitCode.RUN_FAILED  # a failure above the (5.48) bound contradicts Prop. 5
         if check == "prop7" and report.inside.k > 0:
-            status = 1  # a failure with the analytic r within the hypotheses contradicts Prop. 7 / Corollary 1
+            status = ExitCode.RUN_FAILED  # a failure with the analytic r within the hypotheses contradicts Prop. 7 / Corollary 1
     return status
 
 
 def add_parsers(subparsers) -> None:
     """Add the ``sweep`` and ``verify`` sub-commands to an argparse sub-parser group."""
-    p = subparsers.add_parser("sweep", help="run, resume or summarize a sweep of closed-loop instances",
-                              description="Run a sweep declared in TOML (see ismpc_jax.sweep_spec) into a results "
-                                          "folder, chunk by chunk, sharded over every device; resumable.")
-    p.add_argument("config", nargs="?", help="sweep TOML (configs/sweeps/*.toml)")
+    from ismpc_jax import config
+
+    p = subcommand(subparsers, "sweep", help="run, resume or summarize a sweep of closed-loop instances",
+                   description="Run a sweep declared in TOML (see ismpc_jax.sweep_spec) into a results "
+                               "folder, chunk by chunk, sharded over every device; resumable.")
+    p.add_argument("config", nargs="?", help="sweep TOML (configs/sweeps/*.toml), or the name of a shipped one: "
+                                             + ", ".join(config.preset_names("sweeps")))
     p.add_argument("--out", help="results folder (created; a folder of the same sweep is resumed)")
     p.add_argument("--resume", metavar="DIR", help="continue the sweep stored in DIR")
     p.add_argument("--summary", metavar="DIR", help="print the summary table of DIR and exit")
@@ -121,13 +188,14 @@ def add_parsers(subparsers) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_sweep)
 
-    v = subparsers.add_parser("verify", help="statistical verification of Props. 4, 5 and 7 (Clopper-Pearson rates)",
-                              description="Check 'regions': QP feasibility against the Prop. 4 region at sampled "
+    v = subcommand(subparsers, "verify", help="statistical verification of Props. 4, 5 and 7 (Clopper-Pearson rates)",
+                   description="Check 'regions': QP feasibility against the Prop. 4 region at sampled "
                                           "states. Check 'preview': recursive feasibility against T_p - T_p,min (5.48). "
                                           "Check 'prop7': the empirical minimal restriction slope r against (7.11)/(7.21) "
                                           "over eta, delta, T_c and Delta_max.")
     v.add_argument("check", choices=["regions", "preview", "prop7", "all"])
-    v.add_argument("--config", help="sweep TOML of the check (default configs/sweeps/verify_<check>.toml)")
+    v.add_argument("--config", help="sweep TOML of the check (default: the shipped sweeps/verify_<check> spec, "
+                                    "identical to configs/sweeps/verify_<check>.toml)")
     v.add_argument("--out", help="results folder (default results/verify_<check>)")
     v.add_argument("--quick", action="store_true", help="reduced size (what the tests run)")
     v.add_argument("--devices", default=None)
@@ -137,19 +205,11 @@ def add_parsers(subparsers) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Stand-alone entry point (``python -m ismpc_jax.sweep_cli``) until ``ismpc`` wires these in."""
-    parser = argparse.ArgumentParser(prog="ismpc")
+    parser = argparse.ArgumentParser(prog="ismpc", epilog=EPILOG, formatter_class=HelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
     add_parsers(sub)
     args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except Exception as exc:  # noqa: BLE001 - one-line errors, as ismpc_jax.cli
-        from ismpc_jax.config import ConfigError
-
-        if isinstance(exc, (ConfigError, FileNotFoundError, ValueError)):
-            print(f"ismpc: error: {exc}", file=sys.stderr)
-            return 2
-        raise
+    return run_command(lambda: args.func(args))
 
 
 if __name__ == "__main__":

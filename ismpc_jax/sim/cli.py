@@ -1,7 +1,10 @@
 """``ismpc simulate`` and ``ismpc render``: thin sub-commands over ``sim.rollout`` and ``sim.render``.
 
 The main CLI wires them in with ``sim.cli.add_parsers(subparsers)``. Nothing heavy is imported here, so
-that ``render`` can choose MuJoCo's GL backend before ``mujoco`` is first imported.
+that ``render`` can choose MuJoCo's GL backend before ``mujoco`` is first imported. ``--config`` is a file
+or a preset name (the shipped MJX walks ``mjx_nao_walk``, ``mjx_hrp4_walk``, or a robot preset). Exit
+status as ``ismpc --help`` lists it (``ismpc_jax.exit_codes``); ``simulate`` exits 1 when the robot fell
+or the MPC failed (the results are written).
 """
 
 from __future__ import annotations
@@ -12,6 +15,9 @@ import os
 import sys
 import time
 from pathlib import Path
+
+from ismpc_jax.exit_codes import EPILOG, ExitCode, HelpFormatter, UsageError, prepare_output, subcommand
+from ismpc_jax.exit_codes import run as run_command
 
 __all__ = ["add_parsers", "simulate", "render", "main"]
 
@@ -24,7 +30,7 @@ def _changes(items: list[str]) -> dict:
     for item in items or []:
         key, sep, value = item.partition("=")
         if not sep or "." not in key:
-            raise ValueError(f"--set {item!r}: expected section.key=value, e.g. mjx.push_force=30")
+            raise UsageError(f"--set {item!r}: expected section.key=value, e.g. mjx.push_force=30")
         try:
             out[key.strip()] = tomllib.loads(f"v = {value.strip()}")["v"]
         except tomllib.TOMLDecodeError:
@@ -33,9 +39,10 @@ def _changes(items: list[str]) -> dict:
 
 
 def _load(args: argparse.Namespace):
+    from ismpc_jax import config
     from ismpc_jax.sim import options
 
-    cfg, opts = options.load(args.config)
+    cfg, opts = options.load(config.find_config(args.config, "mjx"))  # a file, or a preset name
     changes = _changes(args.set)
     if getattr(args, "duration", None) is not None:
         changes["simulation.duration"] = args.duration
@@ -55,8 +62,7 @@ def simulate(args: argparse.Namespace) -> int:
     cfg, opts = _load(args)
     if not opts.record:
         opts = options.from_dict({"record": True}, base=opts)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = prepare_output(args.out)
     (out / "config.toml").write_text(options.to_toml(cfg, opts))
     start = time.perf_counter()
     result = rollout.simulate(cfg, opts)
@@ -73,7 +79,7 @@ def simulate(args: argparse.Namespace) -> int:
     plots.save(plots.time_series(arrays, title=title), out / "time_series.png")
     print(plots.summary_text({k: v for k, v in arrays.items() if not k.startswith("record_")}))
     print(f"wall time {elapsed:.1f} s (compile included); wrote {out}/")
-    return 0
+    return ExitCode.OK if bool(arrays["survived"]) else ExitCode.RUN_FAILED  # a fall or a failed MPC step
 
 
 def render(args: argparse.Namespace) -> int:
@@ -81,15 +87,22 @@ def render(args: argparse.Namespace) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     import numpy as np
 
+    out = Path(args.out)
+    if out.suffix.lower() not in (".gif", ".mp4"):
+        raise UsageError(f"--out {out}: the video must end in .gif or .mp4")
+    prepare_output(out.parent if str(out.parent) else ".")
+
     from ismpc_jax.sim import render as render_mod
 
     if args.trajectory:
+        if not Path(args.trajectory).is_file():
+            raise UsageError(f"--trajectory {args.trajectory}: no such file")
         arrays = np.load(args.trajectory)
         name = args.robot
         if name is None:
             config_file = Path(args.trajectory).with_name("config.toml")
             if not config_file.exists():
-                raise ValueError(f"--robot is needed: no config.toml beside {args.trajectory}")
+                raise UsageError(f"--robot is needed: no config.toml beside {args.trajectory}")
             from ismpc_jax.sim import options
 
             name = options.load(config_file)[0].robot.name
@@ -102,7 +115,7 @@ def render(args: argparse.Namespace) -> int:
         result = rollout.simulate(cfg, opts)
         name, t, qpos = cfg.robot.name, np.asarray(result.record.time), np.asarray(result.record.qpos)
     else:
-        raise ValueError("give --config (run and render) or --trajectory (render a saved trajectory.npz)")
+        raise UsageError("give --config (run and render) or --trajectory (render a saved trajectory.npz)")
     path = render_mod.render_rollout(name, t, qpos, args.out, fps=args.fps, height=args.height, width=args.width)
     print(f"wrote {path}")
     return 0
@@ -110,17 +123,21 @@ def render(args: argparse.Namespace) -> int:
 
 def add_parsers(subparsers) -> None:
     """Add ``simulate`` and ``render`` to the main CLI's sub-parsers."""
-    sim = subparsers.add_parser("simulate", help="IS-MPC coupled to an MJX humanoid: one rollout, trajectories and plots")
-    sim.add_argument("--config", required=True, help="experiment TOML with an [mjx] table (e.g. configs/mjx_hrp4_walk.toml)")
+    from ismpc_jax import config
+
+    presets = ", ".join(config.preset_names("mjx") + config.preset_names())
+    sim = subcommand(subparsers, "simulate", help="IS-MPC coupled to an MJX humanoid: one rollout, trajectories and plots")
+    sim.add_argument("--config", required=True, metavar="FILE|PRESET",
+                     help=f"experiment TOML with an [mjx] table (e.g. configs/mjx_hrp4_walk.toml), or a preset: {presets}")
     sim.add_argument("--out", required=True, help="output folder")
     sim.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a setting (repeatable)")
     sim.add_argument("--duration", type=float, help="override simulation.duration [s]")
     sim.add_argument("--dtype", choices=("float32", "float64"), default="float32")
     sim.set_defaults(func=simulate)
 
-    ren = subparsers.add_parser("render", help="video (.mp4) or GIF of a rollout with mujoco.Renderer (EGL or OSMesa)")
+    ren = subcommand(subparsers, "render", help="video (.mp4) or GIF of a rollout with mujoco.Renderer (EGL or OSMesa)")
     ren.add_argument("--out", required=True, help="output .gif or .mp4")
-    ren.add_argument("--config", help="run this experiment TOML, then render it")
+    ren.add_argument("--config", metavar="FILE|PRESET", help="run this experiment TOML (or preset), then render it")
     ren.add_argument("--trajectory", help="render a trajectory.npz written by `ismpc simulate`")
     ren.add_argument("--robot", choices=("nao", "hrp4"), help="robot of --trajectory (default: from config.toml beside it)")
     ren.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a setting (repeatable)")
@@ -133,19 +150,10 @@ def add_parsers(subparsers) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Stand-alone entry point (``python -m ismpc_jax.sim.cli simulate ...``); ``ismpc simulate|render`` is the same."""
-    parser = argparse.ArgumentParser(prog="ismpc")
+    parser = argparse.ArgumentParser(prog="ismpc", epilog=EPILOG, formatter_class=HelpFormatter)
     add_parsers(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except Exception as exc:  # noqa: BLE001 - one line for user errors, as the main CLI does
-        from ismpc_jax.config import ConfigError
-        from ismpc_jax.sim.render import RenderError
-
-        if isinstance(exc, (ConfigError, RenderError, FileNotFoundError, ValueError)):
-            print(f"ismpc: error: {exc}", file=sys.stderr)
-            return 2
-        raise
+    return run_command(lambda: args.func(args))
 
 
 if __name__ == "__main__":
