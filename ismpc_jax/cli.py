@@ -1,7 +1,7 @@
 """`ismpc` command line: thin, it parses arguments and calls the library.
 
 * ``ismpc walk --config FILE [--duration S] [--out DIR] [--dtype float32|float64]`` runs the closed loop
-  of a config and writes DIR/walk.npz (``ismpc.to_numpy``), DIR/config.toml (the resolved config),
+  of a config, its ``[disturbance]`` on the plant, and writes DIR/walk.npz (``ismpc.to_numpy``), DIR/config.toml (the resolved config),
   DIR/top_view.png and DIR/time_series.png, then prints a summary. DIR defaults to
   results/<config file stem>.
 * ``ismpc demo [--duration S] [--out DIR] [--dtype ...]`` does the same on the embedded HRP-4 preset
@@ -73,7 +73,7 @@ def walk(cfg, out: Path, source: str, dtype: str | None = None, memory_limit: fl
     import jax
     import numpy as np
 
-    from ismpc_jax import config, ismpc, memory, plots
+    from ismpc_jax import config, disturbances, ismpc, memory, plots
 
     if dtype == "float64":
         jax.config.update("jax_enable_x64", True)
@@ -85,7 +85,8 @@ def walk(cfg, out: Path, source: str, dtype: str | None = None, memory_limit: fl
     except OSError as exc:
         raise OutputError(f"--out {out}: cannot write config.toml ({exc.strerror or exc})") from None
     t0 = time.perf_counter()
-    compiled = jax.jit(lambda c: ismpc.simulate(c, dtype=dtype)).lower(cfg).compile()
+    # the plant feels the config's [disturbance] (zero by default), as in the sweeps' closed-loop task
+    compiled = jax.jit(lambda c: ismpc.simulate(c, disturbances.from_config(c), dtype=dtype)).lower(cfg).compile()
     t1 = time.perf_counter()
     traj = compiled(cfg)
     jax.block_until_ready(traj)

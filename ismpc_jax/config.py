@@ -453,7 +453,8 @@ class FootstepPlacement(_Section):
     max_moving: int = _static(3, positive_int, "footstep slots that are decision variables (those landing within T_c)")
     goal: np.ndarray = _traced([0.0, 0.0, 0.0], vector(3), "goal pose (x, y, θ) for objective = 'goal'")
     goal_tolerance: float = _traced(0.05, positive, "radius of the goal region [m]")
-    goal_time: float = _traced(0.0, nonnegative, "time by which the goal must be reached [s]; 0: no deadline")
+    goal_time: float = _traced(0.0, nonnegative, "deadline by which an experiment checks that the goal region is reached [s] "
+                                                "(experiments/fig6_afp_walks.py); the controller does not use it; 0: none")
     reduced_zmp_box_x: float = _traced(0.0, nonnegative, "d̃_{x,z} of Sect. 6.3 [m]; 0: d_{x,z}/√2")
     reduced_zmp_box_y: float = _traced(0.0, nonnegative, "d̃_{y,z} of Sect. 6.3 [m]; 0: d_{y,z}/√2")
     reduced_kinematic_box_x: float = _traced(0.0, nonnegative, "d̃_{x,f} of Sect. 6.3 [m]; 0: d_{k,x}")

@@ -111,7 +111,7 @@ def _classify(exc: BaseException) -> ExitCode | None:
         return ExitCode.USAGE
     if isinstance(exc, (ResourceError, MemoryError)):
         return ExitCode.RESOURCE
-    if isinstance(exc, EnvironmentProblem) or type(exc).__name__ == "RenderError":  # sim.render: no GL backend
+    if isinstance(exc, EnvironmentProblem):
         return ExitCode.ENVIRONMENT
     if isinstance(exc, OSError):  # OutputError, and any failed read or write (disk full, permissions)
         return ExitCode.OUTPUT

@@ -67,20 +67,26 @@ def _results_folder(folder: Path, option: str) -> Path:
     return folder
 
 
-def _unreadable_chunks(folder: Path) -> list[str]:
-    """Chunk files of ``folder`` that do not open as .npz archives with a ``meta`` entry."""
+def _unreadable_chunks(folder: Path, read_arrays: bool) -> list[str]:
+    """Chunk files of ``folder`` that do not open as .npz archives with a ``meta`` entry (``read_arrays``:
+    or whose arrays fail their CRC check)."""
     import numpy as np
 
     bad = []
     for path in sorted((folder / "chunks").glob("*.npz")):
-        try:
-            with np.load(path, allow_pickle=False) as data:
+        try:  # opened here, since np.load(path) leaves the file open when the archive is torn
+            with open(path, "rb") as f, np.load(f, allow_pickle=False) as data:
                 json.loads(str(data["meta"]))
-                for key in data.files:
+                for key in data.files if read_arrays else ():
                     data[key]  # noqa: B018 - reading each array checks its CRC
         except Exception as exc:  # noqa: BLE001 - whatever numpy raises on a damaged archive
             bad.append(f"{path.relative_to(folder)} ({type(exc).__name__}: {exc})")
     return bad
+
+
+def _damaged(folder: Path, what: str) -> ResultsError:
+    return ResultsError(f"--summary {folder}: corrupted results folder, {what}. `ismpc sweep --resume {folder}` "
+                        "recomputes damaged chunks")
 
 
 def _load_results(folder: Path):
@@ -88,13 +94,14 @@ def _load_results(folder: Path):
     from ismpc_jax import sweep
 
     _results_folder(folder, "--summary")
+    bad = _unreadable_chunks(folder, read_arrays=False)
+    if bad:
+        raise _damaged(folder, f"unreadable chunk(s): {'; '.join(bad)}")
     try:
         return sweep.load(folder)
     except Exception as exc:  # noqa: BLE001 - any failure to read the folder is a damaged folder
-        bad = _unreadable_chunks(folder)
-        what = f"unreadable chunk(s): {'; '.join(bad)}" if bad else f"{type(exc).__name__}: {exc}"
-        raise ResultsError(f"--summary {folder}: corrupted results folder, {what}. `ismpc sweep --resume {folder}` "
-                           "recomputes damaged chunks") from None
+        bad = _unreadable_chunks(folder, read_arrays=True)
+        raise _damaged(folder, f"unreadable chunk(s): {'; '.join(bad)}" if bad else f"{type(exc).__name__}: {exc}") from None
 
 
 def _sweep(args: argparse.Namespace) -> int:

@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from ismpc_jax.exit_codes import EPILOG, ExitCode, HelpFormatter, UsageError, prepare_output, subcommand
+from ismpc_jax.exit_codes import EPILOG, EnvironmentProblem, ExitCode, HelpFormatter, UsageError, prepare_output, subcommand
 from ismpc_jax.exit_codes import run as run_command
 
 __all__ = ["add_parsers", "simulate", "render", "main"]
@@ -116,7 +116,10 @@ def render(args: argparse.Namespace) -> int:
         name, t, qpos = cfg.robot.name, np.asarray(result.record.time), np.asarray(result.record.qpos)
     else:
         raise UsageError("give --config (run and render) or --trajectory (render a saved trajectory.npz)")
-    path = render_mod.render_rollout(name, t, qpos, args.out, fps=args.fps, height=args.height, width=args.width)
+    try:
+        path = render_mod.render_rollout(name, t, qpos, args.out, fps=args.fps, height=args.height, width=args.width)
+    except render_mod.RenderError as exc:  # no GL backend: the message names EGL/OSMesa
+        raise EnvironmentProblem(str(exc)) from None
     print(f"wrote {path}")
     return 0
 
