@@ -239,8 +239,8 @@ class _Section:
 def _show(value: Any) -> str:
     if isinstance(value, (bool, np.bool_)):
         return "true" if value else "false"  # as TOML spells it
-    if isinstance(value, np.ndarray):
-        return np.array2string(value, separator=", ", threshold=8)
+    if isinstance(value, np.ndarray):  # one line, also for a batch (errors are one line)
+        return " ".join(np.array2string(value, separator=", ", threshold=8).split())
     return repr(value)
 
 
@@ -695,7 +695,7 @@ def check_footstep_capacity(cfg: Config) -> None:
     speeds = np.hypot(np.asarray(ref.vx, float), np.asarray(ref.vy, float))
     limit = cfg.speed_limit()
     cruise = _concrete(cfg.gait.cruise_velocity)
-    if limit is not None and np.max(speeds) > max(limit, float(np.min(cruise))):
+    if limit is not None and limit >= float(np.max(cruise)) and np.max(speeds) > limit:  # fine at cruise speed
         name = "vx" if np.max(np.abs(np.asarray(ref.vx, float))) >= np.max(np.abs(np.asarray(ref.vy, float))) else "vy"
         kinematic = float(np.min(_concrete(cfg.gait.kinematic_box_x))) / 2
         raise ConfigError(

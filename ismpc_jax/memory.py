@@ -85,7 +85,10 @@ def estimate(cfg: Config, batch: int = 1, itemsize: int = 4) -> Estimate:
         shared += (2 * C * C + 2 * (2 * C) ** 2) * itemsize
     if cfg.footstep_placement.automatic:  # the bordered operator's footstep columns, dense over the ZMP rows
         shared += 4 * n * (n - 2 * C) * itemsize
-    working = batch * _WORKING_VECTORS * (n + rows + 2 * P) * itemsize
+    per_instance = _WORKING_VECTORS * (n + rows + 2 * P)
+    if m.scheme == "standard":  # its ADMM matrix is rotated by each instance's footstep angles
+        per_instance += 2 * (2 * C) ** 2
+    working = batch * per_instance * itemsize
     outputs = batch * K * step_output_bytes(itemsize)
     return Estimate({"per-step outputs": outputs, "QP matrices": shared, "per-instance working set": working})
 

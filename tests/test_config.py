@@ -210,3 +210,158 @@ def test_unflatten_skips_validation():
     assert isinstance(axes, config.Config)
     spec = jax.tree.map(lambda _: 0, cfg)
     assert spec.robot.com_height == 0
+
+
+# --------------------------------------------------------------------------------------
+# validation gaps: lists for numbers, files named in errors, whole MPC periods, the speed first
+# --------------------------------------------------------------------------------------
+@pytest.mark.parametrize("text", ["[robot]\ncom_height = [0.2, 0.3]", "[mpc]\nsampling_time = [0.01]",
+                                  "[simulation]\nseed = [1, 2]", "[gait]\ntiming_alpha = [[0.1]]"])
+def test_a_list_where_a_number_belongs_is_rejected(text):
+    with pytest.raises(ConfigError, match=r"must be a single number, not a list"):
+        config.loads(text)
+
+
+def test_a_list_for_a_number_in_override_and_the_batched_override():
+    nao = config.preset("nao")
+    with pytest.raises(ConfigError, match=r"robot.com_height = \[0.2, 0.3\]: must be a single number"):
+        config.override(nao, {"robot.com_height": [0.2, 0.3]})
+    with pytest.raises(ConfigError, match=r"robot.com_height = \[0.2, 0.3\]: must be a single number"):
+        config.override(nao, {"robot.com_height": np.array([0.2, 0.3])})
+    batch = config.override(nao, {"robot.com_height": np.array([0.2, 0.3])}, batch=True)  # one batch axis, checked
+    np.testing.assert_array_equal(batch.robot.com_height, [0.2, 0.3])
+    with pytest.raises(ConfigError, match=r"robot.com_height = \[ 0.2, -0.3\]: must be > 0"):
+        config.override(nao, {"robot.com_height": np.array([0.2, -0.3])}, batch=True)
+    with pytest.raises(ConfigError, match="must be a single number"):  # static fields select the program: never batched
+        config.override(nao, {"mpc.sampling_time": np.array([0.01, 0.02])}, batch=True)
+    stacked = config.stack([nao, config.override(nao, {"robot.com_height": 0.3})])  # stack stays the way to batch
+    assert np.shape(stacked.robot.com_height) == (2,)
+
+
+def test_a_broken_extends_target_is_named(tmp_path):
+    broken = tmp_path / "broken.toml"
+    broken.write_text('[robot]\ncom_height = 0.3\nname = "nao\n')  # unterminated string on line 3
+    top = tmp_path / "top.toml"
+    top.write_text('extends = "broken.toml"\n')
+    with pytest.raises(ConfigError) as info:
+        config.load(top)
+    msg = str(info.value)
+    assert str(top) in msg and "extends = 'broken.toml'" in msg and str(broken) in msg and "line 3" in msg
+    with pytest.raises(ConfigError, match="broken.toml.*invalid TOML"):  # the API raises ConfigError, not TOMLDecodeError
+        config.loads('extends = "broken.toml"', origin=top)
+
+
+def test_a_non_utf8_file_is_named_with_its_line(tmp_path):
+    path = tmp_path / "latin1.toml"
+    path.write_bytes('[robot]\n# hauteur du centre de masse, z\u0304\n# \u00e9t\u00e9\ncom_height = 0.3\n'.encode("latin-1", "replace"))
+    with pytest.raises(ConfigError, match=rf"{path}: not UTF-8 text \(byte 0x\w\w at line \d\)"):
+        config.load(path)
+    top = tmp_path / "top.toml"
+    top.write_text('extends = "latin1.toml"\n')
+    with pytest.raises(ConfigError, match=rf"extends = 'latin1.toml': {path}: not UTF-8"):
+        config.load(top)
+
+
+def test_extends_a_folder(tmp_path):
+    path = tmp_path / "dot.toml"
+    path.write_text('extends = "."')
+    with pytest.raises(ConfigError, match=r"extends = '\.': .* is a folder, not a TOML file"):
+        config.load(path)
+
+
+def test_a_duration_must_be_a_whole_number_of_periods():
+    with pytest.raises(ConfigError, match=r"simulation.duration = 1.003: must be a whole number of MPC periods of "
+                                          r"0.01 s \(mpc.sampling_time\); the nearest valid durations are 1 and 1.01 s"):
+        config.loads('extends = "nao"\n[simulation]\nduration = 1.003')
+    with pytest.raises(ConfigError, match=r"of 0.004 s \(mpc.resolve_period\); the nearest valid durations are 0.996 and 1 s"):
+        config.loads('extends = "nao"\n[mpc]\nresolve_period = 0.004\n[simulation]\nduration = 0.998')
+    assert config.loads('extends = "nao"\n[simulation]\nduration = 0.3').simulation.duration == 0.3  # 0.3/0.01 in floats
+
+
+def _speed(vx, **more):
+    return config.override(config.preset("nao"), {"reference.times": [0.0], "reference.vx": [vx], "reference.vy": [0.0],
+                                                  "reference.omega": [0.0], **more})
+
+
+def test_a_huge_reference_speed_is_named_before_max_footsteps():
+    limit = config.preset("nao").speed_limit()
+    assert 0.2 < limit < 0.3  # nao: T̄_s = 0.5 s, α = 0.1 m/s, v̄ = 0.15 m/s, T_p = 2 s, 8 slots
+    _speed(0.99 * limit)
+    with pytest.raises(ConfigError) as info:
+        _speed(1e3)
+    msg = str(info.value)
+    assert msg.startswith("reference.vx = [1000.]: a reference speed of 1000 m/s is too fast")
+    assert f"allows at most {limit:.4g} m/s" in msg and "mpc.max_footsteps = 8" in msg
+    with pytest.raises(ConfigError, match=r"reference.vx = \[0.3\].*raise mpc.max_footsteps to 9"):
+        _speed(0.3)
+    assert _speed(0.3, **{"mpc.max_footsteps": 9}).mpc.max_footsteps == 9
+    with pytest.raises(ConfigError, match=r"^mpc.max_footsteps = 3: too small"):  # at cruise speed the slots are the cause
+        _speed(0.1, **{"mpc.max_footsteps": 3})
+
+
+def test_check_inputs_names_the_speed_of_a_stacked_batch():
+    from ismpc_jax import footsteps
+    from ismpc_jax._pytree import replace
+
+    batch = config.stack([_speed(0.1), _speed(0.2)])  # stack skips the constructors' checks
+    fast = replace(batch, reference=replace(batch.reference, vx=batch.reference.vx * 50))
+    with pytest.raises(ConfigError, match=r"^reference.vx = .*a reference speed of 10 m/s is too fast"):
+        footsteps.check_inputs(fast)
+    footsteps.check_inputs(batch)
+
+
+# --------------------------------------------------------------------------------------
+# no silent stubs: sections of chapters not implemented are refused with what to use instead
+# --------------------------------------------------------------------------------------
+@pytest.mark.parametrize("text,what,instead", [
+    ("[terrain]\nenabled = true", "terrain.enabled = true: uneven ground", "disturbance.slope_angle"),
+    ("[terrain]\nmax_height_step = 0.1", "terrain.max_height_step = 0.1: uneven ground", "the ground is flat"),
+    ("[two_mass]\nenabled = true", "two_mass.enabled = true: the two-mass model (Ch. 9)", "robot.com_height"),
+    ("[two_mass]\nvelocity_gain = 3.0", "two_mass.velocity_gain = 3.0: the two-mass model", "gait.step_height"),
+])
+def test_unimplemented_sections_are_refused(text, what, instead):
+    with pytest.raises(ConfigError) as info:
+        config.loads(text)
+    msg = str(info.value)
+    assert msg.startswith(what) and "not implemented yet" in msg and instead in msg
+    config.loads(text.split("\n")[0] + "\nenabled = false")  # the defaults stay accepted (resolved configs list them)
+
+
+# --------------------------------------------------------------------------------------
+# presets: shipped for a user without a checkout, identical to the configs/ copies
+# --------------------------------------------------------------------------------------
+_ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+_PRESET_COPIES = {"": "configs", "sweeps": "configs/sweeps", "mjx": "configs", "tune": "configs"}
+
+
+@pytest.mark.parametrize("kind", config.PRESET_KINDS)
+def test_presets_are_identical_to_their_configs_copies(kind):
+    names = config.preset_names(kind)
+    assert names, kind
+    for name in names:
+        shipped = config.preset_path(f"{kind}/{name}" if kind else name)
+        copy = _ROOT / _PRESET_COPIES[kind] / f"{name}.toml"
+        assert shipped.read_bytes() == copy.read_bytes(), (
+            f"{shipped} differs from {copy}: the package ships the first; copy the second over it")
+
+
+def test_every_preset_loads_and_names_resolve():
+    from ismpc_jax import sweep, tune
+    from ismpc_jax.sim import options
+
+    for name in config.preset_names():
+        config.preset(name)
+        assert config.to_toml(config.load(name)) == config.to_toml(config.preset(name))
+    for name in config.preset_names("sweeps"):
+        sweep.load_spec(config.find_config(name, "sweeps"))
+    for name in config.preset_names("mjx"):
+        options.load(config.find_config(name, "mjx"))
+    assert config.find_config("nao", "mjx") == config.preset_path("nao")  # a robot preset is an MJX experiment too
+    for name in config.preset_names("tune"):
+        tune.load_spec(config.find_config(name, "tune"))
+    assert {"verify_regions", "verify_preview", "verify_prop7"} <= set(config.preset_names("sweeps"))
+    assert {"mjx_nao_walk", "mjx_hrp4_walk"} <= set(config.preset_names("mjx"))
+    with pytest.raises(ConfigError, match=r"unknown sweeps preset 'verify_prop8'; did you mean 'verify_prop7'\?"):
+        config.preset_path("sweeps/verify_prop8")
+    with pytest.raises(ConfigError, match="does not exist, and it is not the name of a preset"):
+        config.find_config("nao", "sweeps")
