@@ -32,3 +32,88 @@ def test_console_script_is_declared():
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
     assert project["scripts"]["ismpc"] == "ismpc_jax.cli:main"
     assert set(project["optional-dependencies"]["test"]) >= {"pytest>=8", "osqp>=1.0"}
+
+
+# --------------------------------------------------------------------------------------
+# a user without a checkout: an installed copy, run from a folder outside the repository
+# --------------------------------------------------------------------------------------
+import os  # noqa: E402
+import shutil  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def installed(tmp_path_factory):
+    """``pip install --no-deps --target`` of a copy of the package; the dependencies come from this environment."""
+    base = tmp_path_factory.mktemp("installed")
+    src = base / "src"
+    src.mkdir()
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(ROOT / name, src / name)
+    shutil.copytree(ROOT / "ismpc_jax", src / "ismpc_jax", ignore=shutil.ignore_patterns("__pycache__"))
+    site = base / "site"
+    proc = subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target", str(site), str(src)],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    elsewhere = base / "elsewhere"  # the user's folder: no configs/ in sight
+    elsewhere.mkdir()
+    return site, elsewhere
+
+
+def _run(installed, *args):
+    site, cwd = installed
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "XLA_FLAGS")}
+    env.update(PYTHONPATH=str(site), JAX_PLATFORMS="cpu")
+    return subprocess.run([str(site / "bin" / "ismpc"), *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+
+
+def test_installed_copy_is_the_one_imported(installed):
+    site, cwd = installed
+    code = "import ismpc_jax, sys; print(ismpc_jax.__file__)"
+    env = {**os.environ, "PYTHONPATH": str(site)}
+    out = subprocess.run([sys.executable, "-c", code], cwd=cwd, env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.strip().startswith(str(site)), out.stdout
+    assert not (cwd / "configs").exists()
+
+
+def test_walk_accepts_a_preset_name_outside_the_checkout(installed):
+    proc = _run(installed, "walk", "--config", "nao", "--duration", "0.1", "--out", "walk")
+    assert proc.returncode == 0, proc.stderr
+    assert "robot nao" in proc.stdout and (installed[1] / "walk" / "walk.npz").is_file()
+
+
+def test_verify_finds_its_shipped_specs_outside_the_checkout(installed):
+    proc = _run(installed, "verify", "prop7", "--quick", "--quiet", "--out", "verify")
+    assert proc.returncode in (0, 1), proc.stderr  # 1 would be a contradiction of Prop. 7, not a missing file
+    assert "No such file" not in proc.stderr and (installed[1] / "verify" / "prop7").is_dir()
+
+
+def test_every_shipped_preset_resolves_in_the_installed_copy(installed):
+    site, cwd = installed
+    code = """
+from ismpc_jax import config, sweep, tune
+from ismpc_jax.sim import options
+for kind in config.PRESET_KINDS:
+    assert config.preset_names(kind), kind
+for name in config.preset_names():
+    config.preset(name)
+for name in config.preset_names("sweeps"):
+    sweep.load_spec(config.find_config(name, "sweeps"))
+for name in config.preset_names("mjx"):
+    options.load(config.find_config(name, "mjx"))
+for name in config.preset_names("tune"):
+    tune.load_spec(config.find_config(name, "tune"))
+print(config.preset_path("sweeps/verify_prop7"))
+"""
+    env = {**os.environ, "PYTHONPATH": str(site), "JAX_PLATFORMS": "cpu"}
+    out = subprocess.run([sys.executable, "-c", code], cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1].startswith(str(site))  # (mujoco may print about warp first)
+    # the MJX walk presets reach `ismpc simulate` (a too-short duration stops it before the rollout is compiled)
+    proc = _run(installed, "simulate", "--config", "mjx_nao_walk", "--duration", "0.005", "--out", "sim")
+    assert proc.returncode == 2 and "simulation.duration = 0.005: must be >=" in proc.stderr, proc.stderr
+    proc = _run(installed, "sweep", "--help")
+    assert proc.returncode == 0 and "verify_prop7" in proc.stdout and "exit status:" in proc.stdout
