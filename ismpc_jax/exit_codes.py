@@ -13,6 +13,7 @@ import enum
 import os
 import sys
 import tempfile
+import tomllib
 import traceback
 from pathlib import Path
 from typing import Callable
@@ -107,7 +108,7 @@ def _classify(exc: BaseException) -> ExitCode | None:
 
     if isinstance(exc, ResultsError):
         return ExitCode.RESULTS
-    if isinstance(exc, (ConfigError, UsageError)):
+    if isinstance(exc, (ConfigError, UsageError, UnicodeDecodeError, tomllib.TOMLDecodeError)):  # bad input files
         return ExitCode.USAGE
     if isinstance(exc, (ResourceError, MemoryError)):
         return ExitCode.RESOURCE
@@ -119,6 +120,10 @@ def _classify(exc: BaseException) -> ExitCode | None:
 
 
 def _message(exc: BaseException) -> str:
+    if isinstance(exc, UnicodeDecodeError):
+        return f"an input file is not UTF-8 text ({exc}); save it as UTF-8"
+    if isinstance(exc, tomllib.TOMLDecodeError):
+        return f"an input file is not valid TOML: {exc}"
     if isinstance(exc, MemoryError):
         return f"out of memory ({exc or 'allocation failed'}); lower the duration, horizons or batch"
     if isinstance(exc, OSError) and not isinstance(exc, OutputError):

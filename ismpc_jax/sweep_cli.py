@@ -39,7 +39,7 @@ def _enable_x64_if(dtype: str | None) -> None:
 def _peek_dtype_from_toml(path: Path) -> str | None:
     try:
         data = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError):
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
         return None  # the loader reports the problem
     sweep = data.get("sweep", {})
     return sweep.get("dtype") if isinstance(sweep, dict) else None

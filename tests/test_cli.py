@@ -70,7 +70,8 @@ import json  # noqa: E402
 import os  # noqa: E402
 import shutil  # noqa: E402
 
-from ismpc_jax.exit_codes import EPILOG, ExitCode  # noqa: E402
+# the exit codes are the CLI's interface: the tests spell out their values (ismpc_jax.exit_codes.ExitCode)
+OK, RUN_FAILED, USAGE, OUTPUT, RESOURCE, RESULTS, INTERNAL = 0, 1, 2, 3, 4, 5, 70
 
 SHORT_NAO = 'extends = "nao"\n\n[simulation]\nduration = 0.1\n'
 TINY_SWEEP = """
@@ -100,6 +101,11 @@ def _error_line(capsys) -> str:
 
 
 def test_every_subcommand_help_lists_the_exit_codes():
+    from ismpc_jax.exit_codes import EPILOG, ExitCode
+
+    assert [OK, RUN_FAILED, USAGE, OUTPUT, RESOURCE, RESULTS, INTERNAL] == [
+        ExitCode.OK, ExitCode.RUN_FAILED, ExitCode.USAGE, ExitCode.OUTPUT, ExitCode.RESOURCE, ExitCode.RESULTS,
+        INTERNAL]
     parser = cli.build_parser()
     sub = next(a for a in parser._actions if a.choices and "walk" in a.choices)  # argparse keeps them here
     names = set(sub.choices)
@@ -135,7 +141,7 @@ def _commands(tmp_path, out):
 @pytest.mark.parametrize("where", ["existing file", "below a file"])
 def test_out_that_cannot_be_a_folder_exits_3(tmp_path, a_file, capsys, command, where):
     out = a_file if where == "existing file" else a_file / "sub" / "out"
-    assert cli.main(_commands(tmp_path, out)[command]) == ExitCode.OUTPUT
+    assert cli.main(_commands(tmp_path, out)[command]) == OUTPUT
     line = _error_line(capsys)
     assert "--out" in line and str(a_file) in line
     assert ("is not a folder" if where == "existing file" else "is a file, so no folder can be created") in line
@@ -149,7 +155,7 @@ def test_out_in_a_read_only_folder_exits_3(tmp_path, capsys, command):
     locked.mkdir()
     locked.chmod(0o555)
     try:
-        assert cli.main(_commands(tmp_path, locked / "out")[command]) == ExitCode.OUTPUT
+        assert cli.main(_commands(tmp_path, locked / "out")[command]) == OUTPUT
     finally:
         locked.chmod(0o755)
     assert "--out" in _error_line(capsys)
@@ -164,7 +170,7 @@ def test_out_on_a_read_only_file_system_exits_3(tmp_path, capsys, monkeypatch, c
         raise OSError(30, "Read-only file system")
 
     monkeypatch.setattr(exit_codes.tempfile, "mkstemp", read_only)
-    assert cli.main(_commands(tmp_path, tmp_path / "out")[command]) == ExitCode.OUTPUT
+    assert cli.main(_commands(tmp_path, tmp_path / "out")[command]) == OUTPUT
     line = _error_line(capsys)
     assert "--out" in line and "Read-only file system" in line
 
@@ -172,7 +178,7 @@ def test_out_on_a_read_only_file_system_exits_3(tmp_path, capsys, monkeypatch, c
 def test_extends_a_folder_exits_2_naming_it(tmp_path, capsys):
     path = tmp_path / "dot.toml"
     path.write_text('extends = "."\n')
-    assert cli.main(["walk", "--config", str(path), "--out", str(tmp_path / "out")]) == ExitCode.USAGE
+    assert cli.main(["walk", "--config", str(path), "--out", str(tmp_path / "out")]) == USAGE
     line = _error_line(capsys)
     assert "extends = '.'" in line and "is a folder, not a TOML file" in line and str(path) in line
     assert not (tmp_path / "out").exists()
@@ -186,7 +192,7 @@ def test_a_run_too_large_for_memory_exits_4_before_tracing(tmp_path, capsys, arg
     fine = tmp_path / "nao_fine.toml"
     fine.write_text('extends = "nao"\n[mpc]\nsampling_time = 1e-5\n')
     args = [a.replace("{nao_fine}", str(fine)) for a in args]
-    assert cli.main([*args, "--out", str(tmp_path / "out")]) == ExitCode.RESOURCE
+    assert cli.main([*args, "--out", str(tmp_path / "out")]) == RESOURCE
     line = _error_line(capsys)
     assert "the run needs about" in line and what in line and "GiB" in line and "the limit is" in line
     assert "--memory-limit" in line and "ISMPC_MEMORY_LIMIT" in line
@@ -210,7 +216,7 @@ def test_an_internal_error_keeps_its_traceback_and_exits_70(capsys):
     def bug():
         raise KeyError("oops")
 
-    assert exit_codes.run(bug) == ExitCode.INTERNAL
+    assert exit_codes.run(bug) == INTERNAL
     err = capsys.readouterr().err
     assert "Traceback" in err and "KeyError: 'oops'" in err and "this is a bug" in err
 
@@ -219,7 +225,7 @@ def test_failed_gait_exits_1_with_results_written(tmp_path, capsys):
     """The config's [disturbance] reaches the plant (it used to be ignored by walk), and a failure exits 1."""
     path = tmp_path / "fall.toml"  # a push far beyond what the nao gait recovers from
     path.write_text('extends = "nao"\n[simulation]\nduration = 0.5\n[disturbance]\npush_time = 0.1\npush_velocity = 2.0\n')
-    assert cli.main(["walk", "--config", str(path), "--out", str(tmp_path / "out")]) == ExitCode.RUN_FAILED
+    assert cli.main(["walk", "--config", str(path), "--out", str(tmp_path / "out")]) == RUN_FAILED
     assert "FAILED at t =" in capsys.readouterr().out
     assert int(np.load(tmp_path / "out" / "walk.npz")["failed_step"]) >= 0
 
@@ -252,7 +258,7 @@ def test_sweep_summary_of_a_corrupted_chunk_exits_5_naming_it(tiny_sweep, tmp_pa
     folder = _copy(tiny_sweep, tmp_path)
     chunk = sorted((folder / "chunks").glob("*.npz"))[1]
     chunk.write_bytes(chunk.read_bytes()[: chunk.stat().st_size // 2])  # a torn write
-    assert cli.main(["sweep", "--summary", str(folder)]) == ExitCode.RESULTS
+    assert cli.main(["sweep", "--summary", str(folder)]) == RESULTS
     line = _error_line(capsys)
     assert "corrupted results folder" in line and f"chunks/{chunk.name}" in line and "--resume" in line
     # and the advice holds: resume recomputes the chunk, then the summary reads
@@ -265,17 +271,17 @@ def test_sweep_summary_of_a_corrupted_chunk_exits_5_naming_it(tiny_sweep, tmp_pa
 def test_results_folder_without_manifest_exits_5(tiny_sweep, tmp_path, capsys, mode):
     folder = _copy(tiny_sweep, tmp_path)
     (folder / "manifest.json").unlink()
-    assert cli.main(["sweep", mode, str(folder)]) == ExitCode.RESULTS
+    assert cli.main(["sweep", mode, str(folder)]) == RESULTS
     line = _error_line(capsys)
     assert "no manifest.json" in line and str(folder) in line
     (folder / "manifest.json").write_text("{ torn")
-    assert cli.main(["sweep", mode, str(folder)]) == ExitCode.RESULTS
+    assert cli.main(["sweep", mode, str(folder)]) == RESULTS
     assert "manifest.json is unreadable" in _error_line(capsys)
 
 
 def test_resume_of_a_file_or_a_missing_folder_exits_5(tmp_path, a_file, capsys):
     for target in (a_file, tmp_path / "missing"):
-        assert cli.main(["sweep", "--resume", str(target)]) == ExitCode.RESULTS
+        assert cli.main(["sweep", "--resume", str(target)]) == RESULTS
         assert "no such results folder" in _error_line(capsys)
 
 
@@ -284,7 +290,7 @@ def test_resume_of_a_read_only_folder_exits_3(tiny_sweep, tmp_path, capsys):
     folder = _copy(tiny_sweep, tmp_path)
     folder.chmod(0o555)
     try:
-        assert cli.main(["sweep", "--resume", str(folder)]) == ExitCode.OUTPUT
+        assert cli.main(["sweep", "--resume", str(folder)]) == OUTPUT
     finally:
         folder.chmod(0o755)
     assert "not writable" in _error_line(capsys)
@@ -300,7 +306,7 @@ def test_resume_of_a_results_folder_that_is_not_writable_exits_3_as_root_too(tin
         raise OSError(30, "Read-only file system")
 
     monkeypatch.setattr(exit_codes.tempfile, "mkstemp", read_only)
-    assert cli.main(["sweep", "--resume", str(folder)]) == ExitCode.OUTPUT
+    assert cli.main(["sweep", "--resume", str(folder)]) == OUTPUT
     assert "Read-only file system" in _error_line(capsys)
     assert json.loads((folder / "manifest.json").read_text())["complete"] is True
 

@@ -334,7 +334,7 @@ _ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 _PRESET_COPIES = {"": "configs", "sweeps": "configs/sweeps", "mjx": "configs", "tune": "configs"}
 
 
-@pytest.mark.parametrize("kind", config.PRESET_KINDS)
+@pytest.mark.parametrize("kind", ["", "mjx", "sweeps", "tune"])
 def test_presets_are_identical_to_their_configs_copies(kind):
     names = config.preset_names(kind)
     assert names, kind
