@@ -10,7 +10,7 @@ what the disturbance and the tail can take, 𝓦 + 𝒯 (7.16):
 
 * 𝓡 = r δ (1 − e^{−ηT_c}) for R(t) = r t (7.18);
 * 𝓦 ≤ Δ_max e^{ηδ}/η² (7.20), or Δ_max (e^{ηδ} − 1)/η² when the mid-range is constant
-  (7.22, as corrected in NOTES.md: the printed extra factor e^{ηδ} does not follow from (7.21));
+  (7.22, as corrected in docs/errata.md: the printed extra factor e^{ηδ} does not follow from (7.21));
 * 𝒯 ≤ e^{−ηT_p} (1 − e^{−ηδ}) v_z^max / η (7.19).
 
 The linear R must also stay within the box, r ≤ d/(2T_c) (7.7). With the nao-robust numbers
@@ -187,6 +187,20 @@ def min_discrete_restriction_slope(eta: ArrayLike, delta: float, C: int, delta_m
     pieces = jnp.min(jnp.where(ok, candidate, jnp.inf))
     saturating = jnp.where(jnp.isfinite(s), jnp.minimum(pieces, jnp.where(linear * C * delta <= s, linear, jnp.inf)), linear)
     return saturating
+
+
+def given_slope_unused(rb) -> str | None:
+    """Why the given r (``robust.restriction_slope``) does not reach the closed loop; None when it does.
+
+    r matters only with ``robust.slope_rule = "given"`` (the other rules compute it from the bounds)
+    and a restriction (``robust.restriction`` other than "none"). ``rb``: the [robust] section.
+    """
+    if rb.slope_rule != "given":
+        return (f"robust.slope_rule = {rb.slope_rule!r} computes r from the bounds, so the given r is unused; "
+                "set robust.slope_rule = 'given'")
+    if rb.restriction == "none":
+        return "robust.restriction = 'none': r has no effect; set 'linear' or 'saturated'"
+    return None
 
 
 def restriction_slope(cfg: Config, eta: ArrayLike) -> Array:
