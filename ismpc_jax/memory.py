@@ -70,8 +70,12 @@ def step_output_bytes(itemsize: int) -> int:
     return total
 
 
-def estimate(cfg: Config, batch: int = 1, itemsize: int = 4) -> Estimate:
-    """Dominant memory terms [bytes] of ``batch`` closed-loop runs of ``cfg`` with floats of ``itemsize`` bytes."""
+def estimate(cfg: Config, batch: int = 1, itemsize: int = 4, per_step_outputs: bool = True) -> Estimate:
+    """Dominant memory terms [bytes] of ``batch`` closed-loop runs of ``cfg`` with floats of ``itemsize`` bytes.
+
+    ``per_step_outputs``: the run keeps every step's outputs (``ismpc.simulate``); False for a loop that
+    reduces them as it goes (the sweeps' tasks).
+    """
     from ismpc_jax import ismpc
 
     m = cfg.mpc
@@ -89,7 +93,7 @@ def estimate(cfg: Config, batch: int = 1, itemsize: int = 4) -> Estimate:
     if m.scheme == "standard":  # its ADMM matrix is rotated by each instance's footstep angles
         per_instance += 2 * (2 * C) ** 2
     working = batch * per_instance * itemsize
-    outputs = batch * K * step_output_bytes(itemsize)
+    outputs = batch * K * step_output_bytes(itemsize) if per_step_outputs else 0
     return Estimate({"per-step outputs": outputs, "QP matrices": shared, "per-instance working set": working})
 
 
@@ -135,11 +139,12 @@ def limit_bytes(limit_gib: float | None = None) -> tuple[int, str]:
     return 16 * GiB, "the fixed default"
 
 
-def check(cfg: Config, batch: int = 1, itemsize: int = 4, limit_gib: float | None = None) -> Estimate:
+def check(cfg: Config, batch: int = 1, itemsize: int = 4, limit_gib: float | None = None,
+          per_step_outputs: bool = True) -> Estimate:
     """Raise ResourceError when the estimate exceeds the limit; return the estimate."""
     from ismpc_jax import ismpc
 
-    est = estimate(cfg, batch, itemsize)
+    est = estimate(cfg, batch, itemsize, per_step_outputs)
     limit, source = limit_bytes(limit_gib)
     if est.total > limit:
         K = ismpc.steps_in(cfg)

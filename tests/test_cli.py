@@ -199,6 +199,15 @@ def test_a_run_too_large_for_memory_exits_4_before_tracing(tmp_path, capsys, arg
     assert not (tmp_path / "out").exists()  # refused before the output folder, before tracing
 
 
+def test_a_sweep_whose_chunk_is_too_large_exits_4(tmp_path, capsys):
+    spec = tmp_path / "fine.toml"
+    spec.write_text(TINY_SWEEP.replace("mpc.preview_horizon = 1.0", "mpc.preview_horizon = 1.0\nmpc.sampling_time = 1e-5"))
+    assert cli.main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == RESOURCE
+    line = _error_line(capsys)
+    assert "QP matrices" in line and "× 2 instance(s)" in line and "per-step outputs" not in line
+    assert not (tmp_path / "out").exists()
+
+
 def test_memory_limit_option_and_environment(tmp_path, capsys, monkeypatch):
     assert cli.main(["demo", "--duration", "0.1", "--memory-limit", "1e-6", "--out", str(tmp_path / "a")]) == 4
     assert "(--memory-limit)" in _error_line(capsys)

@@ -21,8 +21,8 @@ import sys
 import tomllib
 from pathlib import Path
 
-from ismpc_jax.exit_codes import (EPILOG, ExitCode, HelpFormatter, ResultsError, UsageError, check_writable_folder,
-                                  prepare_output, subcommand)
+from ismpc_jax.exit_codes import (EPILOG, ExitCode, HelpFormatter, ResultsError, UsageError, add_memory_limit,
+                                  check_writable_folder, prepare_output, subcommand)
 from ismpc_jax.exit_codes import run as run_command
 
 __all__ = ["add_parsers", "main"]
@@ -104,6 +104,15 @@ def _load_results(folder: Path):
         raise _damaged(folder, f"unreadable chunk(s): {'; '.join(bad)}" if bad else f"{type(exc).__name__}: {exc}") from None
 
 
+def _check_memory(spec, limit_gib: float | None) -> None:
+    """The memory estimate of one chunk of each group against the limit (exit 4), before anything is traced."""
+    from ismpc_jax import memory
+
+    itemsize = 8 if spec.dtype == "float64" else 4
+    for group in spec.groups():  # the tasks reduce each step as they go: no per-step outputs are kept
+        memory.check(group.cfg, batch=spec.chunk_size, itemsize=itemsize, limit_gib=limit_gib, per_step_outputs=False)
+
+
 def _sweep(args: argparse.Namespace) -> int:
     given = [x for x in (args.config, args.resume, args.summary) if x is not None]
     if len(given) != 1:
@@ -123,9 +132,13 @@ def _sweep(args: argparse.Namespace) -> int:
         if args.out is None:
             raise UsageError("--out DIR is required with a sweep CONFIG")
         spec_path = config.find_config(args.config, "sweeps")
-        folder = prepare_output(Path(args.out))
         _enable_x64_if(_peek_dtype_from_toml(spec_path))
     from ismpc_jax import sweep
+
+    if args.resume is None:
+        spec = sweep.load_spec(spec_path)
+        _check_memory(spec, args.memory_limit)
+        folder = prepare_output(Path(args.out))
 
     kwargs = dict(devices=args.devices, progress=not args.quiet, plots=not args.no_plots, max_chunks=args.max_chunks)
     try:
@@ -135,7 +148,7 @@ def _sweep(args: argparse.Namespace) -> int:
             except sweep.SweepError as exc:  # the folder is the only input: its state is at fault
                 raise ResultsError(f"--resume {folder}: {exc}") from None
         else:
-            results = sweep.run(spec_path, folder, **kwargs)
+            results = sweep.run(spec, folder, **kwargs)
     except KeyboardInterrupt:
         print(f"\ninterrupted; continue with: ismpc sweep --resume {folder}", file=sys.stderr)
         return ExitCode.INTERRUPTED
@@ -194,6 +207,7 @@ def add_parsers(subparsers) -> None:
     p.add_argument("--max-chunks", type=int, default=None, help="stop after computing this many chunks")
     p.add_argument("--no-plots", action="store_true", help="skip the heat maps and margin curves")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_memory_limit(p)
     p.set_defaults(func=_sweep)
 
     v = subcommand(subparsers, "verify", help="statistical verification of Props. 4, 5 and 7 (Clopper-Pearson rates)",
