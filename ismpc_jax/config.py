@@ -637,6 +637,10 @@ class Config:
                 raise ConfigError(f"gait.cruise_step_duration = {_show(g.cruise_step_duration)}: must be >= mpc.sampling_time = {d}")
         if self.simulation.duration < d - 1e-12:
             raise ConfigError(f"simulation.duration = {self.simulation.duration!r}: must be >= mpc.sampling_time = {d}")
+        if not self.solver.warm_start:  # read nowhere: the closed loop always warm-starts (ismpc's warm start)
+            raise ConfigError("solver.warm_start = false: not implemented, the closed loop always warm-starts each "
+                              "MPC step from the shifted previous solution; remove the setting (cold starts are "
+                              "available through qp.solve without a warm_start argument)")
         duration, period = self.simulation.duration, m.period
         if not _is_multiple(duration, period):
             below = math.floor(duration / period) * period
