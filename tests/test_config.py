@@ -313,18 +313,18 @@ def test_check_inputs_names_the_speed_of_a_stacked_batch():
 # --------------------------------------------------------------------------------------
 # no silent stubs: sections of chapters not implemented are refused with what to use instead
 # --------------------------------------------------------------------------------------
-@pytest.mark.parametrize("text,what,instead", [
-    ("[terrain]\nenabled = true", "terrain.enabled = true: uneven ground", "disturbance.slope_angle"),
-    ("[terrain]\nmax_height_step = 0.1", "terrain.max_height_step = 0.1: uneven ground", "the ground is flat"),
-    ("[two_mass]\nenabled = true", "two_mass.enabled = true: the two-mass model (Ch. 9)", "robot.com_height"),
-    ("[two_mass]\nvelocity_gain = 3.0", "two_mass.velocity_gain = 3.0: the two-mass model", "gait.step_height"),
-])
 def test_a_warm_start_switch_that_nothing_reads_is_refused():
     with pytest.raises(ConfigError, match=r"solver.warm_start = false: not implemented, the closed loop always warm-starts"):
         config.loads("[solver]\nwarm_start = false")
     assert config.loads("[solver]\nwarm_start = true").solver.warm_start
 
 
+@pytest.mark.parametrize("text,what,instead", [
+    ("[terrain]\nenabled = true", "terrain.enabled = true: uneven ground", "disturbance.slope_angle"),
+    ("[terrain]\nmax_height_step = 0.1", "terrain.max_height_step = 0.1: uneven ground", "the ground is flat"),
+    ("[two_mass]\nenabled = true", "two_mass.enabled = true: the two-mass model (Ch. 9)", "robot.com_height"),
+    ("[two_mass]\nvelocity_gain = 3.0", "two_mass.velocity_gain = 3.0: the two-mass model", "gait.step_height"),
+])
 def test_unimplemented_sections_are_refused(text, what, instead):
     with pytest.raises(ConfigError) as info:
         config.loads(text)
