@@ -256,14 +256,11 @@ def _copy(folder, tmp_path):
     return dest
 
 
-def test_sweep_summary_of_a_good_folder_exits_0(tiny_sweep, capsys):
-    assert cli.main(["sweep", "--summary", str(tiny_sweep)]) == 0
-    assert "cli_tiny" in capsys.readouterr().out
-
-
 # np.load(path) leaves the file of a torn archive open; sweep_store's resume check opens chunks that way
 @pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 def test_sweep_summary_of_a_corrupted_chunk_exits_5_naming_it(tiny_sweep, tmp_path, capsys):
+    assert cli.main(["sweep", "--summary", str(tiny_sweep)]) == OK  # the intact folder
+    assert "cli_tiny" in capsys.readouterr().out
     folder = _copy(tiny_sweep, tmp_path)
     chunk = sorted((folder / "chunks").glob("*.npz"))[1]
     chunk.write_bytes(chunk.read_bytes()[: chunk.stat().st_size // 2])  # a torn write

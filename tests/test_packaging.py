@@ -70,15 +70,6 @@ def _run(installed, *args):
     return subprocess.run([str(site / "bin" / "ismpc"), *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
 
 
-def test_installed_copy_is_the_one_imported(installed):
-    site, cwd = installed
-    code = "import ismpc_jax, sys; print(ismpc_jax.__file__)"
-    env = {**os.environ, "PYTHONPATH": str(site)}
-    out = subprocess.run([sys.executable, "-c", code], cwd=cwd, env=env, capture_output=True, text=True, check=True)
-    assert out.stdout.strip().startswith(str(site)), out.stdout
-    assert not (cwd / "configs").exists()
-
-
 def test_walk_accepts_a_preset_name_outside_the_checkout(installed):
     proc = _run(installed, "walk", "--config", "nao", "--duration", "0.1", "--out", "walk")
     assert proc.returncode == 0, proc.stderr
@@ -111,7 +102,8 @@ print(config.preset_path("sweeps/verify_prop7"))
     env = {**os.environ, "PYTHONPATH": str(site), "JAX_PLATFORMS": "cpu"}
     out = subprocess.run([sys.executable, "-c", code], cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.strip().splitlines()[-1].startswith(str(site))  # (mujoco may print about warp first)
+    # the installed copy is the one imported, with its presets (mujoco may print about warp first)
+    assert out.stdout.strip().splitlines()[-1].startswith(str(site)) and not (cwd / "configs").exists()
     # the MJX walk presets reach `ismpc simulate` (a too-short duration stops it before the rollout is compiled)
     proc = _run(installed, "simulate", "--config", "mjx_nao_walk", "--duration", "0.005", "--out", "sim")
     assert proc.returncode == 2 and "simulation.duration = 0.005: must be >=" in proc.stderr, proc.stderr
