@@ -71,7 +71,7 @@ def test_bad_sweep_tables_are_rejected(sweep_lines, match):
 
 
 def test_bad_tables_and_instances_are_rejected():
-    with pytest.raises(SweepError, match=r"base = 'naoo': neither a preset \(hrp4, nao\) nor an existing file"):
+    with pytest.raises(SweepError, match=r"base = 'naoo': neither a preset \(hrp4, nao, nao_robust, nao_robust_prop7\) nor an existing file"):
         sweep.loads_spec('[sweep]\nbase = "naoo"')
     with pytest.raises(SweepError, match=r"unknown table \[axis\] \(did you mean \[axes\]\?\)"):
         sweep.loads_spec('[sweep]\nbase = "nao"\n[axis."robot.com_height"]\nvalues = [0.2]')
