@@ -67,7 +67,7 @@ def _validate(spec: SweepSpec, group: Group, changes: dict[str, np.ndarray], par
     B = index.shape[0]
     if all(v.ndim == 1 for v in changes.values()):
         try:
-            cfg = config.override(group.cfg, changes)
+            cfg = config.override(group.cfg, changes, batch=True)  # one batch axis on numbers, checked elementwise
             if task.check is not None:
                 task.check(cfg)
             return
