@@ -71,7 +71,6 @@ import dataclasses
 import difflib
 import json
 import time
-import tomllib
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -259,9 +258,9 @@ def load_spec(path: str | Path) -> TuneSpec:
     if not path.exists():
         raise TuneError(f"tune file {str(path)!r} does not exist")
     try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise TuneError(f"{path}: invalid TOML: {exc}") from None
+        data = config.read_toml(path)
+    except ConfigError as exc:
+        raise TuneError(str(exc)) from None  # names the file (and the line)
     try:
         return spec_from_dict(data, origin=path)
     except ConfigError as exc:

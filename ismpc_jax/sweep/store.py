@@ -80,7 +80,8 @@ def atomic_write_text(path: Path, text: str) -> None:
 
 def read_chunk(path: Path) -> dict[str, np.ndarray]:
     """All arrays of a chunk file, plus its ``meta`` as a dict."""
-    with np.load(path, allow_pickle=False) as data:
+    # opened here: np.load(path) leaves its file open when the archive is torn
+    with open(path, "rb") as f, np.load(f, allow_pickle=False) as data:
         out = {k: data[k] for k in data.files}
     out["meta"] = json.loads(str(out["meta"]))
     return out
@@ -202,7 +203,7 @@ class Store:
         if not path.exists():
             return False
         try:
-            with np.load(path, allow_pickle=False) as data:
+            with open(path, "rb") as f, np.load(f, allow_pickle=False) as data:
                 meta = json.loads(str(data["meta"]))
                 index = data["index"]
         except Exception:  # noqa: BLE001 - unreadable: recompute it

@@ -5,19 +5,18 @@ with overrides, running the sweep and writing the report.
 from __future__ import annotations
 
 import json
-import tomllib
 from pathlib import Path
 from typing import Any, Mapping
 
-from ismpc_jax import sweep
+from ismpc_jax import config, sweep
 from ismpc_jax.sweep import Results, SweepError, SweepSpec, spec_from_dict
 from ismpc_jax.sweep.plots import pyplot
 from ismpc_jax.sweep.store import atomic_write_text
 
 __all__ = ["DEFAULT_SPECS", "QUICK", "load_spec_with", "run_check", "write_report", "run_study", "save_figure"]
 
-DEFAULT_SPECS = {"regions": "configs/sweeps/verify_regions.toml", "preview": "configs/sweeps/verify_preview.toml",
-                 "prop7": "configs/sweeps/verify_prop7.toml"}
+# the shipped specs (package data), so that the defaults work from any folder after ``pip install .``
+DEFAULT_SPECS = {name: config.preset_path(f"sweeps/verify_{name}") for name in ("regions", "preview", "prop7")}
 # reduced sizes (``ismpc verify --quick`` and the tests): one program per check group kept small
 QUICK = {
     "regions": {"sweep.samples": 96, "sweep.chunk_size": 96, 'axes."mpc.tail".values': ["anticipative"],
@@ -35,7 +34,7 @@ def load_spec_with(path: str | Path, changes: Mapping[str, Any] | None = None) -
     """A sweep TOML with dotted overrides of its own tables, e.g. {"sweep.samples": 8,
     'axes."mpc.preview_horizon".values': [1.0, 2.0]} (keys split on dots outside quotes)."""
     path = Path(path)
-    data = tomllib.loads(path.read_text())
+    data = config.read_toml(path)  # errors name the file
     for dotted, value in (changes or {}).items():
         keys = _split(dotted)
         node = data
