@@ -513,6 +513,19 @@ class Terrain(_Section):
     map_resolution: float = _traced(0.02, positive, "elevation-map cell size [m]")
     goal_radius: float = _traced(0.5, positive, "goal region radius [m]")
     max_iterations: int = _static(5000, positive_int, "planner iteration cap i_max")
+    footstep_heights: np.ndarray = _traced([], vector(min_length=0),
+                                           "z_f of the given footsteps [m], one per footsteps.x entry; empty: all 0")
+    com_displacement: float = _traced(0.0, nonnegative, "Δx_c, largest expected CoM offset from the support foot's centre [m] (d̃ of (8.1))")
+    min_com_height: float = _traced(0.0, nonnegative, "z_c^min, least expected CoM height above the ZMP box [m] (d̃ of (8.1)); 0: robot.com_height")
+    vertical_tail: str = _static("anticipative", choice("anticipative", "truncated", "periodic"),
+                                 "tail of the z stability constraint (8.2); 'periodic' is refused (Sect. 8.2)")
+
+    def _check(self) -> None:
+        if self.vertical_tail == "periodic":
+            # Sect. 8.2: the periodic tail assumes a cyclic motion, which the CoM height does not have
+            self._fail("vertical_tail", "the periodic tail is not allowed for z: the vertical CoM motion, unlike the "
+                                        "horizontal one, cannot be expected to be cyclic (Sect. 8.2); use 'anticipative' "
+                                        "(the default) or 'truncated'")
 
 
 @pytree_dataclass

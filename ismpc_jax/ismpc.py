@@ -52,7 +52,7 @@ from ismpc_jax.timeline import Timeline, switch_tolerance, timeline
 
 __all__ = ["MpcState", "StepOutput", "StepDetail", "Trajectory", "Rollout", "Model", "StepOptions", "FILL",
            "prepare", "initial_state", "build_qp", "build_placement_qp", "mpc_step", "rollout", "simulate", "run",
-           "validate", "steps_in", "qp_size", "reference_velocities", "compensation", "input_status", "to_numpy"]
+           "validate", "steps_in", "qp_size", "on_axes", "reference_velocities", "compensation", "input_status", "to_numpy"]
 
 # Fill values of the outputs of an instance whose data are not finite (documented in docs/statuses.md):
 # every non-finite float reads 0, a residual that was never computed (QP skipped) reads −1.
@@ -283,6 +283,8 @@ def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array
     """
     opts = _options(options, differentiable, slack_penalty, slack_quadratic)
     scheme = _scheme(cfg, opts)
+    # disturbances and pushes are horizontal (x, y): a scheme with a vertical axis sees zero on it
+    true_disturbance, known_disturbance, jump = (on_axes(v, scheme.axes) for v in (true_disturbance, known_disturbance, jump))
     P, delta = cfg.mpc.preview_samples, cfg.mpc.sampling_time
     period = cfg.mpc.period
     tol = switch_tolerance(delta, period)
@@ -354,6 +356,17 @@ def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array
     )
     # a failed instance's outputs and frozen state stay finite (its data may not be): see FILL
     return _finite(nxt, FILL["value"]), _finite(out, FILL["value"]), plan, sol
+
+
+def on_axes(value: Array | None, axes: int) -> Array | None:
+    """A per-axis array (k, …) with k ≤ axes padded with zero rows to (axes, …); None stays None."""
+    if value is None:
+        return None
+    value = jnp.asarray(value)
+    extra = axes - value.shape[0] if value.ndim else 0
+    if extra <= 0:
+        return value
+    return jnp.concatenate([value, jnp.zeros((extra,) + value.shape[1:], value.dtype)], axis=0)
 
 
 def _solve_relaxed(op, q: Array, l: Array, u: Array, settings, warm: qp.WarmStart,

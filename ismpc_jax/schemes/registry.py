@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ismpc_jax.config import Config
+from ismpc_jax.config import Config, ConfigError
 
 __all__ = ["register", "get", "names", "scheme_name"]
 
@@ -34,7 +34,17 @@ def get(name: str):
 
 
 def scheme_name(cfg: Config, override: str | None = None) -> str:
-    """The scheme a config runs: ``override`` if given, "placement" with automatic footstep placement, else mpc.scheme."""
+    """The scheme a config runs: ``override`` if given; "ismpc3d" on uneven ground (``terrain.enabled``);
+    "placement" with automatic footstep placement; else mpc.scheme."""
     if override is not None:
         return override
+    if cfg.terrain.enabled:
+        # Sect. 8.2: the 3-D IS-MPC walks on planned footsteps that stay fixed, with the IS-MPC cost
+        if cfg.footstep_placement.automatic:
+            raise ConfigError("footstep_placement.automatic = True: must be false when terrain.enabled = true "
+                              "(the 3-D IS-MPC of Sect. 8.2 keeps the planned footsteps fixed)")
+        if cfg.mpc.scheme != "ismpc":
+            raise ConfigError(f"mpc.scheme = {cfg.mpc.scheme!r}: must be 'ismpc' when terrain.enabled = true "
+                              "(the 3-D scheme of Sect. 8.2 is IS-MPC)")
+        return "ismpc3d"
     return "placement" if cfg.footstep_placement.automatic else cfg.mpc.scheme
