@@ -155,11 +155,12 @@ def prepare(cfg: Config, options: StepOptions | None = None) -> Model:
     eta = lip.eta(cfg.robot.com_height, cfg.robot.gravity)
     weights = constraints.stability_weights(eta, delta, C, cfg.mpc.tail)
     dtype = jnp.asarray(eta).dtype
+    own = _scheme(cfg, options).prepare(cfg, eta)  # first: a scheme's checks of the config come before any work
     given = jnp.asarray(footsteps.given_sequence(cfg)) if cfg.footsteps.mode == "given" else jnp.zeros((0, 3), dtype)
     obs = None
     if cfg.robust.compensation == "observer":
         obs = disturbance_observer.design(eta, cfg.mpc.period, cfg.robust.observer_poles)
-    return Model(eta, weights, given, obs, _scheme(cfg, options).prepare(cfg, eta))
+    return Model(eta, weights, given, obs, own)
 
 
 def _given(cfg: Config, model: Model) -> Array | None:

@@ -121,8 +121,8 @@ def test_z_stability_row_keeps_the_com_height_bounded(tail):
     assert abs(unstable) > 0.1 and abs(height) > 0.05
 
 
-def _records(cfg, dtype=None):
-    """A rollout that records the output and, at t_k, the centre z of the box (8.1) and its reduced x, y half sizes."""
+def _reduce(cfg):
+    """A reduction that records the output and, at t_k, the centre z of the box (8.1) and its reduced x, y half sizes."""
     delta, P, F = cfg.mpc.sampling_time, cfg.mpc.preview_samples, cfg.mpc.max_footsteps
     tol = switch_tolerance(delta, cfg.mpc.period)
 
@@ -132,7 +132,17 @@ def _records(cfg, dtype=None):
         z = vertical.height_centers(tl, vertical.support_heights(c, state.gait, F))[0]
         return carry, (out, z, vertical.reduced_half_size(c, tl.half_size[0]))
 
-    return jax.jit(lambda c: ismpc.rollout(c, reduce=reduce, dtype=dtype))(cfg)
+    return reduce
+
+
+@jax.jit
+def _records(cfg):
+    return ismpc.rollout(cfg, reduce=_reduce(cfg)).records
+
+
+@jax.jit
+def _records32(cfg):
+    return ismpc.rollout(cfg, reduce=_reduce(cfg), dtype=jnp.float32).records
 
 
 def _check_walk(cfg, out, z_box, half, atol):
@@ -151,7 +161,7 @@ def _check_walk(cfg, out, z_box, half, atol):
 
 @pytest.fixture(scope="module")
 def walk(cfg):
-    return _records(cfg).records
+    return _records(cfg)
 
 
 def test_walk_up_and_down_a_step(cfg, walk):
@@ -180,24 +190,23 @@ def test_walk_up_and_down_a_step(cfg, walk):
 
 
 def test_float32_walk_matches_float64(cfg, walk):
-    out, z_box, half = _records(cfg, jnp.float32).records
+    out, z_box, half = _records32(cfg)
     assert out.com.dtype == jnp.float32
     _, com32 = _check_walk(cfg, out, z_box, half, 2e-3)
     com64 = np.asarray(walk[0].com)
     assert float(np.abs(com32 - com64).max()) < 5e-3
 
 
-def test_vmap_over_heights_and_weights_matches_single_runs(cfg):
-    short = config.override(cfg, {"simulation.duration": 2.4})
-    variants = [vertical.given_footsteps(short, stairs(h)) for h in (0.0, 0.08)]
-    variants.append(config.override(variants[1], {"terrain.height_weight": 100.0}))
-    run = jax.jit(lambda c: ismpc.simulate(c).steps.com)
-    batched = np.asarray(jax.jit(jax.vmap(lambda c: ismpc.simulate(c).steps.com))(config.stack(variants)))
-    for i, v in enumerate(variants):
-        np.testing.assert_allclose(batched[i], np.asarray(run(v)), atol=1e-9)
+def test_vmap_over_heights_and_weights_matches_single_runs(cfg, walk):
+    variants = [vertical.given_footsteps(cfg, stairs(h)) for h in (UP, 0.08)]
+    variants.append(config.override(variants[0], {"terrain.height_weight": 100.0}))
+    batched = np.asarray(jax.jit(jax.vmap(_records))(config.stack(variants))[0].com)
+    np.testing.assert_allclose(batched[0], np.asarray(walk[0].com), atol=1e-9)
+    for i in (1, 2):
+        np.testing.assert_allclose(batched[i], np.asarray(_records(variants[i])[0].com), atol=1e-9)
     # the platform height shows in the CoM height; β changes the walk
-    assert batched[1, -1, 2] > batched[0, -1, 2] + 0.03
-    assert float(np.abs(batched[2] - batched[1]).max()) > 1e-3
+    assert float(np.max(batched[1, :, 2] - batched[0, :, 2])) > 0.025
+    assert float(np.abs(batched[2] - batched[0]).max()) > 1e-3
 
 
 def test_grad_of_com_height_wrt_platform_height_matches_central_differences(cfg):
@@ -210,10 +219,10 @@ def test_grad_of_com_height_wrt_platform_height_matches_central_differences(cfg)
         traj = ismpc.simulate(vertical.given_footsteps(short, f), options=StepOptions("factored"))
         return traj.final.lip[2, 0] + jnp.sum(traj.steps.failed)
 
-    value, grad = jax.jit(jax.value_and_grad(loss))(0.05)
-    f = jax.jit(loss)
+    value_and_grad = jax.jit(jax.value_and_grad(loss))
+    value, grad = value_and_grad(0.05)
     eps = 1e-5
-    fd = (float(f(0.05 + eps)) - float(f(0.05 - eps))) / (2 * eps)
+    fd = (float(value_and_grad(0.05 + eps)[0]) - float(value_and_grad(0.05 - eps)[0])) / (2 * eps)
     assert float(grad) > 0.1  # the CoM rises with the platform
     assert float(grad) == pytest.approx(fd, rel=1e-3, abs=1e-5)
 
