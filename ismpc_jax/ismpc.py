@@ -74,7 +74,7 @@ class Model:
 class MpcState:
     """Closed-loop state of one instance."""
 
-    lip: Array  # (axes, 3) rows (x_c, ẋ_c, x_z) per axis (x, y)
+    lip: Array  # (axes, 3) rows (x_c, ẋ_c, x_z) per axis (x, y; and z for the 3-D scheme of Sect. 8.2)
     gait: GaitState
     time: Array  # () t_k = step · period [s]
     warm_x: Array  # (n,) last solution (for the warm start)
@@ -92,11 +92,11 @@ class StepOutput:
     """What one MPC step reports (stacked over the run in a Trajectory)."""
 
     time: Array
-    com: Array  # (3,) p_c* = (x_c, y_c, z̄_c)
-    com_velocity: Array  # (2,)
-    zmp: Array  # (2,)
-    zmp_velocity: Array  # (2,) the applied input
-    unstable: Array  # (2,) x_u
+    com: Array  # (3,) p_c* = (x_c, y_c, z̄_c); the 3-D scheme's z_c
+    com_velocity: Array  # (axes,): (2,) planar, (3,) with the vertical axis
+    zmp: Array  # (axes,)
+    zmp_velocity: Array  # (axes,) the applied input
+    unstable: Array  # (axes,) x_u
     status: Array  # int32 qp.Status
     iterations: Array  # int32
     primal_residual: Array  # −1 when the QP was not attempted
@@ -108,10 +108,10 @@ class StepOutput:
     box_angle: Array
     box_half: Array  # (2,)
     failed: Array  # bool, after this step
-    disturbance: Array  # (2,) true w on the plant over this period [m/s²]
-    compensation: Array  # (2,) w used in (7.3)/(7.4): known, ŵ, or 0 [m/s²]
-    prediction: Array  # (2, 3) state at t_k + period by the prediction model (7.4) with that w
-    violation: Array  # (2,) slack of the softened stability rows [m] (solve = "relaxed"), else 0
+    disturbance: Array  # (axes,) true w on the plant over this period [m/s²] (0 on z)
+    compensation: Array  # (axes,) w used in (7.3)/(7.4): known, ŵ, or 0 [m/s²]
+    prediction: Array  # (axes, 3) state at t_k + period by the prediction model (7.4) with that w
+    violation: Array  # (axes,) slack of the softened stability rows [m] (solve = "relaxed"), else 0
 
 
 @pytree_dataclass
@@ -268,7 +268,8 @@ def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array
     """One MPC iteration at t_k = state.time of the scheme the config (or ``options.scheme``) names.
 
     Args:
-        true_disturbance: w (2,) [m/s²] acting on the plant over this period (3.13); None: 0.
+        true_disturbance: w (2,) [m/s²] acting on the plant over this period (3.13); None: 0. This, the
+            known w and the jump are horizontal: a scheme with a vertical axis gets them with zeros on z.
         known_disturbance: w the controller is told; used in (7.3)/(7.4) when robust.compensation = "known".
         jump: (2, 3) increment of the plant state at the end of the period (impulsive pushes); None: 0.
         measured: (2, 3) measured (x_c, ẋ_c, x_z) per axis that the observer corrects from (its x_c and

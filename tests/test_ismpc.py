@@ -151,7 +151,7 @@ def _short(seconds=0.3, **changes):
 
 
 def test_an_unknown_scheme_is_a_clear_error_listing_the_registered_ones():
-    with pytest.raises(ValueError, match=r"scheme = 'nope': not registered; registered schemes: .*ismpc, placement, standard"):
+    with pytest.raises(ValueError, match=r"scheme = 'nope': not registered; registered schemes: .*ismpc, ismpc3d, placement, standard"):
         ismpc.rollout(_short(), options=ismpc.StepOptions(scheme="nope"))
     with pytest.raises(ValueError, match="solve = 'fast'"):
         ismpc.StepOptions(solve="fast")
