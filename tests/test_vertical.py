@@ -198,15 +198,23 @@ def test_float32_walk_matches_float64(cfg, walk):
 
 
 def test_vmap_over_heights_and_weights_matches_single_runs(cfg, walk):
-    variants = [vertical.given_footsteps(cfg, stairs(h)) for h in (UP, 0.08)]
-    variants.append(config.override(variants[0], {"terrain.height_weight": 100.0}))
-    batched = np.asarray(jax.jit(jax.vmap(_records))(config.stack(variants))[0].com)
+    feet = np.stack([stairs(UP), stairs(0.08), stairs(UP), stairs(UP)])
+    feet[3, 5, 2] = np.nan  # a bad height (config.load refuses it; traced data is not checked): that instance fails
+    higher = vertical.given_footsteps(cfg, feet[1])
+    variants = [cfg, higher, config.override(cfg, {"terrain.height_weight": 100.0}), cfg]
+    out = jax.jit(jax.vmap(lambda c, f: _records(vertical.given_footsteps(c, f))[0]))(config.stack(variants),
+                                                                                      jnp.asarray(feet))
+    batched = np.asarray(out.com)
     np.testing.assert_allclose(batched[0], np.asarray(walk[0].com), atol=1e-9)
     for i in (1, 2):
         np.testing.assert_allclose(batched[i], np.asarray(_records(variants[i])[0].com), atol=1e-9)
     # the platform height shows in the CoM height; β changes the walk
     assert float(np.max(batched[1, :, 2] - batched[0, :, 2])) > 0.025
     assert float(np.abs(batched[2] - batched[0]).max()) > 1e-3
+    # the bad instance is flagged, its outputs stay finite, its batch-mates are unaffected (compared above)
+    assert np.all(np.isfinite(batched))
+    assert not np.any(np.asarray(out.failed)[:3]) and bool(np.asarray(out.failed)[3, -1])
+    assert int(ismpc.qp.Status.NON_FINITE) in np.asarray(out.status)[3].tolist()
 
 
 def test_grad_of_com_height_wrt_platform_height_matches_central_differences(cfg):
