@@ -119,10 +119,6 @@ def given_footsteps(cfg: Config, footsteps, count=None) -> Config:
     return dataclasses.replace(cfg, footsteps=steps, terrain=terrain)
 
 
-def _tail(cfg: Config) -> str:
-    return cfg.terrain.vertical_tail
-
-
 class IsMpc3d(Scheme):
     """IS-MPC on uneven ground (Sect. 8.2): min ½ Σ ż_x² + ż_y² + ż_z² + β(z_z − z_f)² s.t. (8.1), (5.19) and (8.2)."""
 
@@ -134,7 +130,7 @@ class IsMpc3d(Scheme):
         check(cfg)
         C, delta = cfg.mpc.control_samples, cfg.mpc.sampling_time
         planar = constraints.stability_weights(eta, delta, C, cfg.mpc.tail)
-        vertical = constraints.stability_weights(eta, delta, C, _tail(cfg))
+        vertical = constraints.stability_weights(eta, delta, C, cfg.terrain.vertical_tail)
         return VerticalData(jnp.stack([planar, planar, vertical]))
 
     def qp_size(self, cfg: Config) -> tuple[int, int]:
@@ -165,7 +161,7 @@ class IsMpc3d(Scheme):
         # and stays at the last one after T_p
         tl_z = replace(tl, center=z_center[:, None])
         gravity = jnp.asarray(cfg.robot.gravity, dtype)
-        b_z = constraints.stability_rhs(unstable[2:], x[2:, 2], tl_z, eta, delta, C, P, _tail(cfg), "truncated",
+        b_z = constraints.stability_rhs(unstable[2:], x[2:, 2], tl_z, eta, delta, C, P, cfg.terrain.vertical_tail, "truncated",
                                         (w3[2] - gravity)[None])
         beta = jnp.asarray(terrain.height_weight, dtype)
         zero = jnp.zeros((), dtype)
