@@ -523,11 +523,6 @@ class Terrain(_Section):
                                         "horizontal one, cannot be expected to be cyclic (Sect. 8.2); use 'anticipative' "
                                         "(the default) or 'truncated'")
 
-    def _check(self) -> None:
-        _refuse_unimplemented(self, "uneven ground (Ch. 8: 3D LIP, box ZMP constraint, footstep tree planner)",
-                              "the ground is flat; a constant ground inclination enters as a disturbance "
-                              "(disturbance.slope_angle, disturbance.slope_heading, Sect. 7.4)")
-
 
 @pytree_dataclass
 class TwoMass(_Section):

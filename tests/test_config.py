@@ -320,8 +320,6 @@ def test_a_warm_start_switch_that_nothing_reads_is_refused():
 
 
 @pytest.mark.parametrize("text,what,instead", [
-    ("[terrain]\nenabled = true", "terrain.enabled = true: uneven ground", "disturbance.slope_angle"),
-    ("[terrain]\nmax_height_step = 0.1", "terrain.max_height_step = 0.1: uneven ground", "the ground is flat"),
     ("[two_mass]\nenabled = true", "two_mass.enabled = true: the two-mass model (Ch. 9)", "robot.com_height"),
     ("[two_mass]\nvelocity_gain = 3.0", "two_mass.velocity_gain = 3.0: the two-mass model", "gait.step_height"),
 ])
