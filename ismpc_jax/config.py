@@ -517,13 +517,14 @@ class Terrain(_Section):
 
 @pytree_dataclass
 class TwoMass(_Section):
-    """Two-mass model (Ch. 9)."""
+    """Two-mass model (Ch. 9): IS-MPC on a primary mass at robot.com_height and the swing leg, plan's footsteps."""
 
     section = "two_mass"
     enabled: bool = _static(False, boolean, "use the two-mass model")
-    secondary_mass_fraction: float = _traced(0.3, unit_closed, "m / (m + M)")
+    secondary_mass_fraction: float = _traced(0.3, _numeric(lambda a: (a >= 0) & (a < 1), "in [0, 1)", 1.0),
+                                             "m / (m + M), the swing leg's share of the total mass")
     velocity_gain: float = _traced(10.0, nonnegative, "k_v on (ẋ_M - v_x)²")
-    swing_apex: float = _traced(0.02, nonnegative, "z_m^max [m]")
+    swing_apex: float = _traced(0.02, nonnegative, "z_m^max [m] of the secondary mass's parabola (9.2)")
 
 
 SECTIONS: dict[str, type] = {
@@ -583,6 +584,7 @@ class Config:
                 raise ConfigError(f"gait.cruise_step_duration = {_show(g.cruise_step_duration)}: must be >= mpc.sampling_time = {d}")
         if self.simulation.duration < d - 1e-12:
             raise ConfigError(f"simulation.duration = {self.simulation.duration!r}: must be >= mpc.sampling_time = {d}")
+        self._check_two_mass()
         needed = self.footsteps_in_preview()
         if needed is not None and needed > m.max_footsteps:
             raise ConfigError(
@@ -590,6 +592,27 @@ class Config:
                 f"can hold {needed} footsteps (current support, previous swing origin and the steps that start "
                 f"in T_p) with the shortest step of this config; set it to >= {needed}"
             )
+
+    def _check_two_mass(self) -> None:
+        """The two-mass scheme runs with the plan's footsteps and IS-MPC's cost; its parabola must keep z̈_m + g > 0."""
+        tm = self.two_mass
+        if not tm.enabled:
+            return
+        for name, value, bad, why in (
+                ("footstep_placement.automatic", self.footstep_placement.automatic, True,
+                 "automatic footstep placement is not implemented for the two-mass scheme"),
+                ("terrain.enabled", self.terrain.enabled, True, "the two-mass scheme is planar"),
+                ("mpc.scheme", self.mpc.scheme, "standard", "the two-mass scheme is IS-MPC (mpc.scheme = 'ismpc')")):
+            if value == bad:
+                raise ConfigError(f"two_mass.enabled = true with {name} = {value!r}: {why}")
+        shortest, apex = self.shortest_step(), _concrete(tm.swing_apex)
+        frac, gravity = _concrete(self.gait.single_support_fraction), _concrete(self.robot.gravity)
+        if shortest is not None and apex is not None and frac is not None and gravity is not None:
+            t_ss = shortest * float(np.min(frac))
+            if np.any(8 * apex / t_ss**2 >= gravity):
+                raise ConfigError(f"two_mass.swing_apex = {_show(tm.swing_apex)}: must be < g t_ss²/8 = "
+                                  f"{float(np.min(gravity)) * t_ss**2 / 8:.6g} m (t_ss = {t_ss:.6g} s), "
+                                  f"so that z̈_m + g > 0 on the parabola (9.2)")
 
     def shortest_step(self) -> float | None:
         """Shortest step duration [s] this config can produce, or None when traced."""

@@ -92,9 +92,9 @@ class StepOutput:
     """What one MPC step reports (stacked over the run in a Trajectory)."""
 
     time: Array
-    com: Array  # (3,) p_c* = (x_c, y_c, z̄_c)
-    com_velocity: Array  # (2,)
-    zmp: Array  # (2,)
+    com: Array  # (3,) p_c* = (x_c, y_c, z̄_c); two-mass scheme: the whole-body CoM (3.28)
+    com_velocity: Array  # (2,) its velocity
+    zmp: Array  # (2,) x_z; two-mass scheme: the total ZMP (3.32) (the primary mass's is MpcState.lip)
     zmp_velocity: Array  # (2,) the applied input
     unstable: Array  # (2,) x_u
     status: Array  # int32 qp.Status
@@ -345,8 +345,9 @@ def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array
     )
     swing, _ = swing_foot(state.gait, plan, t, cfg.gait.step_height)
     applied = jnp.where(ok & ~state.failed, u0, 0.0)
+    com, com_velocity, zmp = scheme.body_outputs(cfg, model, state, plan, tl)
     out = StepOutput(
-        t, scheme.com(cfg, state.lip), state.lip[:, 1], state.lip[:, 2],
+        t, com, com_velocity, zmp,
         applied, lip.unstable_component(state.lip, model.eta), sol.status, sol.iterations,
         jnp.where(jnp.isfinite(sol.primal_residual), sol.primal_residual, FILL["primal_residual"]).astype(dtype),
         plan.pose[0], plan.side[0], plan.pose[1], swing, tl.center[0], tl.angle[0], tl.half_size[0], failed,

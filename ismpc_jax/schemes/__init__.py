@@ -7,12 +7,14 @@ compensation w and restriction (the ZMP box of ``zmp_geometry``) and the solve p
 
 * ``ismpc``: IS-MPC (Sect. 5.5), ZMP rows (5.10)/(5.12) and one stability row (5.19) per axis;
 * ``standard``: the standard MPC of Sect. 5.6.4 (no stability row, ‖CoM jerk‖² cost);
-* ``placement``: IS-MPC with automatic footstep placement (Ch. 6).
+* ``placement``: IS-MPC with automatic footstep placement (Ch. 6);
+* ``two_mass``: IS-MPC on the two-mass model with the plan's footsteps (Sect. 9.2).
 """
 
 from ismpc_jax.schemes import ismpc as _ismpc_scheme  # noqa: F401  (registers "ismpc")
 from ismpc_jax.schemes import placement as _placement_scheme  # noqa: F401  (registers "placement")
 from ismpc_jax.schemes import standard as _standard_scheme  # noqa: F401  (registers "standard")
+from ismpc_jax.schemes import two_mass as _two_mass_scheme  # noqa: F401  (registers "two_mass")
 from ismpc_jax.schemes.base import QpParts, Scheme
 from ismpc_jax.schemes.options import SOLVES, StepOptions
 from ismpc_jax.schemes.registry import get, names, register, scheme_name

@@ -6,7 +6,7 @@ first input and the footsteps back from the solution (``extract``). The rest of 
 plant, the observer, the gait, freezing a failed instance) is the loop's and is the same for
 every scheme. The defaults are those of the planar LIP with axes (x, y): a scheme with a third,
 vertical axis (Ch. 8) overrides ``axes``, ``initial_lip``, ``integrate`` and ``com``; a scheme whose
-ZMP box moves with a second mass (Ch. 9) overrides ``zmp_box``.
+ZMP box moves with a second mass (Ch. 9) overrides ``zmp_box`` and ``body_outputs``.
 """
 
 from __future__ import annotations
@@ -105,6 +105,14 @@ class Scheme:
         sim = cfg.simulation
         com, vel, zmp = (jnp.asarray(v) for v in (sim.initial_com, sim.initial_com_velocity, sim.initial_zmp))
         return jnp.stack([com, vel, zmp], axis=-1)
+
+    def body_outputs(self, cfg: Config, model, state, plan, tl: Timeline) -> tuple[Array, Array, Array]:
+        """What the step reports of the robot at t_k: CoM (3,), CoM velocity (axes,) and ZMP (axes,); the LIP's by default.
+
+        A model of several masses (Ch. 9) reports the whole-body CoM and the total ZMP here, which a
+        kinematic controller tracks, while ``MpcState.lip`` stays its primary mass.
+        """
+        return self.com(cfg, state.lip), state.lip[:, 1], state.lip[:, 2]
 
     def com(self, cfg: Config, state: Array) -> Array:
         """CoM position (3,) p_c = (x_c, y_c, z̄_c) [m] of a LIP state (axes, 3)."""

@@ -34,7 +34,10 @@ def get(name: str):
 
 
 def scheme_name(cfg: Config, override: str | None = None) -> str:
-    """The scheme a config runs: ``override`` if given, "placement" with automatic footstep placement, else mpc.scheme."""
+    """The scheme a config runs: ``override`` if given, "two_mass" with two_mass.enabled, "placement" with automatic
+    footstep placement, else mpc.scheme."""
     if override is not None:
         return override
+    if cfg.two_mass.enabled:
+        return "two_mass"
     return "placement" if cfg.footstep_placement.automatic else cfg.mpc.scheme

@@ -1,0 +1,182 @@
+"""IS-MPC on the two-mass model (Sect. 9.2), with the footsteps of the plan (fixed footsteps, Sect. 9.1).
+
+The primary mass M is a LIP at constant height z_M = ``robot.com_height`` with η_M = sqrt(g/z_M)
+(9.4)/(9.5); its state is ``MpcState.lip`` and its ZMP velocity ẋ_{z,M} the decision variable.
+The secondary mass m (the swing leg) follows the swing-foot trajectory (9.1)/(9.2) of the plan,
+so its ZMP x_{z,m} (3.25) and weight r = (m/M)(z̈_m + g)/g are known before the QP. The total
+ZMP (3.32) x_{z,tot} = (x_{z,M} + r x_{z,m})/(1 + r) in the support box (9.6) is then a box on
+x_{z,M} with centre c + r (c − x_{z,m}) and half sizes (1 + r) d/2: ``zmp_box``'s offset and
+half sizes. The stability constraint (9.7) is IS-MPC's on the primary mass, with any tail (an
+anticipative tail anticipates the primary ZMP, the box centres moved by that offset). The cost is
+Σ (ẋ_{z,M})² + k_v (ẋ_M − v)² per axis (Sect. 9.2), halved: ½ Uᵀ(I + k_v GᵀG)U + k_v (Φ s − v)ᵀ G U.
+
+Where the secondary mass is outside single support (the thesis is silent; docs/deviations.md):
+during double support from p_j to p_{j+1} it slides on the ground from the landed foot p_{j+1}
+to the foot p_j that lifts next, with the box's fraction s of (5.12), so that x_m, and the
+whole-body CoM (3.28), stay continuous; while p_0 is the initial midpoint it rests on the foot
+that swings first. The step outputs report the whole-body CoM (3.28), its velocity and the total
+ZMP (3.32); the primary mass is ``MpcState.lip``.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from jax import Array
+
+from ismpc_jax import constraints, footsteps, lip, two_mass, zmp_geometry
+from ismpc_jax._pytree import pytree_dataclass, replace
+from ismpc_jax.config import Config
+from ismpc_jax.qp import structured
+from ismpc_jax.schemes.base import QpParts, Scheme, reference_velocities, shifted_warm_start
+from ismpc_jax.schemes.ismpc import stability_rhs
+from ismpc_jax.schemes.registry import register
+from ismpc_jax.schemes.standard import velocity_map
+from ismpc_jax.timeline import Timeline, switch_tolerance
+
+__all__ = ["TwoMassData", "Secondary", "TwoMass", "secondary_trajectory", "velocity_input_map", "primary_box"]
+
+
+@pytree_dataclass
+class TwoMassData:
+    """Time-invariant data of the two-mass scheme."""
+
+    velocity_map: Array  # (C, 3) Φ: row i = e2ᵀA^{i+1}, the primary velocity at sample i + 1 from the state
+    input_map: Array  # (C, C) G: the primary velocity at sample i + 1 from the inputs, ẋ_M = Φ s + G U
+    operator: object  # DenseCostZmpOperator with H = I + k_v GᵀG and the stability rows (9.7)
+
+
+@pytree_dataclass
+class Secondary:
+    """The secondary mass at the samples of a timeline (N samples)."""
+
+    position: Array  # (N, 3) (x_m, y_m, z_m) [m]
+    velocity: Array  # (N, 3) [m/s]
+    acceleration: Array  # (N, 3) [m/s²]
+    zmp: Array  # (N, 2) x_{z,m} (3.25) [m]
+    weight: Array  # (N,) r = (m/M)(z̈_m + g)/g of (3.32)
+
+
+def velocity_input_map(eta: Array, delta: float, C: int) -> Array:
+    """G (C, C): (G U)_i = Σ_{j≤i} e2ᵀA^{i−j}B u_j, the part of the CoM velocity at sample i + 1 due to the inputs (5.7)."""
+    a, b = lip.discrete_model(eta, delta)
+
+    def body(v, _):
+        return a @ v, v[1]
+
+    _, g = jax.lax.scan(body, b, None, length=C)  # g[n] = e2ᵀ AⁿB
+    i = jnp.arange(C)
+    lag = i[:, None] - i[None, :]
+    return jnp.where(lag >= 0, g[jnp.clip(lag, 0, C - 1)], 0.0)
+
+
+def secondary_trajectory(cfg: Config, gait: footsteps.GaitState, plan: footsteps.Plan, tl: Timeline) -> Secondary:
+    """The secondary mass at the timeline's samples: (9.1)/(9.2) in single support, on the ground otherwise."""
+    F = plan.pose.shape[0]
+    j = tl.index
+    nxt = jnp.clip(j + 1, 0, F - 1)
+    virtual = gait.support_side == 0
+    # the foot swinging while p_j supports comes from p_{j−1} (from the gait's swing origin for j = 0, and for
+    # j = 1 while p_0 is the initial midpoint) and lands on p_{j+1} over [start of support j, ds_start[j]]
+    prev = plan.pose[jnp.clip(j - 1, 0, F - 1), :2]
+    origin = jnp.where(((j == 0) | ((j == 1) & virtual))[:, None], gait.swing_origin[:2], prev)
+    start = jnp.where(j == 0, gait.step_start, plan.ds_end[jnp.clip(j - 1, 0, F - 1)])
+    single = plan.ds_start[j] - start
+    pos, vel, acc = jax.vmap(two_mass.swing_position, in_axes=(0, 0, None, 0, 0))(
+        origin, plan.pose[nxt, :2], cfg.two_mass.swing_apex, single, tl.time - start)
+    # double support from p_j to p_{j+1}: slide from the landed foot to the one that lifts next, as the box (5.12)
+    s = tl.fraction[:, None]
+    span = plan.ds_end[j] - plan.ds_start[j]
+    slide = (1 - s) * plan.pose[nxt, :2] + s * plan.pose[j, :2]
+    slide_velocity = (plan.pose[j, :2] - plan.pose[nxt, :2]) / (span + cfg.mpc.sampling_time)[:, None]
+    zero = jnp.zeros_like(tl.time)[:, None]
+    ds = tl.double_support[:, None]
+    pos = jnp.where(ds, jnp.concatenate([slide, zero], -1), pos)
+    vel = jnp.where(ds, jnp.concatenate([slide_velocity, zero], -1), vel)
+    acc = jnp.where(ds, 0.0, acc)
+    # nothing swings while p_0 is the initial midpoint: the foot that swings first rests
+    rest = (virtual & (j == 0))[:, None]
+    pos = jnp.where(rest, jnp.concatenate([jnp.broadcast_to(gait.swing_origin[:2], slide.shape), zero], -1), pos)
+    vel = jnp.where(rest, 0.0, vel)
+    acc = jnp.where(rest, 0.0, acc)
+    g = cfg.robot.gravity
+    mu = two_mass.mass_ratio(cfg.two_mass.secondary_mass_fraction)
+    return Secondary(pos, vel, acc, two_mass.secondary_zmp(pos, acc, g), two_mass.zmp_weight(mu, acc[:, 2], g))
+
+
+def primary_box(box: zmp_geometry.ZmpBox, centre: Array, secondary: Secondary) -> zmp_geometry.ZmpBox:
+    """The total-ZMP box (9.6) as a box on x_{z,M} (3.32): centre c + r(c − x_{z,m}), half sizes (1 + r)·half."""
+    r = secondary.weight[:, None]
+    return zmp_geometry.ZmpBox((1 + r) * box.half_size, box.offset + r * (centre - secondary.zmp),
+                               (1 + r) * box.restriction)
+
+
+class TwoMass(Scheme):
+    """IS-MPC on the two-mass model with the plan's footsteps: the primary ZMP velocities are the variables."""
+
+    name = "two_mass"
+    stability_rows = 2
+
+    def prepare(self, cfg: Config, eta: Array) -> TwoMassData:
+        C, delta = cfg.mpc.control_samples, cfg.mpc.sampling_time
+        G = velocity_input_map(eta, delta, C)
+        H = jnp.eye(C, dtype=G.dtype) + cfg.two_mass.velocity_gain * G.T @ G
+        weights = constraints.stability_weights(eta, delta, C, cfg.mpc.tail)  # (9.7): IS-MPC's with η_M
+        op = structured.dense_cost_zmp_operator(H, delta, weights, cfg.solver, coordinates=self.axes)
+        return TwoMassData(velocity_map(eta, delta, C + 1)[1:], G, op)
+
+    def qp_size(self, cfg: Config) -> tuple[int, int]:
+        C = cfg.mpc.control_samples
+        return self.axes * C, self.axes * C + self.axes
+
+    def _plan(self, cfg: Config, model, state) -> footsteps.Plan:
+        """The plan ``mpc_step`` uses at t_k (the same call; the two are merged under jit)."""
+        given = model.given if cfg.footsteps.mode == "given" else None
+        return footsteps.plan(cfg, state.gait, state.time, given=given,
+                              tolerance=switch_tolerance(cfg.mpc.sampling_time, cfg.mpc.period))
+
+    def _box(self, cfg: Config, model, tl: Timeline, secondary: Secondary) -> zmp_geometry.ZmpBox:
+        C = cfg.mpc.control_samples
+        sub = jax.tree.map(lambda a: a[1:C + 1], secondary)
+        return primary_box(zmp_geometry.box(cfg, tl, model.eta), tl.center[1:C + 1], sub)
+
+    def zmp_box(self, cfg: Config, model, state, tl: Timeline) -> zmp_geometry.ZmpBox:
+        """The box (9.6) of the total ZMP as a box on the primary ZMP x_{z,M} (3.32), samples 1…C."""
+        return self._box(cfg, model, tl, secondary_trajectory(cfg, state.gait, self._plan(cfg, model, state), tl))
+
+    def build(self, cfg, model, state, plan, tl, w, tolerance) -> QpParts:
+        C, delta = cfg.mpc.control_samples, cfg.mpc.sampling_time
+        data, x = model.scheme, state.lip
+        sec = secondary_trajectory(cfg, state.gait, plan, tl)
+        box = self._box(cfg, model, tl, sec)
+        l_z, u_z, angles = constraints.zmp_bounds(tl, x[:, 2], C, half_size=box.half_size, offset=box.offset)
+        # the primary ZMP the anticipative tails anticipate: the box centres moved as the box (3.32)
+        primary_tl = replace(tl, center=tl.center + sec.weight[:, None] * (tl.center - sec.zmp))
+        b = stability_rhs(cfg, model, state, primary_tl, w)
+        op = data.operator.with_angles(angles).with_rho(jnp.reshape(state.rho, (1,)))
+        v = self.reference_velocity(cfg, tl)  # (axes, C)
+        q = (cfg.two_mass.velocity_gain * (x @ data.velocity_map.T - v) @ data.input_map).reshape(-1)
+        ref = reference_velocities(primary_tl, x[:, 2], delta, C)
+        return QpParts(op, q.astype(x.dtype), jnp.concatenate([l_z, b]), jnp.concatenate([u_z, b]), ref,
+                       shifted_warm_start(cfg, state, self.axes))
+
+    def reference_velocity(self, cfg: Config, tl: Timeline) -> Array:
+        """(v_x, v_y) (axes, C) [m/s] at samples 1…C: the reference, turned from the robot frame by the box angle."""
+        C = cfg.mpc.control_samples
+        ref = cfg.reference
+        v = footsteps.reference_velocity(ref.times, ref.vx, ref.vy, ref.omega, tl.time[1:C + 1])  # (C, 3)
+        c, s = jnp.cos(tl.angle[1:C + 1]), jnp.sin(tl.angle[1:C + 1])
+        return jnp.stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]])
+
+    def body_outputs(self, cfg: Config, model, state, plan, tl: Timeline) -> tuple[Array, Array, Array]:
+        """Whole-body CoM (3,) (3.28), its velocity (2,) and the total ZMP (2,) (3.32) at t_k."""
+        sec = secondary_trajectory(cfg, state.gait, plan, jax.tree.map(lambda a: a[:1], tl))
+        mu = two_mass.mass_ratio(cfg.two_mass.secondary_mass_fraction)
+        primary = self.com(cfg, state.lip)
+        com = two_mass.whole_body_com(primary, sec.position[0], mu)
+        velocity = two_mass.whole_body_com(state.lip[:, 1], sec.velocity[0, :2], mu)
+        zmp = two_mass.total_zmp(state.lip[:, 2], sec.zmp[0], mu, sec.acceleration[0, 2], cfg.robot.gravity)
+        return com, velocity, zmp
+
+
+SCHEME = register(TwoMass())
