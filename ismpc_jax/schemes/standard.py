@@ -14,7 +14,7 @@ from ismpc_jax.schemes.base import QpParts, Scheme, reference_velocities, shifte
 from ismpc_jax.schemes.ismpc import zmp_rows
 from ismpc_jax.schemes.registry import register
 
-__all__ = ["StandardData", "Standard", "velocity_map", "jerk_map"]
+__all__ = ["StandardData", "Standard", "velocity_map", "velocity_response", "jerk_map"]
 
 
 @pytree_dataclass
@@ -37,14 +37,20 @@ def velocity_map(eta: Array, delta: float, C: int) -> Array:
     return rows
 
 
-def jerk_map(eta: Array, delta: float, C: int) -> Array:
-    """J (C, C): jerk_i = η² (ẋ_c^{k+i} − ẋ_z^{k+i}) = (J u)_i + η² e2ᵀAⁱ s."""
+def velocity_response(eta: Array, delta: float, C: int) -> Array:
+    """g (C,) [s⁰]: g[n] = e2ᵀAⁿB, the CoM velocity n + 1 samples after a unit ZMP velocity held over one δ (5.7)."""
     a, b = lip.discrete_model(eta, delta)
 
     def body(v, _):
         return a @ v, v[1]
 
-    _, g = jax.lax.scan(body, b, None, length=C)  # g[n] = e2ᵀ Aⁿ B
+    _, g = jax.lax.scan(body, b, None, length=C)
+    return g
+
+
+def jerk_map(eta: Array, delta: float, C: int) -> Array:
+    """J (C, C): jerk_i = η² (ẋ_c^{k+i} − ẋ_z^{k+i}) = (J u)_i + η² e2ᵀAⁱ s."""
+    g = velocity_response(eta, delta, C)  # g[n] = e2ᵀ Aⁿ B
     i = jnp.arange(C)
     lag = i[:, None] - 1 - i[None, :]
     G = jnp.where(lag >= 0, g[jnp.clip(lag, 0, C - 1)], 0.0)

@@ -24,14 +24,14 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from ismpc_jax import constraints, footsteps, lip, two_mass, zmp_geometry
+from ismpc_jax import constraints, footsteps, two_mass, zmp_geometry
 from ismpc_jax._pytree import pytree_dataclass, replace
 from ismpc_jax.config import Config
 from ismpc_jax.qp import structured
 from ismpc_jax.schemes.base import QpParts, Scheme, reference_velocities, shifted_warm_start
 from ismpc_jax.schemes.ismpc import stability_rhs
 from ismpc_jax.schemes.registry import register
-from ismpc_jax.schemes.standard import velocity_map
+from ismpc_jax.schemes.standard import velocity_map, velocity_response
 from ismpc_jax.timeline import Timeline, switch_tolerance
 
 __all__ = ["TwoMassData", "Secondary", "TwoMass", "secondary_trajectory", "velocity_input_map", "primary_box"]
@@ -59,12 +59,7 @@ class Secondary:
 
 def velocity_input_map(eta: Array, delta: float, C: int) -> Array:
     """G (C, C): (G U)_i = Σ_{j≤i} e2ᵀA^{i−j}B u_j, the part of the CoM velocity at sample i + 1 due to the inputs (5.7)."""
-    a, b = lip.discrete_model(eta, delta)
-
-    def body(v, _):
-        return a @ v, v[1]
-
-    _, g = jax.lax.scan(body, b, None, length=C)  # g[n] = e2ᵀ AⁿB
+    g = velocity_response(eta, delta, C)  # g[n] = e2ᵀ AⁿB
     i = jnp.arange(C)
     lag = i[:, None] - i[None, :]
     return jnp.where(lag >= 0, g[jnp.clip(lag, 0, C - 1)], 0.0)
