@@ -6,9 +6,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from ismpc_jax import config, ismpc, schemes, two_mass
+from ismpc_jax import config, ismpc, lip, schemes, two_mass
 from ismpc_jax._pytree import replace
 from ismpc_jax.config import ConfigError
+from ismpc_jax.schemes import standard
+from ismpc_jax.schemes import two_mass as scheme
 
 G = 9.81
 CONFIG = "configs/nao_two_mass.toml"
@@ -162,3 +164,17 @@ def test_gradient_in_the_mass_fraction_matches_central_differences():
     fd = float((value_and_grad(f0 + h)[0][0] - value_and_grad(f0 - h)[0][0]) / (2 * h))
     assert abs(g) > 1e-4
     assert g == pytest.approx(fd, rel=1e-4)
+
+
+def test_velocity_maps_of_the_cost_match_the_primary_lip():
+    """ẋ_M at samples 1…C = Φ s + G U (the k_v term of the cost), against stepping the LIP (5.7)."""
+    eta, delta, C = 6.5, 0.01, 12
+    rng = np.random.default_rng(3)
+    s0, U = jnp.asarray(rng.normal(size=3)), jnp.asarray(rng.normal(size=C))
+    Phi = standard.velocity_map(eta, delta, C + 1)[1:]
+    G = scheme.velocity_input_map(eta, delta, C)
+    state, velocities = s0, []
+    for u in U:
+        state = lip.step(state, u, eta, delta)
+        velocities.append(state[1])
+    assert np.allclose(Phi @ s0 + G @ U, np.asarray(velocities), rtol=1e-12, atol=1e-14)
