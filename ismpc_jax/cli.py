@@ -32,6 +32,7 @@ def summary(data, cfg, timing: dict[str, float], source: str) -> str:
     """A short report of a run: feasibility, distance walked, CoM-ZMP deviation, solver iterations, speed."""
     import numpy as np
 
+    from ismpc_jax import schemes
     from ismpc_jax.qp import Status
 
     K = len(data["time"])
@@ -44,7 +45,7 @@ def summary(data, cfg, timing: dict[str, float], source: str) -> str:
     solved = np.asarray(data["iterations"])[: n if k_fail < 0 else k_fail]
     m = cfg.mpc
     lines = [
-        f"ismpc: {source}: robot {cfg.robot.name}, scheme {m.scheme}, tail {m.tail}, "
+        f"ismpc: {source}: robot {cfg.robot.name}, scheme {schemes.scheme_name(cfg)}, tail {m.tail}, "
         f"{cfg.simulation.duration:g} s = {K} MPC steps of {m.period * 1e3:g} ms (T_c {m.control_horizon:g} s, T_p {m.preview_horizon:g} s)",
         ("  feasible throughout" if k_fail < 0 else
          f"  FAILED at t = {float(data['time'][k_fail]):.3f} s (step {k_fail}, QP status "

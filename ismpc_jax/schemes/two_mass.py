@@ -77,11 +77,13 @@ def secondary_trajectory(cfg: Config, gait: footsteps.GaitState, plan: footsteps
     origin = jnp.where(((j == 0) | ((j == 1) & virtual))[:, None], gait.swing_origin[:2], prev)
     start = jnp.where(j == 0, gait.step_start, plan.ds_end[jnp.clip(j - 1, 0, F - 1)])
     single = plan.ds_start[j] - start
+    lands = jnp.isfinite(single)  # past the plan's last transition (ds_start = +inf) the foot stays at its origin
     pos, vel, acc = jax.vmap(two_mass.swing_position, in_axes=(0, 0, None, 0, 0))(
-        origin, plan.pose[nxt, :2], cfg.two_mass.swing_apex, single, tl.time - start)
+        origin, plan.pose[nxt, :2], cfg.two_mass.swing_apex, jnp.where(lands, single, 1.0),
+        jnp.where(lands, tl.time - start, -1.0))
     # double support from p_j to p_{j+1}: slide from the landed foot to the one that lifts next, as the box (5.12)
     s = tl.fraction[:, None]
-    span = plan.ds_end[j] - plan.ds_start[j]
+    span = jnp.where(tl.double_support, plan.ds_end[j] - plan.ds_start[j], 1.0)  # finite where it is used
     slide = (1 - s) * plan.pose[nxt, :2] + s * plan.pose[j, :2]
     slide_velocity = (plan.pose[j, :2] - plan.pose[nxt, :2]) / (span + cfg.mpc.sampling_time)[:, None]
     zero = jnp.zeros_like(tl.time)[:, None]
