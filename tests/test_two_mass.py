@@ -127,7 +127,7 @@ def test_closed_loop_under_vmap_over_the_mass_fraction(dtype):
     ang = np.asarray(s.box_angle)
     local = np.stack([np.cos(ang) * rel[..., 0] + np.sin(ang) * rel[..., 1],
                       -np.sin(ang) * rel[..., 0] + np.cos(ang) * rel[..., 1]], -1)
-    tol = 1e-3 if dtype == jnp.float32 else 1e-4
+    tol = 1e-4  # ADMM tolerance (measured: 3e-5 in both dtypes)
     assert np.all(np.abs(local) <= np.asarray(s.box_half) + tol)
     # the secondary mass moves the total ZMP away from the primary's, more the heavier it is
     primary_zmp = np.asarray(s.prediction)[..., 2]  # x_{z,M} after one period, against the total ZMP one step on
