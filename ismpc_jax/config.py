@@ -526,32 +526,14 @@ class Terrain(_Section):
 
 @pytree_dataclass
 class TwoMass(_Section):
-    """Two-mass model (Ch. 9)."""
+    """Two-mass model (Ch. 9): IS-MPC on a primary mass at robot.com_height and the swing leg, plan's footsteps."""
 
     section = "two_mass"
     enabled: bool = _static(False, boolean, "use the two-mass model")
-    secondary_mass_fraction: float = _traced(0.3, unit_closed, "m / (m + M)")
+    secondary_mass_fraction: float = _traced(0.3, _numeric(lambda a: (a >= 0) & (a < 1), "in [0, 1)", 1.0),
+                                             "m / (m + M), the swing leg's share of the total mass")
     velocity_gain: float = _traced(10.0, nonnegative, "k_v on (ẋ_M - v_x)²")
-    swing_apex: float = _traced(0.02, nonnegative, "z_m^max [m]")
-
-    def _check(self) -> None:
-        _refuse_unimplemented(self, "the two-mass model (Ch. 9)",
-                              "the model is the LIP of one mass at the constant height robot.com_height; "
-                              "the swing foot's height is gait.step_height")
-
-
-def _refuse_unimplemented(section: _Section, feature: str, instead: str) -> None:
-    """A section of a chapter not implemented yet: only its defaults (enabled = false) are accepted."""
-    for f in dataclasses.fields(section):
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
-        value = getattr(section, f.name)
-        arr, ref = _concrete(value), _concrete(default)
-        same = value == default if isinstance(default, (str, bool)) else (
-            arr is None or (arr.shape == np.shape(ref) and np.array_equal(arr, ref)))
-        if not same:
-            raise ConfigError(f"{section.section}.{f.name} = {_show(value)}: {feature} is not implemented yet, so "
-                              f"[{section.section}] would change nothing; {instead}. Remove [{section.section}] "
-                              f"(or keep its defaults, enabled = false)")
+    swing_apex: float = _traced(0.02, nonnegative, "z_m^max [m] of the secondary mass's parabola (9.2)")
 
 
 SECTIONS: dict[str, type] = {
@@ -611,6 +593,7 @@ class Config:
                 raise ConfigError(f"gait.cruise_step_duration = {_show(g.cruise_step_duration)}: must be >= mpc.sampling_time = {d}")
         if self.simulation.duration < d - 1e-12:
             raise ConfigError(f"simulation.duration = {self.simulation.duration!r}: must be >= mpc.sampling_time = {d}")
+        self._check_two_mass()
         if not self.solver.warm_start:  # read nowhere: the closed loop always warm-starts (ismpc's warm start)
             raise ConfigError("solver.warm_start = false: not implemented, the closed loop always warm-starts each "
                               "MPC step from the shifted previous solution; remove the setting (cold starts are "
@@ -644,6 +627,27 @@ class Config:
         if shortest_allowed <= 0:
             return math.inf
         return max(0.0, t_bar * (alpha + v_bar) / shortest_allowed - alpha)
+
+    def _check_two_mass(self) -> None:
+        """The two-mass scheme runs with the plan's footsteps and IS-MPC's cost; its parabola must keep z̈_m + g > 0."""
+        tm = self.two_mass
+        if not tm.enabled:
+            return
+        for name, value, bad, why in (
+                ("footstep_placement.automatic", self.footstep_placement.automatic, True,
+                 "automatic footstep placement is not implemented for the two-mass scheme"),
+                ("terrain.enabled", self.terrain.enabled, True, "the two-mass scheme is planar"),
+                ("mpc.scheme", self.mpc.scheme, "standard", "the two-mass scheme is IS-MPC (mpc.scheme = 'ismpc')")):
+            if value == bad:
+                raise ConfigError(f"two_mass.enabled = true with {name} = {value!r}: {why}")
+        shortest, apex = self.shortest_step(), _concrete(tm.swing_apex)
+        frac, gravity = _concrete(self.gait.single_support_fraction), _concrete(self.robot.gravity)
+        if shortest is not None and apex is not None and frac is not None and gravity is not None:
+            t_ss = shortest * float(np.min(frac))
+            if np.any(8 * apex / t_ss**2 >= gravity):
+                raise ConfigError(f"two_mass.swing_apex = {_show(tm.swing_apex)}: must be < g t_ss²/8 = "
+                                  f"{float(np.min(gravity)) * t_ss**2 / 8:.6g} m (t_ss = {t_ss:.6g} s), "
+                                  f"so that z̈_m + g > 0 on the parabola (9.2)")
 
     def shortest_step(self) -> float | None:
         """Shortest step duration [s] this config can produce, or None when traced."""

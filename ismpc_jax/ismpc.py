@@ -92,9 +92,9 @@ class StepOutput:
     """What one MPC step reports (stacked over the run in a Trajectory)."""
 
     time: Array
-    com: Array  # (3,) p_c* = (x_c, y_c, z̄_c); the 3-D scheme's z_c
+    com: Array  # (3,) p_c* = (x_c, y_c, z̄_c); the 3-D scheme's z_c; the two-mass scheme's whole-body CoM (3.28)
     com_velocity: Array  # (axes,): (2,) planar, (3,) with the vertical axis
-    zmp: Array  # (axes,)
+    zmp: Array  # (axes,) x_z; two-mass scheme: the total ZMP (3.32) (the primary mass's is MpcState.lip)
     zmp_velocity: Array  # (axes,) the applied input
     unstable: Array  # (axes,) x_u
     status: Array  # int32 qp.Status
@@ -349,8 +349,9 @@ def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array
     )
     swing, _ = swing_foot(state.gait, plan, t, cfg.gait.step_height)
     applied = jnp.where(ok & ~state.failed, u0, 0.0)
+    com, com_velocity, zmp = scheme.body_outputs(cfg, model, state, plan, tl)
     out = StepOutput(
-        t, scheme.com(cfg, state.lip), state.lip[:, 1], state.lip[:, 2],
+        t, com, com_velocity, zmp,
         applied, lip.unstable_component(state.lip, model.eta), sol.status, sol.iterations,
         # no residual was computed for a skipped or refused QP (qp fills 0 there): say so with FILL's −1
         jnp.where(jnp.isfinite(sol.primal_residual) & (sol.status != Status.SKIPPED) & ~refused, sol.primal_residual,

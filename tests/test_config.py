@@ -319,18 +319,6 @@ def test_a_warm_start_switch_that_nothing_reads_is_refused():
     assert config.loads("[solver]\nwarm_start = true").solver.warm_start
 
 
-@pytest.mark.parametrize("text,what,instead", [
-    ("[two_mass]\nenabled = true", "two_mass.enabled = true: the two-mass model (Ch. 9)", "robot.com_height"),
-    ("[two_mass]\nvelocity_gain = 3.0", "two_mass.velocity_gain = 3.0: the two-mass model", "gait.step_height"),
-])
-def test_unimplemented_sections_are_refused(text, what, instead):
-    with pytest.raises(ConfigError) as info:
-        config.loads(text)
-    msg = str(info.value)
-    assert msg.startswith(what) and "not implemented yet" in msg and instead in msg
-    config.loads(text.split("\n")[0] + "\nenabled = false")  # the defaults stay accepted (resolved configs list them)
-
-
 # --------------------------------------------------------------------------------------
 # presets: shipped for a user without a checkout, identical to the configs/ copies
 # --------------------------------------------------------------------------------------
