@@ -13,12 +13,12 @@ default catalogue U (longest step 0.35 m). x points from the start to the goal; 
 - a box x ∈ [4.4, 4.8], y ∈ [−0.6, 0.6], 0.4 m high (> Δz_max from the ground: not steppable; 0.4 m deep:
   not steppable over), to walk around through either 0.9 m corridor.
 
-**Scenario 2, "ditch"** (Fig. 8.4 bottom), map x ∈ [−0.5, 5.0]; feet at x = 0; goal (4.3, 0):
-- a ditch x ∈ [1.5, 3.3] across the whole width, floor at −0.30 m (unreachable from any level);
-- in its middle a platform y ∈ [−1.0, 1.0] at −0.12 m: 0.12 m below the ground on both banks, > Δz_max, so
+**Scenario 2, "ditch"** (Fig. 8.4 bottom), map x ∈ [−0.5, 5.6]; feet at x = 0; goal (4.6, 0):
+- a ditch x ∈ [1.5, 3.7] across the whole width, floor at −0.30 m (unreachable from any level);
+- in its middle a platform y ∈ [−0.7, 0.7] at −0.12 m: 0.12 m below the ground on both banks, > Δz_max, so
   not reachable directly;
-- on the left (y ∈ [1.0, 1.5]) an entry step at −0.06 m, x ∈ [1.5, 2.1], touching the near bank and the
-  platform; on the right (y ∈ [−1.5, −1.0]) an exit step at −0.06 m, x ∈ [2.7, 3.3], touching the platform and
+- on the left (y ∈ [0.7, 1.5]) an entry step at −0.06 m, x ∈ [1.5, 2.5], touching the near bank and the
+  platform; on the right (y ∈ [−1.5, −0.7]) an exit step at −0.06 m, x ∈ [2.7, 3.7], touching the platform and
   the far bank. So the ditch can be entered only from the left and left only from the right.
 """
 
@@ -72,12 +72,12 @@ def ditch_scenario() -> Scenario:
     """Scenario 2: a ditch entered from the left and left from the right through a low platform (Fig. 8.4 bottom)."""
     w = 1.5
     boxes = np.array([
-        [1.50, -w, 3.30, w, -0.30],  # the ditch floor
-        [1.50, -1.0, 3.30, 1.0, -0.12],  # the platform in its middle
-        [1.50, 1.0, 2.10, w, -0.06],  # entry step, left
-        [2.70, -w, 3.30, -1.0, -0.06],  # exit step, right
+        [1.50, -w, 3.70, w, -0.30],  # the ditch floor
+        [1.50, -0.7, 3.70, 0.7, -0.12],  # the platform in its middle
+        [1.50, 0.7, 2.50, w, -0.06],  # entry step, left
+        [2.70, -w, 3.70, -0.7, -0.06],  # exit step, right
     ])
-    return Scenario("ditch", boxes, np.array([-0.5, -w]), np.array([5.5, 2 * w]), _feet(0.0), np.array([4.3, 0.0]))
+    return Scenario("ditch", boxes, np.array([-0.5, -w]), np.array([6.1, 2 * w]), _feet(0.0), np.array([4.6, 0.0]))
 
 
 SCENARIOS = {"stairs": stairs_scenario, "ditch": ditch_scenario}
