@@ -96,7 +96,7 @@ def expand(emap: ElevationMap, tree: Tree, goal: Array, settings: PlannerSetting
     gamma = metric(tree.support, tree.swing, point, settings.alpha)
     near = jnp.argmin(jnp.where(slots < tree.size, gamma, jnp.inf))
     catalogue = catalogue_array(settings.catalogue, dtype)
-    primitive = catalogue[jax.random.randint(k_primitive, (), 0, catalogue.shape[0])]
+    primitive = catalogue[jax.random.randint(k_primitive, (), 0, catalogue.shape[0], jnp.int32)]
     sup, swg, sup_left = tree.support[near], tree.swing[near], tree.support_is_left[near]
     planar = candidate_pose(sup, sup_left, primitive)
     flat, z = sole_on_one_patch(emap, planar, settings)  # R2
