@@ -116,5 +116,5 @@ def describe(name, data, info) -> str:
     z = data["footsteps"][:, 2]
     return (f"{name}: {info['solved']}/{info['seeds']} seeds solved; seed {data['seed']}: {len(z) - 2} steps, "
             f"{data['iterations']} iterations, tree of {data['tree_size']} vertices, footstep heights "
-            f"{sorted(set(np.round(z, 3).tolist()))}, apexes up to {data['apex'].max():.2f} m "
+            f"{sorted(set(np.round(z.astype(float), 3).tolist()))}, apexes up to {data['apex'].max():.2f} m "
             f"(compile {info['compile_s']:.1f} s, run {info['run_s']:.1f} s)")
