@@ -93,8 +93,10 @@ def side_view(ax, data, settings, title):
 
     from ismpc_jax.planner import swing_trajectory
 
-    for x0, _, x1, _, top in data["boxes"]:
-        ax.add_patch(Rectangle((x0, min(0.0, top)), x1 - x0, abs(top), color="0.8", zorder=0))
+    for x0, _, x1, _, top in data["boxes"]:  # raised boxes filled; every box's top drawn (ditch levels overlap)
+        if top > 0:
+            ax.add_patch(Rectangle((x0, 0.0), x1 - x0, top, color="0.8", zorder=0))
+        ax.plot([x0, x1], [top, top], color="0.4", lw=1.0, zorder=0)
     steps, apex = data["footsteps"], data["apex"]
     s = np.linspace(0, 1, 201)
     for j in range(2, len(steps)):
@@ -118,3 +120,36 @@ def describe(name, data, info) -> str:
             f"{data['iterations']} iterations, tree of {data['tree_size']} vertices, footstep heights "
             f"{sorted(set(np.round(z.astype(float), 3).tolist()))}, apexes up to {data['apex'].max():.2f} m "
             f"(compile {info['compile_s']:.1f} s, run {info['run_s']:.1f} s)")
+
+
+def run_worlds(argv, doc: str, name: str, draw, extra_checks, figsize) -> None:
+    """Plan both worlds, check R1–R3 and ``extra_checks(world, data, settings, lines)`` (failures), draw, save, exit."""
+    import _common
+
+    args = _common.parse_args(doc.splitlines()[0], "float32", argv)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ismpc_jax import config
+    from ismpc_jax.terrain_scenarios import SCENARIOS
+
+    out = _common.results_dir(args.out, name)
+    cfg = config.preset("hrp4")
+    _common.write_config(out / "config.toml", cfg)
+    fig, axes = plt.subplots(2, 1, figsize=figsize)
+    lines, failures, runs = [], [], {}
+    for ax, (world, make) in zip(axes, SCENARIOS.items()):
+        data, settings, info = solve(make(), cfg)
+        lines.append(describe(world, data, info))
+        if data is None:
+            failures.append(f"{world}: no plan")
+            continue
+        failures += [f"{world}: {p}" for p in check(data, settings)] + extra_checks(world, data, settings, lines)
+        draw(fig, ax, world, data, settings)
+        runs[world] = data
+    fig.tight_layout()
+    fig.savefig(out / f"{name}.png", dpi=150)
+    _common.savez(out / f"{name}.npz", runs)
+    _common.finish(not failures, "\n".join(lines), failures)

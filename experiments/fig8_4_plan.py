@@ -16,7 +16,6 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common  # noqa: E402
 import _terrain_plans  # noqa: E402
 
 NAME = "fig8_4_plan"
@@ -41,35 +40,14 @@ def world_checks(name, data) -> list[str]:
     return out + ([] if len(leave) and np.all(leave[:, 1] < 0) else ["ditch: not left through the right step"])
 
 
+def draw(fig, ax, world, data, settings) -> None:
+    image = _terrain_plans.top_view(ax, data, settings, f"{world}: {len(data['footsteps']) - 2} steps")
+    fig.colorbar(image, ax=ax, label="height [m]")
+
+
 def main(argv=None) -> None:
-    args = _common.parse_args(__doc__.splitlines()[0], "float32", argv)
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from ismpc_jax import config
-    from ismpc_jax.terrain_scenarios import SCENARIOS
-
-    out = _common.results_dir(args.out, NAME)
-    cfg = config.preset("hrp4")
-    _common.write_config(out / "config.toml", cfg)
-    fig, axes = plt.subplots(2, 1, figsize=(9, 8))
-    lines, failures, runs = [], [], {}
-    for ax, (name, make) in zip(axes, SCENARIOS.items()):
-        data, settings, info = _terrain_plans.solve(make(), cfg)
-        lines.append(_terrain_plans.describe(name, data, info))
-        if data is None:
-            failures.append(f"{name}: no plan")
-            continue
-        failures += [f"{name}: {p}" for p in _terrain_plans.check(data, settings)] + world_checks(name, data)
-        image = _terrain_plans.top_view(ax, data, settings, f"{name}: {len(data['footsteps']) - 2} steps")
-        fig.colorbar(image, ax=ax, label="height [m]")
-        runs[name] = data
-    fig.tight_layout()
-    fig.savefig(out / f"{NAME}.png", dpi=150)
-    _common.savez(out / f"{NAME}.npz", runs)
-    _common.finish(not failures, "\n".join(lines), failures)
+    _terrain_plans.run_worlds(argv, __doc__, NAME, draw, lambda world, data, settings, lines: world_checks(world, data),
+                              (9, 8))
 
 
 if __name__ == "__main__":
