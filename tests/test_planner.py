@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, given, settings as hsettings, strategies as 
 
 from ismpc_jax import config
 from ismpc_jax.planner import PlannerSettings, PlannerStatus, plan, swing_trajectory
-from ismpc_jax.planner.checker import check_plan, terrain_height
+from ismpc_jax.planner.checker import check_plan
 from ismpc_jax.terrain import ElevationMap
 from ismpc_jax.terrain_scenarios import ditch_scenario, stairs_scenario
 
