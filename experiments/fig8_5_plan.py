@@ -1,0 +1,46 @@
+"""Fig. 8.5 (planning side): side views of both Sect. 8.3 plans, the soles and the swing trajectories of R3.
+
+The 3-D IS-MPC execution of Fig. 8.5 is not part of this script; it draws what the planner hands it: the
+footstep heights and each swing's polynomial with its chosen apex, over the boxes projected on x–z.
+Config: the hrp4 preset; 16 seeds per world in one vmapped call, the lowest solved seed drawn.
+
+Checks (exit 1 otherwise): each world has a plan meeting R1–R3 by the independent checker; stairs: the swing
+over the bar has an apex above the bar (> 0.03 m above the ground).
+
+Run: ``python experiments/fig8_5_plan.py [--dtype float64] [--out results]``.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _terrain_plans  # noqa: E402
+
+NAME = "fig8_5_plan"
+
+
+def bar_step(world, data, settings, lines) -> list[str]:
+    """The swing over the bar of the stairs world must rise above it."""
+    if world != "stairs":
+        return []
+    steps, apex = data["footsteps"], data["apex"]
+    over = [j for j in range(2, len(steps)) if steps[j - 2, 0] < 0.8 and steps[j, 0] > 0.82]
+    if not over:
+        return ["stairs: no step over the bar"]
+    h = apex[over[0]]
+    lines.append(f"stairs: the step over the bar (step {over[0]}) has apex {h:.2f} m")
+    return [] if h > 0.03 else [f"stairs: the swing over the bar has apex {h:.2f} m"]
+
+
+def draw(fig, ax, world, data, settings) -> None:
+    _terrain_plans.side_view(ax, data, settings, f"{world}: side view")
+
+
+def main(argv=None) -> None:
+    _terrain_plans.run_worlds(argv, __doc__, NAME, draw, bar_step, (10, 6))
+
+
+if __name__ == "__main__":
+    main()
