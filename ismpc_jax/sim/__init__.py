@@ -5,6 +5,8 @@
 - ``variations``: mass, friction, servo gain and slope variations, batched for vmap;
 - ``ik``: leg IK/FK and whole-body CoM IK;
 - ``zmp``: CoP/ZMP from the sole contact sensors;
+- ``dynamics``: the ideal multibody ZMP of a motion (inverse dynamics, contacts off);
+- ``feedforward``: inverse-dynamics joint torques of the commanded motion, sent through the servo targets;
 - ``options``: the ``[mjx]`` table of an experiment config (``Mjx``);
 - ``controller``: the kinematic controller (references between MPC samples, whole-body IK);
 - ``measure``: CoM velocity, support polygon, tilt;
@@ -17,7 +19,7 @@ OpenGL backend is fixed at import by ``MUJOCO_GL``).
 
 import importlib
 
-__all__ = ["ik", "mjcf", "model", "variations", "zmp", "options", "controller", "measure", "rollout", "plots", "render", "cli"]
+__all__ = ["ik", "mjcf", "model", "variations", "zmp", "dynamics", "feedforward", "options", "controller", "measure", "rollout", "plots", "render", "cli"]
 
 
 def __getattr__(name):
