@@ -52,7 +52,7 @@ def test_render_writes_a_gif(trajectory, tmp_path):
 
 
 def test_render_without_a_gl_backend_says_what_to_install(trajectory, tmp_path):
-    # "osmesa" without libOSMesa (as here), or a broken backend: one clear line, exit status 2
+    # "osmesa" without libOSMesa (as here), or a broken backend: one clear line, exit status 6 (ExitCode.ENVIRONMENT)
     try:
         import ctypes.util
 
@@ -61,7 +61,7 @@ def test_render_without_a_gl_backend_says_what_to_install(trajectory, tmp_path):
     except Exception:  # noqa: BLE001
         pass
     result = _render(trajectory, tmp_path / "walk.gif", "osmesa")
-    assert result.returncode == 2, result.stderr
+    assert result.returncode == 6, result.stderr
     assert "EGL" in result.stderr and "OSMesa" in result.stderr and "MUJOCO_GL" in result.stderr
     assert not (tmp_path / "walk.gif").exists()
 
@@ -90,7 +90,7 @@ def test_ismpc_simulate_writes_trajectories_and_plots(tmp_path, capsys):
     for name in ("config.toml", "trajectory.npz", "summary.json", "top_view.png", "time_series.png"):
         assert (out / name).stat().st_size > 0, name
     data = np.load(out / "trajectory.npz")
-    assert data["record_qpos"].shape == (10, 19) and not bool(data["fallen"])
+    assert data["record_qpos"].shape == (10, 25) and not bool(data["fallen"])
     assert "zmp_inside_fraction" in capsys.readouterr().out
     # a bad override is one line and exit status 2
     assert main_cli.main(["simulate", "--config", "configs/mjx_nao_walk.toml", "--out", str(out), "--set",
