@@ -19,10 +19,10 @@ from pathlib import Path
 from ismpc_jax.exit_codes import EPILOG, EnvironmentProblem, ExitCode, HelpFormatter, UsageError, prepare_output, subcommand
 from ismpc_jax.exit_codes import run as run_command
 
-__all__ = ["add_parsers", "simulate", "render", "main"]
+__all__ = ["add_parsers", "parse_changes", "simulate", "render", "main"]
 
 
-def _changes(items: list[str]) -> dict:
+def parse_changes(items: list[str]) -> dict:
     """``key=value`` pairs (values parsed as TOML values, e.g. 0.1, "com", [1.0, 2.0], true)."""
     import tomllib
 
@@ -43,7 +43,7 @@ def _load(args: argparse.Namespace):
     from ismpc_jax.sim import options
 
     cfg, opts = options.load(config.find_config(args.config, "mjx"))  # a file, or a preset name
-    changes = _changes(args.set)
+    changes = parse_changes(args.set)
     if getattr(args, "duration", None) is not None:
         changes["simulation.duration"] = args.duration
     if changes:

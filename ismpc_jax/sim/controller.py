@@ -29,7 +29,8 @@ from ismpc_jax.sim.model import LegGeometry
 from ismpc_jax.swing import swing_pose
 from ismpc_jax.timeline import wrap_angle
 
-__all__ = ["Floor", "flat_floor", "tilted_floor", "Tick", "References", "tick", "references", "joint_targets"]
+__all__ = ["Floor", "flat_floor", "tilted_floor", "Tick", "References", "tick", "references", "joint_targets",
+           "commanded_motion"]
 
 
 @pytree_dataclass
@@ -66,6 +67,7 @@ class Tick:
     gait: GaitState  # gait state at t_k
     next_footstep: Array  # (3,) p_1, the swing foot's target
     ds_start: Array  # () start of the current double support [s]
+    ds_end: Array  # () its end [s]
     eta: Array  # () η [1/s]
     com_height: Array  # () the height the IK tracks [m] (z̄_c plus any CoM-height model error)
     step_height: Array  # () swing apex [m]
@@ -73,7 +75,7 @@ class Tick:
 
 def tick(state: MpcState, out: StepOutput, plan: Plan, eta: Array, com_height: Array, step_height: Array) -> Tick:
     """The :class:`Tick` of an MPC step from its input ``state`` and its outputs ``out``, ``plan``."""
-    return Tick(out.time, state.lip, out.zmp_velocity, out.failed, state.gait, out.next_footstep, plan.ds_start[0],
+    return Tick(out.time, state.lip, out.zmp_velocity, out.failed, state.gait, out.next_footstep, plan.ds_start[0], plan.ds_end[0],
                 eta, com_height, step_height)
 
 
@@ -88,6 +90,7 @@ class References:
     torso_yaw: Array  # () [rad]
     support_side: Array  # () +1 left, −1 right in single support; 0 during the initial double support
     double_support: Array  # () bool
+    transfer: Array  # () fraction [0, 1] of the current double support elapsed (0 in single support)
 
 
 def _feet(gait: GaitState, target: Array, ds_start: Array, t: Array, height: Array) -> tuple[Array, Array, Array]:
@@ -120,11 +123,40 @@ def references(k: Tick, t: Array, floor: Floor) -> References:
     torso = yaws[0] + 0.5 * wrap_angle(yaws[1] - yaws[0])
     double = resting | (t >= k.ds_start)
     side = jnp.where(resting, 0.0, k.gait.support_side)
-    return References(com, state[:, 2], soles, yaws, torso, side, double)
+    transfer = jnp.clip((t - k.ds_start) / jnp.maximum(k.ds_end - k.ds_start, 1e-9), 0.0, 1.0)
+    return References(com, state[:, 2], soles, yaws, torso, side, double, transfer)
 
 
 def joint_targets(geometry: LegGeometry, ref: References, floor: Floor, pelvis: Array | None, iterations: int) -> ik.Posture:
-    """Whole-body IK of the references; ``pelvis`` (3,) warm-starts the CoM fixed point (``iterations`` steps), None: cold."""
+    """Whole-body IK of the references; ``pelvis`` (3,) warm-starts the CoM fixed point (``iterations`` steps), None: cold.
+    ``qpos[7:]`` of the result are the targets of every actuator (legs, then the held arms).
+    """
     rot = jax.vmap(lambda yaw: floor.rotation @ ik.rotation_z(yaw))(ref.sole_yaws)
     return ik.whole_body_ik_frames(geometry, ref.com, ref.soles[0], rot[0], ref.soles[1], rot[1],
                                    ik.rotation_z(ref.torso_yaw), iterations, initial_pelvis=pelvis)
+
+
+def commanded_motion(geometry: LegGeometry, k: Tick, t: Array, floor: Floor, pelvis: Array,
+                     iterations: int) -> tuple[Array, Array, Array]:
+    """(qpos (25,), qvel (24,), qacc (24,)) of the commanded whole-body motion at t, MuJoCo's coordinates.
+
+    The IK of :func:`references` as a function of time, differentiated twice by forward-mode AD. ``pelvis``
+    (3,) is the IK's pelvis at t (the controller's posture there); the fixed point starts from it moved with
+    the CoM reference, so that its tangents start close to the converged ones. The pelvis is upright with
+    the torso yaw ψ: its angular velocity and acceleration are (0, 0, ψ̇) and (0, 0, ψ̈), in the world and
+    in its own frame alike. The arms are held still at ``geometry.arm_posture``.
+    """
+    com_t = references(k, t, floor).com
+
+    def coordinates(s):
+        ref = references(k, t + s, floor)
+        posture = joint_targets(geometry, ref, floor, pelvis + (ref.com - com_t), iterations)
+        return jnp.concatenate([posture.pelvis_position, ref.torso_yaw[None], posture.joints])
+
+    zero, one = jnp.zeros_like(t), jnp.ones_like(t)
+    velocity = lambda s: jax.jvp(coordinates, (s,), (one,))  # noqa: E731
+    (x, v), (_, a) = jax.jvp(velocity, (zero,), (one,))
+    quaternion = ik.rotation_to_quaternion(ik.rotation_z(x[3])).astype(x.dtype)
+    arms = jnp.asarray(geometry.arm_posture, x.dtype)
+    spin = lambda y: jnp.concatenate([y[:3], jnp.zeros(2, y.dtype), y[3:], jnp.zeros_like(arms)])  # noqa: E731
+    return jnp.concatenate([x[:3], quaternion, x[4:], arms]), spin(v), spin(a)

@@ -45,10 +45,12 @@ from ismpc_jax.config import (
     vector,
 )
 
-__all__ = ["Mjx", "FEEDBACK_MODES", "SLOPE_MODES", "load", "loads", "from_dict", "to_toml", "override", "validate",
+__all__ = ["Mjx", "FEEDBACK_MODES", "INNER_LOOPS", "INTEGRATORS", "SLOPE_MODES", "load", "loads", "from_dict", "to_toml", "override", "validate",
            "substeps", "stack"]
 
 FEEDBACK_MODES = ("none", "com", "com_zmp")
+INNER_LOOPS = ("kinematic", "feedforward")
+INTEGRATORS = ("euler", "implicitfast")
 SLOPE_MODES = ("gravity", "floor")
 
 _quarter_turn = config.numeric_rule(lambda a: np.abs(a) < math.pi / 4, "in (-pi/4, pi/4) rad", 1.0)
@@ -68,24 +70,34 @@ class Mjx(Section):
     # --- physics and controller (static)
     timestep: float = static_param(0.002, positive, "physics timestep [s]; must divide mpc period (substeps = period / timestep)")
     # feedback: what replaces the MPC's own model state (x_c, ẋ_c, x_z) at t_k, blended by feedback_gain g:
-    # x ← x_model + g (x_measured − x_model). x_c is the sensor CoM one timestep old moved on by its velocity,
-    # ẋ_c the whole-body CoM velocity from cvel (not differenced, not filtered), x_z the CoP of the sole contacts;
-    # 'com' keeps x_z from the model (the MPC's input integral). Known limitation (issue 7, measured on the NAO
-    # walk, experiments/results/mjx_feedback_diagnosis.md): both modes make the QP infeasible within 0.1–1 s at the
-    # gains tried (0.05–1). p_c* restarts from the measurement every period, and a position-controlled robot
-    # accelerates its CoM only through the tracking error that builds up against p_c*: the restart discards it, the
-    # measured ẋ_c misses the LIP's η²(x_c − x_z)δ each period, x_u drifts ~0.5 mm per period, the MPC moves its ZMP
-    # further back (positive feedback) and x_u leaves the region of Prop. 4 (its margin is only 2.5 mm (y) / 6.6 mm
-    # (x) at times even in open loop). Record.mpc_state and Record.measured_state hold both states per step.
+    # x ← x_model + g (x_measured − x_model). x_c and ẋ_c are the whole-body CoM and its velocity at the current
+    # state (kinematics recomputed after the last physics step), x_z the CoP of the sole contacts; 'com' keeps x_z
+    # from the model (the MPC's input integral). Known limitation (experiments/results/mjx_feedback_diagnosis.md,
+    # experiments/results/mjx_realize.md): with the kinematic inner loop both modes make the QP infeasible within
+    # 0.1–1 s; with the feed-forward inner loop (the robot then tracks p_c* to 0.1 mm) 'com' on the NAO-like walk
+    # still loses the QP at about 1 s: x_u drifts from the open-loop one by ~0.1 mm per period (the measured
+    # ẋ_c differs from the model's by up to ±4 mm/s, the swing leg's and the soft contacts' dynamics), and the
+    # region of Prop. 4 leaves only a few mm of margin. Record.mpc_state and Record.measured_state hold both.
     feedback: str = static_param("none", choice(*FEEDBACK_MODES),
                             "MPC initial state: 'none' (open loop, the MPC's own LIP), 'com' (measured CoM position and "
                             "velocity, the model's ZMP), 'com_zmp' (measured CoM and ZMP); see the comment above")
+    inner_loop: str = static_param("kinematic", choice(*INNER_LOOPS),
+                                   "'kinematic': the IK's joint targets to the position servos (Fig. 5.1); 'feedforward': "
+                                   "the same plus the inverse-dynamics torques of the commanded motion and kv q̇*, sent as a "
+                                   "target offset (sim/feedforward.py)")
+    integrator: str = static_param("euler", choice(*INTEGRATORS),
+                                   "MuJoCo integrator: 'euler' (explicit servo damping: kv dt / armature < 2) or "
+                                   "'implicitfast' (the servo damping implicit: stiff, well damped servos)")
     ik_iterations: int = static_param(2, positive_int, "CoM fixed-point iterations of the whole-body IK per physics step (warm started)")
     slope_mode: str = static_param("gravity", choice(*SLOPE_MODES),
                               "how slope is made: 'gravity' tilts gravity over a flat floor; 'floor' tilts the floor and "
                               "orients the feet to it")
     freeze_on_fall: bool = static_param(True, boolean, "stop the physics of an instance once it has fallen (its state stays finite)")
     record: bool = static_param(True, boolean, "record per-MPC-step trajectories; false: the summary only (benchmarks, sweeps)")
+    ideal_zmp: bool = static_param(True, boolean,
+                                   "compute the ideal multibody ZMP of the commanded motion every physics step (inverse "
+                                   "dynamics, sim/dynamics.py) and split the ZMP error into tracking and model error; "
+                                   "false: those summary entries read -1")
     # --- controller (traced)
     feedback_gain: float = traced_param(1.0, unit_closed, "blend of the measurement into the MPC state, 0 (model) … 1 (measured)")
     reference_lead: float = traced_param(0.0, nonnegative,
@@ -116,8 +128,9 @@ class Mjx(Section):
     min_foot_force: float = traced_param(1.0, nonnegative, "a sole is loaded above this normal force [N]")
 
     def _check(self) -> None:
-        if self.timestep > 0.01 + 1e-12:
-            self._fail("timestep", "must be <= 0.01 s (the contacts' time constant is 0.02 s)")
+        if self.timestep > 0.0025 + 1e-12:
+            # MuJoCo clamps a contact's time constant to 2 timesteps: a longer step would soften the soles silently
+            self._fail("timestep", "must be <= 0.0025 s (the sole contact's time constant is 0.005 s, at least 2 timesteps)")
 
 
 def substeps(cfg: Config, opts: Mjx) -> int:

@@ -39,11 +39,11 @@ from mujoco import mjx
 from ismpc_jax import config, footsteps, ismpc, lip
 from ismpc_jax._pytree import pytree_dataclass, replace, static_field
 from ismpc_jax.config import Config
-from ismpc_jax.sim import controller, measure, model, variations, zmp
+from ismpc_jax.sim import controller, dynamics, feedforward, measure, model, variations, zmp
 from ismpc_jax.sim.model import LegGeometry, SensorLayout
 from ismpc_jax.sim.options import Mjx, substeps, validate
 
-__all__ = ["Robot", "robot", "from_mj_model", "instance_model", "disturbance_force", "Stats", "Summary", "Record",
+__all__ = ["FELL", "MPC_FAILED", "IK_UNREACHABLE", "TORQUE_SATURATED", "STATUS_BITS", "Robot", "robot", "from_mj_model", "instance_model", "disturbance_force", "Stats", "Summary", "Record",
            "Rollout", "rollout", "simulate", "step_schedule", "push_time", "to_numpy"]
 
 
@@ -51,6 +51,7 @@ __all__ = ["Robot", "robot", "from_mj_model", "instance_model", "disturbance_for
 class _Ids:
     pelvis: int  # body that carries the torso (pushes go there)
     soles: tuple[int, int]  # sole sites (left, right)
+    feet: tuple[int, int]  # foot bodies (left, right)
     floor: int  # floor plane geom
 
 
@@ -74,6 +75,7 @@ def from_mj_model(mj_model: mujoco.MjModel, name: str) -> Robot:
     ids = _Ids(
         pelvis=mujoco.mj_name2id(mj_model, obj.mjOBJ_BODY, "pelvis"),
         soles=tuple(mujoco.mj_name2id(mj_model, obj.mjOBJ_SITE, f"{s}_sole") for s in ("left", "right")),
+        feet=tuple(mujoco.mj_name2id(mj_model, obj.mjOBJ_BODY, f"{s}_foot") for s in ("left", "right")),
         floor=mujoco.mj_name2id(mj_model, obj.mjOBJ_GEOM, "floor"),
     )
     return Robot(mx, geometry, model.sensor_layout(mj_model), ids, name)
@@ -101,7 +103,8 @@ def instance_model(rb: Robot, opts: Mjx) -> mjx.Model:
         floor_slope=zero if gravity else opts.slope,
     )
     m = variations.apply(rb.model, v, rb.ids.floor)
-    return m.tree_replace({"opt.timestep": jnp.asarray(opts.timestep, m.opt.timestep.dtype)})
+    m = m.tree_replace({"opt.timestep": jnp.asarray(opts.timestep, m.opt.timestep.dtype)})
+    return m.replace(opt=m.opt.replace(integrator=INTEGRATORS[opts.integrator]))
 
 
 def _floor(opts: Mjx, dtype) -> controller.Floor:
@@ -133,17 +136,28 @@ class Stats:
     ds: Array  # (4,) double support: the same
     com_sq: Array  # Σ |CoM − p_c*|² over the xy plane [m²]
     unreachable: Array  # steps where a leg's IK target was out of reach (knee clipped)
+    tracking: Array  # (2, 4) single / double support accumulators of |measured − ideal ZMP| [m]
+    model_error: Array  # (2, 4) the same of |ideal − nominal ZMP| [m]
+    torque_max: Array  # (nu,) max |actuator force| [N m]
+    saturated: Array  # steps with an actuator at its force limit
 
     @staticmethod
-    def zeros(dtype) -> "Stats":
+    def zeros(dtype, nu: int) -> "Stats":
         z = jnp.zeros((), dtype)
-        return Stats(z, z, jnp.zeros(4, dtype), jnp.zeros(4, dtype), z, z)
+        return Stats(z, z, jnp.zeros(4, dtype), jnp.zeros(4, dtype), z, z, jnp.zeros((2, 4), dtype),
+                     jnp.zeros((2, 4), dtype), jnp.zeros(nu, dtype), z)
+
+
+# bits of Summary.status: what an instance could not follow (0: it followed every command)
+FELL, MPC_FAILED, IK_UNREACHABLE, TORQUE_SATURATED = 1, 2, 4, 8
+STATUS_BITS = {"fell": FELL, "mpc_failed": MPC_FAILED, "ik_unreachable": IK_UNREACHABLE, "torque_saturated": TORQUE_SATURATED}
 
 
 @pytree_dataclass
 class Summary:
     """Per-instance outcome of a rollout."""
 
+    status: Array  # int32 bit set of STATUS_BITS: fell, MPC failed, an IK target out of reach, an actuator saturated
     fallen: Array  # bool
     fall_time: Array  # [s], −1 when it did not fall
     mpc_failed: Array  # bool: a QP failed (the MPC's references froze there)
@@ -158,6 +172,18 @@ class Summary:
     zmp_error_ds_rms: Array
     zmp_error_ds_max: Array
     com_error_rms: Array  # |measured CoM − p_c*| over xy [m]
+    # the ZMP error split (mjx.ideal_zmp; −1 when off): tracking = measured CoP − ideal multibody ZMP of the
+    # commanded motion (the inner loop's error), model = that ideal ZMP − the nominal ZMP (what the LIP neglects)
+    tracking_error_ss_rms: Array
+    tracking_error_ss_max: Array
+    tracking_error_ds_rms: Array
+    tracking_error_ds_max: Array
+    model_error_ss_rms: Array
+    model_error_ss_max: Array
+    model_error_ds_rms: Array
+    model_error_ds_max: Array
+    torque_max: Array  # (nu,) max |actuator force| per actuator [N m], before any fall
+    torque_saturated_fraction: Array  # measured steps with some actuator at its force limit
     measured_fraction: Array  # measured steps / all steps (1 unless it fell)
     ik_unreachable_fraction: Array
     final_com: Array  # (3,) last measured CoM [m]
@@ -173,6 +199,7 @@ class Record:
     com_velocity: Array  # (3,) measured
     zmp_reference: Array  # (2,) nominal ZMP
     zmp: Array  # (3,) measured ZMP (CoP of the sole contact forces)
+    ideal_zmp: Array  # (3,) ideal multibody ZMP of the commanded motion (zeros when mjx.ideal_zmp is off)
     zmp_margin: Array  # > 0: outside the support polygon [m]
     zmp_inside: Array  # bool
     double_support: Array  # bool (planned phase)
@@ -212,17 +239,25 @@ class _Carry:
     stats: Stats
 
 
-def _measured_lip(rb: Robot, m: mjx.Model, data: mjx.Data, dt: float, fallback: Array) -> Array:
-    """(2, 3) (x_c, ẋ_c, x_z) per axis from the latest physics step: its sensors are one timestep old, so the
-    CoM is moved on by its velocity × timestep. A ZMP with no sole loaded keeps ``fallback``'s."""
-    com = zmp.measured_com(data.sensordata, rb.layout)
-    vel = measure.com_velocity(m, data)
+def _measured_lip(rb: Robot, m: mjx.Model, data: mjx.Data, fallback: Array) -> Array:
+    """(2, 3) (x_c, ẋ_c, x_z) per axis at the state ``data`` holds now (after the last physics step).
+
+    MuJoCo's sensors and ``cvel`` in ``data`` are those of the last step's *start*, one timestep old: the CoM
+    and its velocity are recomputed at the current qpos, qvel (kinematics, CoM, CoM velocities). A velocity one
+    timestep old lacks ẍ_c dt every MPC period, which the MPC started from it would see as a steady drift of
+    x_u. The ZMP is the last step's CoP (it depends on the contact forces); with no sole loaded it keeps
+    ``fallback``'s.
+    """
+    now = mjx.com_vel(m, mjx.com_pos(m, mjx.kinematics(m, data)))
+    com = now.subtree_com[1]  # the root body's subtree: the whole robot
+    vel = measure.com_velocity(m, now)
     readout = zmp.measured_zmp(data.sensordata, rb.layout)
     touching = readout.foot_force.sum() > 0
     z = jnp.where(touching, readout.zmp[:2], fallback[:, 2])
-    return jnp.stack([com[:2] + dt * vel[:2], vel[:2], z], axis=-1)
+    return jnp.stack([com[:2], vel[:2], z], axis=-1)
 
 
+INTEGRATORS = {"euler": mjx.IntegratorType.EULER, "implicitfast": mjx.IntegratorType.IMPLICITFAST}
 INITIAL_DEPTH = 1e-4  # [m], below the static contact penetration of both robots (about 0.2 mm)
 
 _FEEDBACK_COLUMNS = {"none": (0.0, 0.0, 0.0), "com": (1.0, 1.0, 0.0), "com_zmp": (1.0, 1.0, 1.0)}
@@ -256,18 +291,24 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
     height = cfg.robot.com_height + opts.com_height_error
     mass = jnp.sum(m.body_mass)
     columns = jnp.asarray(_FEEDBACK_COLUMNS[opts.feedback], dtype) * opts.feedback_gain
+    force_limit = jnp.where(m.actuator_forcelimited, jnp.abs(m.actuator_forcerange[:, 1]), jnp.inf)
+    # the servo gains the controller sets (mjx.kp_scale / kv_scale included): the feed-forward goes through them
+    kp, kv = m.actuator_gainprm[:, 0], -m.actuator_biasprm[:, 2]
+    nominal = instance_model(rb, Mjx(timestep=opts.timestep, integrator=opts.integrator))
+    feedforward_on = opts.inner_loop == "feedforward"
 
     # standing on both initial feet, CoM at its initial position: the IK's cold start
     state0 = ismpc.initial_state(cfg)
     gait0 = state0.gait
     tick0 = controller.Tick(jnp.zeros((), dtype), state0.lip, jnp.zeros(2, dtype), jnp.asarray(False), gait0,
-                            gait0.first_foot, jnp.asarray(jnp.inf, dtype), eta, height, cfg.gait.step_height)
+                            gait0.first_foot, jnp.asarray(jnp.inf, dtype), jnp.asarray(jnp.inf, dtype), eta, height,
+                            cfg.gait.step_height)
     ref0 = controller.references(tick0, jnp.zeros((), dtype), floor)
     # soles a little into the floor, so that every corner contact is active from the first step; at exactly
     # zero depth the contact's activation is decided by rounding, and batched and single runs part ways
     ref0 = replace(ref0, soles=ref0.soles - INITIAL_DEPTH * floor.rotation[:, 2])
     posture0 = controller.joint_targets(geometry, ref0, floor, None, 8)
-    data0 = mjx.make_data(m).replace(qpos=posture0.qpos.astype(dtype), ctrl=posture0.joints.astype(dtype))
+    data0 = mjx.make_data(m).replace(qpos=posture0.qpos.astype(dtype), ctrl=posture0.qpos[7:].astype(dtype))
     height0 = posture0.qpos[2] - floor.height(posture0.qpos[:2])
 
     def known_disturbance(t: Array) -> Array:
@@ -281,7 +322,7 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
     def period_step(c: _Carry, k: Array):
         t_k = k.astype(dtype) * period
         # at t_0 nothing has been measured yet (the robot stands at the MPC's initial state)
-        measured = jnp.where(k == 0, c.mpc.lip, _measured_lip(rb, m, c.data, dt, c.mpc.lip))
+        measured = jnp.where(k == 0, c.mpc.lip, _measured_lip(rb, m, c.data, c.mpc.lip))
         state = replace(c.mpc, lip=c.mpc.lip + columns * (measured - c.mpc.lip))
         # "known": the true w of the force and the gravity slope; "observer": mpc_step's observer supplies ŵ
         w_known = known_disturbance(t_k) if compensation == "known" else None
@@ -299,11 +340,22 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
             t = t_k + i.astype(dtype) * dt
             posture = controller.joint_targets(geometry, controller.references(tk, t + opts.reference_lead, floor), floor,
                                                pelvis, opts.ik_iterations)
+            ref = controller.references(tk, t, floor)
+            ctrl = posture.qpos[7:]  # the legs' IK and the held arms
+            ideal = jnp.zeros(3, dtype)
+            if opts.ideal_zmp or feedforward_on:
+                motion = controller.commanded_motion(geometry, tk, t, floor, posture.pelvis_position, opts.ik_iterations)
+            if feedforward_on:
+                # the controller's model is the nominal robot (mass and friction variations are errors it does not know)
+                tau, _ = feedforward.joint_torques(nominal, data, *motion, ids.feet, ids.soles, floor.rotation[:, 2],
+                                                   ref.support_side, ref.double_support, ref.transfer)
+                ctrl = feedforward.servo_targets(motion[0][7:], motion[1][6:], tau, kp, kv)
+            if opts.ideal_zmp:
+                ideal = dynamics.ideal_zmp(m, data, *motion, floor.rotation[:, 2])
             force = disturbance_force(opts, t)
             xfrc = jnp.zeros_like(data.xfrc_applied).at[ids.pelvis, :3].set(force)
-            data = mjx.step(m, data.replace(ctrl=posture.joints.astype(dtype), xfrc_applied=xfrc))
+            data = mjx.step(m, data.replace(ctrl=ctrl.astype(dtype), xfrc_applied=xfrc))
             # measurements at t (MuJoCo's sensors and kinematics of this step are those at its start)
-            ref = controller.references(tk, t, floor)
             readout = zmp.measured_zmp(data.sensordata, layout, opts.min_foot_force)
             com = zmp.measured_com(data.sensordata, layout)
             corners = jax.vmap(lambda p, r: measure.sole_corners(p, r, geometry.foot_length, geometry.foot_width))(
@@ -313,6 +365,9 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
             touching = readout.foot_force.sum() > opts.min_foot_force
             inside = touching & (margin <= opts.polygon_tolerance)
             err = jnp.linalg.norm(readout.zmp[:2] - ref.zmp)
+            tracking = jnp.linalg.norm(readout.zmp[:2] - ideal[:2])
+            model_err = jnp.linalg.norm(ideal[:2] - ref.zmp)
+            torque = jnp.abs(data.actuator_force)
             # the fall check on the new state (t + dt)
             qpos = data.qpos
             pelvis_height = qpos[2] - floor.height(qpos[:2])
@@ -328,11 +383,18 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
                 stats.samples + f(1.0), stats.inside + f(inside.astype(dtype)),
                 _phase(stats.ss, err, use & ~ref.double_support), _phase(stats.ds, err, use & ref.double_support),
                 stats.com_sq + f(com_err), stats.unreachable + f((~jnp.all(posture.reachable)).astype(dtype)),
+                jnp.stack([_phase(stats.tracking[0], tracking, use & ~ref.double_support),
+                           _phase(stats.tracking[1], tracking, use & ref.double_support)]),
+                jnp.stack([_phase(stats.model_error[0], model_err, use & ~ref.double_support),
+                           _phase(stats.model_error[1], model_err, use & ref.double_support)]),
+                jnp.maximum(stats.torque_max, jnp.where(use, torque, 0.0).astype(dtype)),
+                stats.saturated + f(jnp.any(torque >= force_limit * (1 - 1e-6)).astype(dtype)),
             )
             sample = None
             if opts.record:
                 vel = measure.com_velocity(m, data)
                 sample = dict(com_reference=ref.com, com=com, com_velocity=vel, zmp_reference=ref.zmp, zmp=readout.zmp,
+                              ideal_zmp=ideal,
                               zmp_margin=margin, zmp_inside=inside, double_support=ref.double_support,
                               foot_force=readout.foot_force, soles=data.site_xpos[jnp.asarray(ids.soles)],
                               pelvis_height=pelvis_height, tilt=tilt, force=force,
@@ -360,22 +422,37 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
         return nc, record
 
     carry0 = _Carry(state0, data0, posture0.pelvis_position, jnp.asarray(False), jnp.asarray(-1.0, dtype),
-                    Stats.zeros(dtype))
+                    Stats.zeros(dtype, m.nu))
     final, record = jax.lax.scan(period_step, carry0, jnp.arange(K))
     s = final.stats
     ss_n, ds_n = jnp.maximum(s.ss[0], 1.0), jnp.maximum(s.ds[0], 1.0)
     failed_t = jnp.where(final.mpc.failed, final.mpc.failed_step.astype(dtype) * period, -1.0)
+    status = (jnp.where(final.fallen, FELL, 0) | jnp.where(final.mpc.failed, MPC_FAILED, 0)
+              | jnp.where(s.unreachable > 0, IK_UNREACHABLE, 0) | jnp.where(s.saturated > 0, TORQUE_SATURATED, 0))
     summary = Summary(
-        fallen=final.fallen, fall_time=final.fall_time, mpc_failed=final.mpc.failed, mpc_failed_time=failed_t,
+        status=status.astype(jnp.int32), fallen=final.fallen, fall_time=final.fall_time, mpc_failed=final.mpc.failed, mpc_failed_time=failed_t,
         survived=~final.fallen & ~final.mpc.failed, duration=jnp.asarray(K * period, dtype),
         zmp_inside_fraction=s.inside / jnp.maximum(s.samples, 1.0),
         zmp_error_ss_mean=s.ss[1] / ss_n, zmp_error_ss_rms=jnp.sqrt(s.ss[2] / ss_n), zmp_error_ss_max=s.ss[3],
         zmp_error_ds_mean=s.ds[1] / ds_n, zmp_error_ds_rms=jnp.sqrt(s.ds[2] / ds_n), zmp_error_ds_max=s.ds[3],
         com_error_rms=jnp.sqrt(s.com_sq / jnp.maximum(s.samples, 1.0)),
+        **_split("tracking_error", s.tracking, opts.ideal_zmp), **_split("model_error", s.model_error, opts.ideal_zmp),
+        torque_max=s.torque_max, torque_saturated_fraction=s.saturated / jnp.maximum(s.samples, 1.0),
         measured_fraction=s.samples / (K * n_sub), ik_unreachable_fraction=s.unreachable / jnp.maximum(s.samples, 1.0),
         final_com=zmp.measured_com(final.data.sensordata, layout),
     )
     return Rollout(summary, record)
+
+
+def _split(name: str, acc: Array, on: bool) -> dict[str, Array]:
+    """``<name>_{ss,ds}_{rms,max}`` from (2, 4) single / double support accumulators; −1 when not computed."""
+    out = {}
+    for i, phase in enumerate(("ss", "ds")):
+        n = jnp.maximum(acc[i, 0], 1.0)
+        rms, top = jnp.sqrt(acc[i, 2] / n), acc[i, 3]
+        out[f"{name}_{phase}_rms"] = rms if on else -jnp.ones_like(rms)
+        out[f"{name}_{phase}_max"] = top if on else -jnp.ones_like(top)
+    return out
 
 
 def _phase(acc: Array, err: Array, use: Array) -> Array:
