@@ -5,7 +5,7 @@ footstep meets R1 (height step), R2 (one patch under the sole) and R3 (a collisi
 ``swing_trajectory`` lets anyone re-check).
 """
 
-from ismpc_jax.planner.plan import PlannerStatus, PlanResult, plan, validate_inputs
+from ismpc_jax.planner.search import PlannerStatus, PlanResult, plan, validate_inputs
 from ismpc_jax.planner.primitives import candidate_pose
 from ismpc_jax.planner.settings import PlannerSettings, default_catalogue
 from ismpc_jax.planner.swing import swing_trajectory
