@@ -1,0 +1,102 @@
+"""Plan, then walk (Ch. 8): a reduced stairs world planned by Algorithm 1, checked, walked by the 3-D IS-MPC."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from ismpc_jax import config, ismpc
+from ismpc_jax.config import ConfigError
+from ismpc_jax.terrain_scenarios import Scenario
+from ismpc_jax.terrain_walk import WalkStatus, plan_then_walk
+
+G = 9.81
+ETA = 3.6  # Sect. 8.3
+COM_HEIGHT = G / ETA**2
+RISE = 0.06  # one step up onto a tread, then down again (a stair of Fig. 8.4's staircase)
+
+# HRP-4 of Sect. 8.3 (η 3.6, T_s 0.8 = 0.5 SS + 0.3 DS, d_zz 0.03, the planner's defaults) with δ = 0.1 for speed,
+# as tests/test_vertical.py; i_max 400 (the fixed keys below plan in far fewer iterations)
+TOML = f"""
+extends = "hrp4"
+[robot]
+com_height = {COM_HEIGHT!r}
+zmp_box_x = 0.09
+zmp_box_y = 0.09
+[gait]
+timing = "fixed"
+step_duration = 0.8
+single_support_fraction = 0.625
+first_support = "left"
+[mpc]
+sampling_time = 0.1
+control_horizon = 1.0
+preview_horizon = 2.0
+[terrain]
+enabled = true
+vertical_zmp_box = 0.03
+height_weight = 10.0
+max_iterations = 400
+"""
+
+HALF_WIDTH = 0.6
+WORLD = Scenario("one stair", np.array([[0.6, -HALF_WIDTH, 1.2, HALF_WIDTH, RISE]]), np.array([-0.4, -HALF_WIDTH]),
+                 np.array([2.8, 2 * HALF_WIDTH]), np.array([[0.0, 0.09, 0.0, 0.0], [0.0, -0.09, 0.0, 0.0]]),
+                 np.array([2.0, 0.0]))
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return config.loads(TOML)
+
+
+def _check_walk(cfg, walk, atol):
+    """Feasible throughout, the ZMP inside (8.1), the CoM height following the patches; returns the CoM (K, 3)."""
+    assert walk.status == WalkStatus.WALKED and walk.problems == []
+    z_steps = walk.plan.footsteps[: int(walk.plan.count), 2]
+    assert np.isclose(z_steps, RISE).any()  # the plan does step onto the stair
+    out = walk.records.output
+    assert not np.any(np.asarray(out.failed))
+    assert set(np.unique(np.asarray(out.status)).tolist()) == {int(ismpc.qp.Status.SOLVED)}
+    zmp, com = np.asarray(out.zmp, float), np.asarray(out.com, float)
+    z_box, half = np.asarray(walk.records.height_center, float), np.asarray(walk.records.half_size, float)
+    # (8.1): x, y in the reduced box in the support frame, z within d_zz/2 of the box's z_f
+    c, s = np.cos(np.asarray(out.box_angle)), np.sin(np.asarray(out.box_angle))
+    rel = zmp[:, :2] - np.asarray(out.box_center)
+    local = np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], -1)
+    assert np.all(np.abs(local) <= half + atol)
+    assert np.all(np.abs(zmp[:, 2] - z_box) <= cfg.terrain.vertical_zmp_box / 2 + atol)
+    # the CoM height follows the patches: z_f + g/η² within 25 mm throughout (measured 20.8 mm, where the
+    # anticipative tail moves the CoM towards the next level ahead of the box), it climbs, and it is back at g/η²
+    # within 3 mm at rest over the last footsteps
+    assert np.all(np.abs(com[:, 2] - z_box - COM_HEIGHT) < 0.025)
+    assert com[:, 2].max() > COM_HEIGHT + 0.6 * RISE
+    assert np.all(np.abs(com[-5:, 2] - COM_HEIGHT) < 3e-3)
+    return com
+
+
+@pytest.mark.parametrize("seed", [0, 2])
+def test_a_planned_stair_is_walked_up_and_down(cfg, seed):
+    walk = plan_then_walk(cfg, WORLD, jax.random.key(seed))
+    assert walk.config.gait.first_support == ("left" if walk.plan.is_left[1] else "right")
+    np.testing.assert_array_equal(np.asarray(walk.config.terrain.footstep_heights),
+                                  walk.plan.footsteps[: int(walk.plan.count), 2])
+    _check_walk(cfg, walk, 1e-3)
+
+
+def test_float32_plan_then_walk(cfg):
+    walk = plan_then_walk(cfg, WORLD, jax.random.key(0), dtype=jnp.float32)
+    assert walk.records.output.com.dtype == jnp.float32
+    _check_walk(cfg, walk, 2e-3)
+
+
+def test_unreachable_goal_and_bad_input_are_statuses_and_clear_errors(cfg):
+    short = config.override(cfg, {"terrain.max_iterations": 3})
+    walk = plan_then_walk(short, WORLD, jax.random.key(0))
+    assert walk.status == WalkStatus.NO_PLAN and walk.records is None and not bool(walk.plan.success)
+    with pytest.raises(ValueError, match=r"start\[0\] \(left foot\).*must lie on the map"):
+        plan_then_walk(cfg, WORLD, jax.random.key(0), start=np.array([[-1.0, 0.09, 0, 0], [0.0, -0.09, 0, 0]]))
+    with pytest.raises(ConfigError, match="terrain.enabled = false"):
+        plan_then_walk(config.override(cfg, {"terrain.enabled": False}), WORLD, jax.random.key(0))
+    with pytest.raises(ConfigError, match="gait.timing = 'rule'"):
+        plan_then_walk(config.override(cfg, {"gait.timing": "rule"}), WORLD, jax.random.key(0))
