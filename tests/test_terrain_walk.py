@@ -9,35 +9,11 @@ from ismpc_jax import config, ismpc
 from ismpc_jax.config import ConfigError
 from ismpc_jax.terrain_scenarios import Scenario
 from ismpc_jax.terrain_walk import WalkStatus, plan_then_walk
+from terrain_helpers import COM_HEIGHT
+import terrain_helpers
 
-G = 9.81
-ETA = 3.6  # Sect. 8.3
-COM_HEIGHT = G / ETA**2
 RISE = 0.06  # one step up onto a tread, then down again (a stair of Fig. 8.4's staircase)
-
-# HRP-4 of Sect. 8.3 (η 3.6, T_s 0.8 = 0.5 SS + 0.3 DS, d_zz 0.03, the planner's defaults) with δ = 0.1 for speed,
-# as tests/test_vertical.py; i_max 400 (the fixed keys below plan in far fewer iterations)
-TOML = f"""
-extends = "hrp4"
-[robot]
-com_height = {COM_HEIGHT!r}
-zmp_box_x = 0.09
-zmp_box_y = 0.09
-[gait]
-timing = "fixed"
-step_duration = 0.8
-single_support_fraction = 0.625
-first_support = "left"
-[mpc]
-sampling_time = 0.1
-control_horizon = 1.0
-preview_horizon = 2.0
-[terrain]
-enabled = true
-vertical_zmp_box = 0.03
-height_weight = 10.0
-max_iterations = 400
-"""
+TOML = terrain_helpers.TOML + "max_iterations = 400\n"  # i_max 400: the fixed keys below plan in far fewer
 
 HALF_WIDTH = 0.6
 WORLD = Scenario("one stair", np.array([[0.6, -HALF_WIDTH, 1.2, HALF_WIDTH, RISE]]), np.array([-0.4, -HALF_WIDTH]),

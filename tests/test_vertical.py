@@ -8,33 +8,11 @@ import pytest
 from ismpc_jax import config, constraints, ismpc, lip, schemes
 from ismpc_jax.config import ConfigError
 from ismpc_jax.schemes import StepOptions, vertical
-from ismpc_jax.timeline import switch_tolerance, timeline
+from ismpc_jax.terrain_walk import box_records
+from terrain_helpers import COM_HEIGHT, ETA, G
+import terrain_helpers
 
-G = 9.81
-ETA = 3.6  # Sect. 8.3
-COM_HEIGHT = G / ETA**2  # z̄_c = g/η² ≈ 0.757 m
-
-# HRP-4 of Sect. 8.3 (η 3.6, T_s 0.8 = 0.5 SS + 0.3 DS, d_zz 0.03) on a coarser grid (δ 0.1) to keep the tests short
-TOML = f"""
-extends = "hrp4"
-[robot]
-com_height = {COM_HEIGHT!r}
-zmp_box_x = 0.09
-zmp_box_y = 0.09
-[gait]
-timing = "fixed"
-step_duration = 0.8
-single_support_fraction = 0.625
-first_support = "left"
-[mpc]
-sampling_time = 0.1
-control_horizon = 1.0
-preview_horizon = 2.0
-[terrain]
-enabled = true
-vertical_zmp_box = 0.03
-height_weight = 10.0
-[simulation]
+TOML = terrain_helpers.TOML + """[simulation]
 duration = 8.0
 """
 
@@ -121,28 +99,14 @@ def test_z_stability_row_keeps_the_com_height_bounded(tail):
     assert abs(unstable) > 0.1 and abs(height) > 0.05
 
 
-def _reduce(cfg):
-    """A reduction that records the output and, at t_k, the centre z of the box (8.1) and its reduced x, y half sizes."""
-    delta, P, F = cfg.mpc.sampling_time, cfg.mpc.preview_samples, cfg.mpc.max_footsteps
-    tol = switch_tolerance(delta, cfg.mpc.period)
-
-    def reduce(carry, state, out, detail):
-        c = config.cast(cfg, state.lip.dtype)
-        tl = timeline(detail.plan, state.time, delta, P, tol)
-        z = vertical.height_centers(tl, vertical.support_heights(c, state.gait, F))[0]
-        return carry, (out, z, vertical.reduced_half_size(c, tl.half_size[0]))
-
-    return reduce
+def _walk_records(cfg, dtype=None):
+    """(outputs, the box (8.1)'s centre z, its reduced x, y half sizes) per step."""
+    r = ismpc.rollout(cfg, reduce=box_records(cfg), dtype=dtype).records
+    return r.output, r.height_center, r.half_size
 
 
-@jax.jit
-def _records(cfg):
-    return ismpc.rollout(cfg, reduce=_reduce(cfg)).records
-
-
-@jax.jit
-def _records32(cfg):
-    return ismpc.rollout(cfg, reduce=_reduce(cfg), dtype=jnp.float32).records
+_records = jax.jit(_walk_records)
+_records32 = jax.jit(lambda cfg: _walk_records(cfg, jnp.float32))
 
 
 def _check_walk(cfg, out, z_box, half, atol):
