@@ -3,7 +3,8 @@
 * ``ismpc walk --config FILE [--duration S] [--out DIR] [--dtype float32|float64]`` runs the closed loop
   of a config, its ``[disturbance]`` on the plant, and writes DIR/walk.npz (``ismpc.to_numpy``), DIR/config.toml (the resolved config),
   DIR/top_view.png and DIR/time_series.png, then prints a summary. DIR defaults to
-  results/<config file stem>.
+  results/<config file stem>. With ``[footsteps] mode = "planned"`` it first plans the ``[terrain]`` world
+  (``terrain_walk``: key simulation.seed, R1–R3 checked) and walks the plan for its own duration; no plan: exit 1.
 * ``ismpc demo [--duration S] [--out DIR] [--dtype ...]`` does the same on the embedded HRP-4 preset
   (the Ch. 10 L-walk, 10 s); DIR defaults to results/demo.
 * ``ismpc simulate --config FILE --out DIR`` and ``ismpc render --out FILE.gif|.mp4`` couple IS-MPC to an MJX
@@ -47,7 +48,7 @@ def summary(data, cfg, timing: dict[str, float], source: str) -> str:
     com = np.asarray(data["com"])[:n, :2]
     path = float(np.sum(np.linalg.norm(np.diff(com, axis=0), axis=1)))
     net = com[-1] - com[0]
-    dev = np.max(np.abs(com - np.asarray(data["zmp"])[:n]), axis=0)
+    dev = np.max(np.abs(com - np.asarray(data["zmp"])[:n, :2]), axis=0)  # a 3-D run: x, y
     solved = np.asarray(data["iterations"])[: n if k_fail < 0 else k_fail]
     m = cfg.mpc
     lines = [
@@ -78,6 +79,10 @@ def walk(cfg, out: Path, source: str, dtype: str | None = None, memory_limit: fl
 
     if dtype == "float64":
         jax.config.update("jax_enable_x64", True)
+    if cfg.footsteps.mode == "planned":
+        cfg = _plan_footsteps(cfg, source)
+        if cfg is None:
+            return ExitCode.RUN_FAILED
     ismpc.validate(cfg)
     memory.check(cfg, batch=1, itemsize=np.dtype(dtype or jax.numpy.zeros(()).dtype).itemsize, limit_gib=memory_limit)
     out = prepare_output(out)
@@ -100,6 +105,29 @@ def walk(cfg, out: Path, source: str, dtype: str | None = None, memory_limit: fl
     print(summary(data, cfg, {"compile_s": t1 - t0, "run_s": t2 - t1}, source))
     print(f"  wrote {out}/{{walk.npz, config.toml, top_view.png, time_series.png}}")
     return ExitCode.OK if int(data["failed_step"]) < 0 else ExitCode.RUN_FAILED
+
+
+def _plan_footsteps(cfg, source: str):
+    """footsteps.mode = "planned": plan the [terrain] world (key simulation.seed), check R1–R3; the config walking
+    the plan, or None (printed why) when no plan reached the goal or the checker rejected it."""
+    import jax
+
+    from ismpc_jax import terrain_walk
+
+    terrain_walk.check_walkable(cfg)
+    world = terrain_walk.world_from_config(cfg)
+    result, problems = terrain_walk.plan_world(cfg, world, jax.random.key(cfg.simulation.seed))
+    steps = int(result.count) - 2
+    if not bool(result.success):
+        print(f"{source}: no footstep plan reached the goal in {int(result.iterations)} iterations "
+              f"(planner status {int(result.status)}, terrain.max_iterations = {cfg.terrain.max_iterations}); nothing walked")
+        return None
+    if problems:
+        print(f"{source}: the plan of {steps} steps fails the R1–R3 check: {'; '.join(problems)}; nothing walked")
+        return None
+    print(f"{source}: planned {steps} steps in {int(result.iterations)} iterations (seed {cfg.simulation.seed}), "
+          "R1–R3 checked; walking them")
+    return terrain_walk.walk_config(cfg, result.footsteps, result.is_left, int(result.count))
 
 
 def _overrides(args: argparse.Namespace) -> dict:

@@ -387,7 +387,8 @@ class Footsteps(_Section):
     """Where footsteps come from: the generator of Sect. 5.1, or a given sequence."""
 
     section = "footsteps"
-    mode: str = _static("generated", choice("generated", "given"), "generated from the reference, or given")
+    mode: str = _static("generated", choice("generated", "given", "planned"),
+                        "generated from the reference, given, or planned on the terrain's map (needs terrain.enabled)")
     x: np.ndarray = _traced([], vector(min_length=0), "given footstep x positions [m] (mode = 'given')")
     y: np.ndarray = _traced([], vector(min_length=0), "given footstep y positions [m] (mode = 'given')")
     theta: np.ndarray = _traced([], vector(min_length=0), "given footstep orientations [rad]; empty: all 0")
@@ -493,6 +494,22 @@ class Disturbance(_Section):
                 self._fail("random_limit", f"must be >= disturbance.random_range = {_show(self.random_range)} (the walk reflects there)")
 
 
+def _matrix_rule(columns: int, rows: int | None, what: str) -> Rule:
+    def rule(value: Any) -> str | None:
+        arr = _concrete(value)
+        if arr is None or arr.size == 0:
+            return None
+        if arr.ndim != 2 or arr.shape[1] != columns or (rows is not None and arr.shape[0] != rows):
+            return f"must be {what}, got shape {arr.shape}"
+        return None if np.all(np.isfinite(arr)) else "entries must be finite"
+
+    return _example(rule, [[float("nan")] * columns] * (rows or 1))
+
+
+_boxes_rule = _matrix_rule(5, None, "a list of rows [x_min, y_min, x_max, y_max, top]")
+_start_rule = _matrix_rule(4, 2, "two rows [x, y, z, θ], the left foot then the right")
+
+
 @pytree_dataclass
 class Terrain(_Section):
     """Uneven ground (Ch. 8): box ZMP constraint and the tree footstep planner."""
@@ -515,8 +532,21 @@ class Terrain(_Section):
     min_com_height: float = _traced(0.0, nonnegative, "z_c^min, least expected CoM height above the ZMP box [m] (d̃ of (8.1)); 0: robot.com_height")
     vertical_tail: str = _static("anticipative", choice("anticipative", "truncated", "periodic"),
                                  "tail of the z stability constraint (8.2); 'periodic' is refused (Sect. 8.2)")
+    world: str = _static("", choice("", "stairs", "ditch"),
+                         "a named world of Sect. 8.3 for footsteps.mode = 'planned' (its map, start, goal); '': the boxes below")
+    boxes: np.ndarray = _traced([], _boxes_rule, "the map's boxes, rows [x_min, y_min, x_max, y_max, top] [m] (world = '')")
+    map_origin: np.ndarray = _traced([0.0, 0.0], vector(2), "the map's lower corner (x, y) [m] (world = '')")
+    map_size: np.ndarray = _traced([1.0, 1.0], vector(2, elem=positive), "the map's extent (x, y) [m] (world = '')")
+    start: np.ndarray = _traced([], _start_rule, "initial feet [[x, y, z, θ] left, [x, y, z, θ] right] [m, rad] (world = '')")
+    goal: np.ndarray = _traced([0.0, 0.0], vector(2), "centre (x, y) of the planner's goal disc [m] (world = '')")
 
     def _check(self) -> None:
+        boxes = _concrete(self.boxes)
+        if boxes is not None and boxes.size:
+            for i, row in enumerate(boxes.reshape(-1, 5)):
+                if row[2] <= row[0] or row[3] <= row[1]:
+                    raise ConfigError(f"terrain.boxes[{i}] = {row.tolist()}: must have x_max > x_min and y_max > y_min "
+                                      "(a box of positive size)")
         if self.vertical_tail == "periodic":
             # Sect. 8.2: the periodic tail assumes a cyclic motion, which the CoM height does not have
             self._fail("vertical_tail", "the periodic tail is not allowed for z: the vertical CoM motion, unlike the "
@@ -594,6 +624,9 @@ class Config:
         if self.simulation.duration < d - 1e-12:
             raise ConfigError(f"simulation.duration = {self.simulation.duration!r}: must be >= mpc.sampling_time = {d}")
         self._check_two_mass()
+        if self.footsteps.mode == "planned" and not self.terrain.enabled:
+            raise ConfigError("footsteps.mode = 'planned': needs terrain.enabled = true (the footstep planner of "
+                              "Sect. 8.1 plans on the terrain's map, for the 3-D IS-MPC)")
         if not self.solver.warm_start:  # read nowhere: the closed loop always warm-starts (ismpc's warm start)
             raise ConfigError("solver.warm_start = false: not implemented, the closed loop always warm-starts each "
                               "MPC step from the shifted previous solution; remove the setting (cold starts are "

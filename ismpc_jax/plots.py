@@ -276,7 +276,7 @@ def top_view(traj: Mapping[str, np.ndarray], cfg: Any, ax=None, *, boxes: bool =
         c, a, h, s = constraint_boxes(traj)
         draw_boxes(ax, c, a, h, s)
         pts += [c - h, c + h]
-    zmp = np.asarray(traj["zmp"], float)
+    zmp = np.asarray(traj["zmp"], float)[:, :2]  # a 3-D run's (K, 3): its top view is x, y
     com = np.asarray(traj["com"], float)[:, :2]
     ok = np.zeros(len(zmp), bool)
     ok[:_valid_steps(traj)] = True  # up to and including the failing step; the frozen rest is not drawn

@@ -19,10 +19,11 @@ from ismpc_jax.config import Config, ConfigError
 from ismpc_jax.planner import PlannerSettings, PlanResult, plan, validate_inputs
 from ismpc_jax.planner.checker import check_plan
 from ismpc_jax.schemes import vertical
-from ismpc_jax.terrain_scenarios import Scenario
+from ismpc_jax.terrain_scenarios import SCENARIOS, Scenario
 from ismpc_jax.timeline import switch_tolerance, timeline
 
-__all__ = ["WalkStatus", "PlannedWalk", "BoxRecord", "box_records", "walk_duration", "walk_config", "plan_then_walk"]
+__all__ = ["WalkStatus", "PlannedWalk", "BoxRecord", "box_records", "walk_duration", "walk_config", "world_from_config",
+           "plan_world", "check_walkable", "plan_then_walk"]
 
 SETTLE_TIME = 1.6
 """Time [s] walked after the last footstep lands, for the CoM to come to rest over it (two HRP-4 steps of 0.8 s)."""
@@ -92,39 +93,72 @@ def walk_config(cfg: Config, footsteps, is_left, count: int) -> Config:
     f = np.asarray(footsteps, float)[:count]
     first = "left" if bool(np.asarray(is_left)[1]) else "right"
     start = 0.5 * (f[0, :2] + f[1, :2])
-    cfg = vertical.given_footsteps(cfg, f)
+    cfg = vertical.given_footsteps(cfg, f)  # footsteps.mode = "given": the walk no longer plans
     gait = dataclasses.replace(cfg.gait, first_support=first)
     sim = dataclasses.replace(cfg.simulation, initial_com=start, initial_zmp=start,
                               initial_com_velocity=np.zeros(2), duration=walk_duration(cfg, count))
     return dataclasses.replace(cfg, gait=gait, simulation=sim)
 
 
-def plan_then_walk(cfg: Config, world: Scenario, key, start=None, goal=None, dtype=None) -> PlannedWalk:
-    """Plan ``world`` (its boxes and map) from start (2, 4) to goal (2,) (default the world's), check it, walk it.
+def world_from_config(cfg: Config) -> Scenario:
+    """The world of ``[terrain]``: the named ``world``, else ``boxes``, ``map_origin``, ``map_size``, ``start``, ``goal``.
 
-    ``cfg`` must have terrain.enabled = true (the 3-D scheme); its [terrain] section gives the planner's
-    settings and the map resolution. Eager (the checker is NumPy); the planner and the walk run jitted.
+    Raises ConfigError naming the field when the boxes or the start are missing or a start foot is off the map.
     """
-    if not cfg.terrain.enabled:
-        raise ConfigError("terrain.enabled = false: plan_then_walk walks with the 3-D IS-MPC; set terrain.enabled = true")
+    t = cfg.terrain
+    if t.world:
+        return SCENARIOS[t.world]()
+    boxes, start = np.asarray(t.boxes, float), np.asarray(t.start, float)
+    if start.size == 0:
+        raise ConfigError("terrain.start = []: footsteps.mode = 'planned' needs the initial feet "
+                          "[[x, y, z, θ] left, [x, y, z, θ] right], or a named terrain.world")
+    world = Scenario("config", boxes.reshape(-1, 5), np.asarray(t.map_origin, float), np.asarray(t.map_size, float),
+                     start, np.asarray(t.goal, float))
+    try:
+        validate_inputs(world.elevation_map(float(t.map_resolution)), world.start, world.goal)
+    except ValueError as exc:
+        raise ConfigError(f"terrain.{exc}") from None
+    return world
+
+
+def plan_world(cfg: Config, world: Scenario, key, start=None, goal=None, dtype=None) -> tuple[PlanResult, list[str]]:
+    """Plan ``world`` from start (2, 4) to goal (2,) (default the world's) under jit; the plan (NumPy) and the
+    independent checker's R1–R3 violations (empty also when the plan did not reach the goal)."""
     start = world.start if start is None else np.asarray(start, float)
     goal = world.goal if goal is None else np.asarray(goal, float)
-    if cfg.gait.timing != "fixed":
-        raise ConfigError(f"gait.timing = {cfg.gait.timing!r}: plan_then_walk needs 'fixed' (every planned step lasts "
-                          "gait.step_duration)")
     settings = PlannerSettings.from_config(cfg)
     emap = world.elevation_map(float(cfg.terrain.map_resolution), dtype)
     validate_inputs(emap, start, goal)  # a start off the map: a ValueError naming the foot, before tracing
     planned = jax.jit(lambda m, s, g, k: plan(m, s, g, settings, k))(emap, start, goal, key)
     result = jax.tree.map(np.asarray, planned)
     if not bool(result.success):
+        return result, []
+    return result, check_plan(world.boxes, result.footsteps, result.apex, int(result.count), settings.foot_length,
+                              settings.foot_width, settings.max_height_step, world.origin, world.size)
+
+
+def check_walkable(cfg: Config) -> None:
+    """Eager checks of a config to plan then walk: the 3-D scheme and fixed step timing (ConfigError naming the field)."""
+    if not cfg.terrain.enabled:
+        raise ConfigError("terrain.enabled = false: plan_then_walk walks with the 3-D IS-MPC; set terrain.enabled = true")
+    if cfg.gait.timing != "fixed":
+        raise ConfigError(f"gait.timing = {cfg.gait.timing!r}: plan_then_walk needs 'fixed' (every planned step lasts "
+                          "gait.step_duration)")
+
+
+def plan_then_walk(cfg: Config, world: Scenario, key, start=None, goal=None, dtype=None) -> PlannedWalk:
+    """Plan ``world`` (its boxes and map) from start (2, 4) to goal (2,) (default the world's), check it, walk it.
+
+    ``cfg`` must have terrain.enabled = true (the 3-D scheme) and fixed timing; its [terrain] section gives the
+    planner's settings and the map resolution. Eager (the checker is NumPy); the planner and the walk run jitted.
+    """
+    check_walkable(cfg)
+    result, problems = plan_world(cfg, world, key, start, goal, dtype)
+    if not bool(result.success):
         return PlannedWalk(WalkStatus.NO_PLAN, result, [], None, None)
-    count = int(result.count)
-    problems = check_plan(world.boxes, result.footsteps, result.apex, count, settings.foot_length,
-                          settings.foot_width, settings.max_height_step, world.origin, world.size)
     if problems:
         return PlannedWalk(WalkStatus.PLAN_REJECTED, result, problems, None, None)
-    walk = walk_config(cfg, result.footsteps, result.is_left, count)
+    walk = walk_config(cfg, result.footsteps, result.is_left, int(result.count))
     records = jax.jit(lambda c: ismpc.rollout(c, reduce=box_records(c), dtype=dtype).records)(walk)
     failed = bool(np.any(np.asarray(records.output.failed)))
     return PlannedWalk(WalkStatus.WALK_FAILED if failed else WalkStatus.WALKED, result, [], walk, records)

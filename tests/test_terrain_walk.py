@@ -8,7 +8,7 @@ import pytest
 from ismpc_jax import config, ismpc
 from ismpc_jax.config import ConfigError
 from ismpc_jax.terrain_scenarios import Scenario
-from ismpc_jax.terrain_walk import WalkStatus, plan_then_walk
+from ismpc_jax.terrain_walk import WalkStatus, plan_then_walk, world_from_config
 from terrain_helpers import COM_HEIGHT
 import terrain_helpers
 
@@ -76,3 +76,57 @@ def test_unreachable_goal_and_bad_input_are_statuses_and_clear_errors(cfg):
         plan_then_walk(config.override(cfg, {"terrain.enabled": False}), WORLD, jax.random.key(0))
     with pytest.raises(ConfigError, match="gait.timing = 'rule'"):
         plan_then_walk(config.override(cfg, {"gait.timing": "rule"}), WORLD, jax.random.key(0))
+
+
+PLANNED = TOML + """world = ""
+boxes = [[0.6, -0.6, 1.2, 0.6, 0.06]]
+map_origin = [-0.4, -0.6]
+map_size = [2.8, 1.2]
+start = [[0.0, 0.09, 0.0, 0.0], [0.0, -0.09, 0.0, 0.0]]
+goal = [2.0, 0.0]
+[footsteps]
+mode = "planned"
+"""
+
+
+def test_planned_mode_config_is_validated_before_tracing():
+    cfg = config.loads(PLANNED)
+    world = world_from_config(cfg)
+    for name in ("boxes", "origin", "size", "start", "goal"):
+        np.testing.assert_array_equal(getattr(world, name), getattr(WORLD, name))
+    again = config.loads(config.to_toml(cfg))  # `ismpc walk` writes the resolved config
+    np.testing.assert_array_equal(np.asarray(again.terrain.boxes), np.asarray(cfg.terrain.boxes))
+    assert world_from_config(config.loads(TOML + 'world = "stairs"\n')).name == "stairs"
+    with pytest.raises(ConfigError, match="footsteps.mode = 'planned': needs terrain.enabled = true"):
+        config.loads(PLANNED.replace("enabled = true", "enabled = false"))
+    with pytest.raises(ConfigError, match=r"terrain\.boxes\[1\] = \[1\.0, 0\.0, 0\.5.*x_max > x_min"):
+        config.loads(PLANNED.replace("boxes = [[0.6, -0.6, 1.2, 0.6, 0.06]]",
+                                     "boxes = [[0.0, 0.0, 1.0, 1.0, 0.1], [1.0, 0.0, 0.5, 1.0, 0.1]]"))
+    with pytest.raises(ConfigError, match=r"terrain\.boxes = .*must be a list of rows"):
+        config.loads(PLANNED.replace("boxes = [[0.6, -0.6, 1.2, 0.6, 0.06]]", "boxes = [[0.6, -0.6, 1.2, 0.6]]"))
+    with pytest.raises(ConfigError, match=r"terrain\.start\[1\] \(right foot\) = \[0\.0, -0\.9.*must lie on the map"):
+        world_from_config(config.loads(PLANNED.replace("[0.0, -0.09, 0.0, 0.0]]", "[0.0, -0.9, 0.0, 0.0]]")))
+    with pytest.raises(ConfigError, match=r"terrain\.start = \[\]"):
+        world_from_config(config.loads(PLANNED.replace("start = [[0.0, 0.09, 0.0, 0.0], [0.0, -0.09, 0.0, 0.0]]\n", "")))
+    with pytest.raises(ConfigError, match="footsteps.mode = 'planned': the closed loop walks given footsteps"):
+        ismpc.prepare(config.cast(cfg))
+
+
+def test_ismpc_walk_plans_then_walks_a_planned_config(tmp_path, capsys):
+    from ismpc_jax import cli
+
+    path = tmp_path / "one_stair.toml"
+    path.write_text(PLANNED)
+    assert cli.main(["walk", "--config", str(path), "--out", str(tmp_path / "out")]) == 0
+    printed = capsys.readouterr().out
+    assert "R1–R3 checked; walking them" in printed and "feasible throughout" in printed
+    for name in ("walk.npz", "config.toml", "top_view.png", "time_series.png"):
+        assert (tmp_path / "out" / name).is_file()
+    walked = config.load(tmp_path / "out" / "config.toml")
+    assert walked.footsteps.mode == "given" and np.isclose(np.asarray(walked.terrain.footstep_heights), RISE).any()
+    path.write_text(PLANNED.replace("max_iterations = 400", "max_iterations = 3"))
+    assert cli.main(["walk", "--config", str(path), "--out", str(tmp_path / "none")]) == 1
+    assert "no footstep plan reached the goal" in capsys.readouterr().out
+    path.write_text(PLANNED.replace("[0.0, 0.09, 0.0, 0.0], [0.0", "[-2.0, 0.09, 0.0, 0.0], [0.0"))
+    assert cli.main(["walk", "--config", str(path), "--out", str(tmp_path / "off")]) == 2
+    assert "terrain.start[0] (left foot) = [-2.0" in capsys.readouterr().err

@@ -44,6 +44,9 @@ class VerticalData:
 
 def check(cfg: Config) -> None:
     """Eager checks of a config for the 3-D IS-MPC (raises ConfigError naming the field)."""
+    if cfg.footsteps.mode == "planned":
+        raise ConfigError("footsteps.mode = 'planned': the closed loop walks given footsteps; plan them first "
+                          "(ismpc walk does, or terrain_walk.plan_then_walk / walk_config)")
     if cfg.robust.compensation == "observer":
         raise ConfigError("robust.compensation = 'observer': not available with the 3-D IS-MPC (terrain.enabled): "
                           "its observer has no model of gravity on z; use 'none' or 'known'")
