@@ -18,6 +18,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _terrain_plans  # noqa: E402
 
+from ismpc_jax.planner import plots  # noqa: E402
+
 NAME = "fig8_4_plan"
 
 
@@ -41,7 +43,7 @@ def world_checks(name, data) -> list[str]:
 
 
 def draw(fig, ax, world, data, settings) -> None:
-    image = _terrain_plans.top_view(ax, data, settings, f"{world}: {len(data['footsteps']) - 2} steps")
+    image = plots.top_view(ax, data, settings, f"{world}: {len(data['footsteps']) - 2} steps")
     fig.colorbar(image, ax=ax, label="height [m]")
 
 

@@ -18,6 +18,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _terrain_plans  # noqa: E402
 
+from ismpc_jax.planner import plots  # noqa: E402
+
 NAME = "fig8_5_plan"
 
 
@@ -35,7 +37,7 @@ def bar_step(world, data, settings, lines) -> list[str]:
 
 
 def draw(fig, ax, world, data, settings) -> None:
-    _terrain_plans.side_view(ax, data, settings, f"{world}: side view")
+    plots.side_view(ax, data, settings, f"{world}: side view")
 
 
 def main(argv=None) -> None:

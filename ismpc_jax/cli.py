@@ -5,6 +5,9 @@
   DIR/top_view.png and DIR/time_series.png, then prints a summary. DIR defaults to
   results/<config file stem>. With ``[footsteps] mode = "planned"`` it first plans the ``[terrain]`` world
   (``terrain_walk``: key simulation.seed, R1–R3 checked) and walks the plan for its own duration; no plan: exit 1.
+* ``ismpc plan --config FILE [--out DIR]`` plans the footsteps of the config's ``[terrain]`` world (key
+  simulation.seed), checks R1–R3, writes DIR/plan.npz (``planner.plots.plan_record`` and the checker's
+  problems), DIR/config.toml, DIR/top_view.png and DIR/side_view.png; exit 1 when no checked plan reached the goal.
 * ``ismpc demo [--duration S] [--out DIR] [--dtype ...]`` does the same on the embedded HRP-4 preset
   (the Ch. 10 L-walk, 10 s); DIR defaults to results/demo.
 * ``ismpc simulate --config FILE --out DIR`` and ``ismpc render --out FILE.gif|.mp4`` couple IS-MPC to an MJX
@@ -32,7 +35,7 @@ from pathlib import Path
 from ismpc_jax.exit_codes import EPILOG, ExitCode, HelpFormatter, OutputError, add_memory_limit, prepare_output, subcommand
 from ismpc_jax.exit_codes import run as run_command
 
-__all__ = ["main", "build_parser", "walk", "summary"]
+__all__ = ["main", "build_parser", "walk", "plan_command", "summary"]
 
 
 def summary(data, cfg, timing: dict[str, float], source: str) -> str:
@@ -130,6 +133,54 @@ def _plan_footsteps(cfg, source: str):
     return terrain_walk.walk_config(cfg, result.footsteps, result.is_left, int(result.count))
 
 
+def plan_command(cfg, out: Path, source: str) -> int:
+    """Plan the ``[terrain]`` world of ``cfg`` (key simulation.seed), check R1–R3, write plan.npz, config.toml,
+    top_view.png and side_view.png under ``out``. Exit 0 for a checked plan to the goal, 1 otherwise (all written)."""
+    import jax
+    import numpy as np
+
+    from ismpc_jax import config, plots, terrain_walk
+    from ismpc_jax.planner import PlannerSettings, PlannerStatus
+    from ismpc_jax.planner import plots as plan_plots
+
+    world = terrain_walk.world_from_config(cfg)
+    settings = PlannerSettings.from_config(cfg)
+    out = prepare_output(out)
+    try:
+        (out / "config.toml").write_text(config.to_toml(cfg))
+    except OSError as exc:
+        raise OutputError(f"--out {out}: cannot write config.toml ({exc.strerror or exc})") from None
+    t0 = time.perf_counter()
+    result, problems = terrain_walk.plan_world(cfg, world, jax.random.key(cfg.simulation.seed))
+    elapsed = time.perf_counter() - t0
+    data = plan_plots.plan_record(world, world.elevation_map(float(cfg.terrain.map_resolution)).heights, result,
+                                  seed=cfg.simulation.seed)
+    np.savez(out / "plan.npz", problems=np.asarray(problems, dtype=str), **data)
+    title = f"{source}: {data['count'] - 2} steps"
+    fig, axes = plots.new_figure(size=(8.0, 4.0))
+    plan_plots.top_view(axes[0, 0], data, settings, f"{title}, top view")
+    plots.save(fig, out / "top_view.png")
+    fig, axes = plots.new_figure(size=(8.0, 3.0))
+    plan_plots.side_view(axes[0, 0], data, settings, f"{title}, side view")
+    plots.save(fig, out / "side_view.png")
+    status = PlannerStatus(data["status"]).name
+    print(f"ismpc: {source}: planner {status} after {data['iterations']} iterations (seed {data['seed']}, "
+          f"i_max {cfg.terrain.max_iterations}), {data['count'] - 2} steps, tree of {data['tree_size']} vertices, "
+          f"{elapsed:.1f} s")
+    if data["success"]:
+        print("  R1–R3 by the independent checker: " + ("met" if not problems else "; ".join(problems)))
+    print(f"  wrote {out}/{{plan.npz, config.toml, top_view.png, side_view.png}}")
+    return ExitCode.OK if data["success"] and not problems else ExitCode.RUN_FAILED
+
+
+def _plan(args: argparse.Namespace) -> int:
+    from ismpc_jax import config
+
+    cfg = config.load(args.config)
+    out = args.out if args.out is not None else Path("results") / (Path(args.config).stem + "_plan")
+    return plan_command(cfg, out, str(args.config))
+
+
 def _overrides(args: argparse.Namespace) -> dict:
     changes = {}
     if args.duration is not None:
@@ -206,6 +257,13 @@ def build_parser() -> argparse.ArgumentParser:
                         help="TOML config (may extend a preset), or a preset name: " + ", ".join(_preset_names()))
     _common_options(walk_p, "results/<config stem>")
     walk_p.set_defaults(func=_walk)
+    plan_p = subcommand(sub, "plan", help="plan the footsteps of a [terrain] world (Sect. 8.1) and write the plan, "
+                                          "its tree and top and side views")
+    plan_p.add_argument("--config", required=True, metavar="FILE|PRESET",
+                        help="a config with [terrain] world, or boxes, map_origin, map_size, start and goal")
+    plan_p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                        help="output folder (default results/<config stem>_plan)")
+    plan_p.set_defaults(func=_plan)
     demo = subcommand(sub, "demo", help="run the main job on the embedded default configuration (HRP-4 L-walk)")
     _common_options(demo, "results/demo")
     demo.set_defaults(func=_demo)
