@@ -69,6 +69,18 @@ def summary(data, cfg, timing: dict[str, float], source: str) -> str:
     return "\n".join(lines)
 
 
+def _output_with_config(out: Path, cfg) -> Path:
+    """Prepare the output folder and write the resolved config.toml in it (OutputError when it cannot)."""
+    from ismpc_jax import config
+
+    out = prepare_output(out)
+    try:
+        (out / "config.toml").write_text(config.to_toml(cfg))
+    except OSError as exc:
+        raise OutputError(f"--out {out}: cannot write config.toml ({exc.strerror or exc})") from None
+    return out
+
+
 def walk(cfg, out: Path, source: str, dtype: str | None = None, memory_limit: float | None = None) -> int:
     """Run the closed loop of ``cfg``, write the results under ``out`` and print a summary. Returns the exit status.
 
@@ -78,7 +90,7 @@ def walk(cfg, out: Path, source: str, dtype: str | None = None, memory_limit: fl
     import jax
     import numpy as np
 
-    from ismpc_jax import config, disturbances, ismpc, memory, plots
+    from ismpc_jax import disturbances, ismpc, memory, plots
 
     if dtype == "float64":
         jax.config.update("jax_enable_x64", True)
@@ -88,11 +100,7 @@ def walk(cfg, out: Path, source: str, dtype: str | None = None, memory_limit: fl
             return ExitCode.RUN_FAILED
     ismpc.validate(cfg)
     memory.check(cfg, batch=1, itemsize=np.dtype(dtype or jax.numpy.zeros(()).dtype).itemsize, limit_gib=memory_limit)
-    out = prepare_output(out)
-    try:
-        (out / "config.toml").write_text(config.to_toml(cfg))
-    except OSError as exc:
-        raise OutputError(f"--out {out}: cannot write config.toml ({exc.strerror or exc})") from None
+    out = _output_with_config(out, cfg)
     t0 = time.perf_counter()
     # the plant feels the config's [disturbance] (zero by default), as in the sweeps' closed-loop task
     compiled = jax.jit(lambda c: ismpc.simulate(c, disturbances.from_config(c), dtype=dtype)).lower(cfg).compile()
@@ -139,17 +147,13 @@ def plan_command(cfg, out: Path, source: str) -> int:
     import jax
     import numpy as np
 
-    from ismpc_jax import config, plots, terrain_walk
+    from ismpc_jax import plots, terrain_walk
     from ismpc_jax.planner import PlannerSettings, PlannerStatus
     from ismpc_jax.planner import plots as plan_plots
 
     world = terrain_walk.world_from_config(cfg)
     settings = PlannerSettings.from_config(cfg)
-    out = prepare_output(out)
-    try:
-        (out / "config.toml").write_text(config.to_toml(cfg))
-    except OSError as exc:
-        raise OutputError(f"--out {out}: cannot write config.toml ({exc.strerror or exc})") from None
+    out = _output_with_config(out, cfg)
     t0 = time.perf_counter()
     result, problems = terrain_walk.plan_world(cfg, world, jax.random.key(cfg.simulation.seed))
     elapsed = time.perf_counter() - t0
