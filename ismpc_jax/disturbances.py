@@ -196,7 +196,9 @@ class Push:
         """
         tol = 1e-9
         inside = (self.time >= t0 - tol) & (self.time < t1 - tol)
-        tau = jnp.clip(t1 - self.time, 0.0, None)
+        # τ only where the push is in the period: outside it sinh(ητ) of a long run overflows (float32 beyond
+        # ητ ≈ 89, e.g. 24.7 s at η 3.6) and inf·0 would make the jump NaN
+        tau = jnp.where(inside, jnp.clip(t1 - self.time, 0.0, None), 0.0)
         dv = jnp.where(inside, self.velocity, 0.0) * _direction(self.angle)  # (2,)
         col = jnp.stack([jnp.sinh(eta * tau) / eta, jnp.cosh(eta * tau), jnp.zeros_like(tau)])
         return dv[:, None] * col[None, :]

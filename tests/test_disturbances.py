@@ -52,6 +52,19 @@ def test_push_jump_is_the_exact_free_motion_from_the_push_time():
     assert np.all(np.asarray(push.jump(0.99, 1.0, eta)) == 0) and np.all(np.asarray(push.jump(1.01, 1.02, eta)) == 0)
 
 
+
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
+def test_a_past_push_adds_nothing_long_after_it(dtype):
+    """Long after a push (or the config's zero push at t = 0), its jump is 0, not inf·0 = NaN from sinh(ητ)."""
+    push = disturbances.Push(jnp.asarray(0.0, dtype), jnp.asarray(0.0, dtype), jnp.asarray(0.0, dtype))
+    for t in (24.9, 100.0, 400.0):
+        jump = push.jump(jnp.asarray(t, dtype), jnp.asarray(t + 0.1, dtype), jnp.asarray(3.6, dtype))
+        np.testing.assert_array_equal(np.asarray(jump), np.zeros((2, 3)))
+    grad = jax.grad(lambda v: disturbances.Push(jnp.asarray(0.0, dtype), jnp.asarray(0.0, dtype), v).jump(
+        jnp.asarray(30.0, dtype), jnp.asarray(30.1, dtype), 3.6).sum())(jnp.asarray(0.1, dtype))
+    assert float(grad) == 0.0
+
+
 @pytest.mark.parametrize("midrange", ["constant", "walk"])
 def test_bounded_draws_are_in_the_class_and_reproducible(midrange):
     delta_max, interval, res = 0.08, 0.05, 0.01
