@@ -7,6 +7,7 @@ h 0.02…0.12 m by 0.02 m, map resolution 0.02 m, goal radius 0.5 m, i_max 5000)
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -46,6 +47,31 @@ def check(data, settings) -> list[str]:
 
     return check_plan(data["boxes"], data["footsteps"], data["apex"], len(data["footsteps"]), settings.foot_length,
                       settings.foot_width, settings.max_height_step, data["origin"], data["size"])
+
+
+def closed_loop(world, data, lines, com_height_tolerance: float = 0.03) -> list[str]:
+    """Walk the plan with the 3-D IS-MPC (configs/hrp4_stairs.toml's gait and MPC); failures of: feasible throughout,
+    the ZMP inside (8.1) (within 2 mm: the solver's tolerance in float32), the CoM height within
+    ``com_height_tolerance`` [m] of the patch under it plus z̄_c. Appends a line of measured margins to ``lines``."""
+    import jax
+
+    from ismpc_jax import config, ismpc, terrain_walk
+
+    cfg = config.load(Path(__file__).resolve().parent.parent / "configs" / "hrp4_stairs.toml")
+    walk = terrain_walk.walk_config(cfg, data["footsteps"], data["is_left"], len(data["footsteps"]))
+    t0 = time.perf_counter()
+    records = jax.jit(lambda c: ismpc.rollout(c, reduce=terrain_walk.box_records(c)).records)(walk)
+    failed = np.asarray(records.output.failed)
+    m = terrain_walk.walk_margins(walk, records)
+    outcome = ("feasible throughout" if not failed.any() else
+               f"FAILED at t = {float(np.asarray(records.output.time)[np.argmax(failed)]):.2f} s")
+    lines.append(f"{world}: closed loop {walk.simulation.duration:g} s, {outcome}; "
+                 f"ZMP beyond (8.1) by at most {m['zmp_xy'] * 1e3:+.2f} mm (x, y), {m['zmp_z'] * 1e3:+.2f} mm (z); "
+                 f"max |z_c − z_f − z̄_c| {m['com_height'] * 1e3:.1f} mm ({time.perf_counter() - t0:.1f} s)")
+    out = [f"{world}: the closed loop fails"] if failed.any() else []
+    out += [f"{world}: the ZMP leaves (8.1)"] if max(m["zmp_xy"], m["zmp_z"]) > 2e-3 else []
+    return out + ([f"{world}: the CoM height leaves the patches by {m['com_height']:.3f} m"]
+                  if m["com_height"] > com_height_tolerance else [])
 
 
 def describe(name, data, info) -> str:

@@ -1,11 +1,14 @@
-"""Fig. 8.5 (planning side): side views of both Sect. 8.3 plans, the soles and the swing trajectories of R3.
+"""Fig. 8.5: side views of both Sect. 8.3 plans (soles, swing trajectories of R3), and the 3-D IS-MPC walking them.
 
-The 3-D IS-MPC execution of Fig. 8.5 is not part of this script; it draws what the planner hands it: the
-footstep heights and each swing's polynomial with its chosen apex, over the boxes projected on x–z.
-Config: the hrp4 preset; 16 seeds per world in one vmapped call, the lowest solved seed drawn.
+It draws what the planner hands the controller: the footstep heights and each swing's polynomial with its
+chosen apex, over the boxes projected on x–z. Config: the hrp4 preset for planning; 16 seeds per world in one
+vmapped call, the lowest solved seed drawn. The closed loop walks that plan with configs/hrp4_stairs.toml's gait
+and MPC (η 3.6, T_s 0.8 s, d̃ 0.08 m, d_zz 0.03 m, δ 0.1 s) on the LIP (no humanoid model; the figure's CoM and ZMP
+traces are not drawn).
 
 Checks (exit 1 otherwise): each world has a plan meeting R1–R3 by the independent checker; stairs: the swing
-over the bar has an apex above the bar (> 0.03 m above the ground).
+over the bar has an apex above the bar (> 0.03 m above the ground); each plan's closed loop is feasible
+throughout, its ZMP inside (8.1) within 2 mm, its CoM height within 30 mm of the patch under it plus z̄_c.
 
 Run: ``python experiments/fig8_5_plan.py [--dtype float64] [--out results]``.
 """
@@ -40,8 +43,13 @@ def draw(fig, ax, world, data, settings) -> None:
     plots.side_view(ax, data, settings, f"{world}: side view")
 
 
+def checks(world, data, settings, lines) -> list[str]:
+    """The bar step, then the 3-D IS-MPC walking the plan (Fig. 8.5's execution)."""
+    return bar_step(world, data, settings, lines) + _terrain_plans.closed_loop(world, data, lines)
+
+
 def main(argv=None) -> None:
-    _terrain_plans.run_worlds(argv, __doc__, NAME, draw, bar_step, (10, 6))
+    _terrain_plans.run_worlds(argv, __doc__, NAME, draw, checks, (10, 6))
 
 
 if __name__ == "__main__":

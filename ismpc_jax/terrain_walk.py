@@ -22,7 +22,7 @@ from ismpc_jax.schemes import vertical
 from ismpc_jax.terrain_scenarios import SCENARIOS, Scenario
 from ismpc_jax.timeline import switch_tolerance, timeline
 
-__all__ = ["WalkStatus", "PlannedWalk", "BoxRecord", "box_records", "walk_duration", "walk_config", "world_from_config",
+__all__ = ["WalkStatus", "PlannedWalk", "BoxRecord", "box_records", "walk_duration", "walk_config", "walk_margins", "world_from_config",
            "plan_world", "check_walkable", "plan_then_walk"]
 
 SETTLE_TIME = 1.6
@@ -98,6 +98,21 @@ def walk_config(cfg: Config, footsteps, is_left, count: int) -> Config:
     sim = dataclasses.replace(cfg.simulation, initial_com=start, initial_zmp=start,
                               initial_com_velocity=np.zeros(2), duration=walk_duration(cfg, count))
     return dataclasses.replace(cfg, gait=gait, simulation=sim)
+
+
+def walk_margins(cfg: Config, records: BoxRecord) -> dict[str, float]:
+    """Largest excesses [m] over a walk: of the ZMP beyond (8.1) in x, y (support frame) and in z, and of the CoM
+    height from the patch under it, |z_c − z_f − z̄_c| with z_f the box centre and z̄_c = robot.com_height."""
+    out = records.output
+    zmp, com = np.asarray(out.zmp, float), np.asarray(out.com, float)
+    angle = np.asarray(out.box_angle, float)
+    rel = zmp[:, :2] - np.asarray(out.box_center, float)
+    c, s = np.cos(angle), np.sin(angle)
+    local = np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], -1)
+    z_box = np.asarray(records.height_center, float)
+    return {"zmp_xy": float(np.max(np.abs(local) - np.asarray(records.half_size, float))),
+            "zmp_z": float(np.max(np.abs(zmp[:, 2] - z_box)) - float(cfg.terrain.vertical_zmp_box) / 2),
+            "com_height": float(np.max(np.abs(com[:, 2] - z_box - float(cfg.robot.com_height))))}
 
 
 def world_from_config(cfg: Config) -> Scenario:
