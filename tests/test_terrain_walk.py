@@ -8,7 +8,7 @@ import pytest
 from ismpc_jax import config, ismpc
 from ismpc_jax.config import ConfigError
 from ismpc_jax.terrain_scenarios import Scenario
-from ismpc_jax.terrain_walk import WalkStatus, plan_then_walk, world_from_config
+from ismpc_jax.terrain_walk import WalkStatus, plan_then_walk, walk_margins, world_from_config
 from terrain_helpers import COM_HEIGHT
 import terrain_helpers
 
@@ -48,6 +48,10 @@ def _check_walk(cfg, walk, atol):
     assert np.all(np.abs(com[:, 2] - z_box - COM_HEIGHT) < 0.025)
     assert com[:, 2].max() > COM_HEIGHT + 0.6 * RISE
     assert np.all(np.abs(com[-5:, 2] - COM_HEIGHT) < 3e-3)
+    margins = walk_margins(walk.config, walk.records)
+    assert margins["zmp_xy"] == pytest.approx(float(np.max(np.abs(local) - half)), abs=1e-9)
+    assert margins["zmp_z"] <= atol
+    assert margins["com_height"] == pytest.approx(float(np.max(np.abs(com[:, 2] - z_box - COM_HEIGHT))), abs=1e-9)
     return com
 
 
