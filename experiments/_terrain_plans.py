@@ -7,10 +7,9 @@ h 0.02…0.12 m by 0.02 m, map resolution 0.02 m, goal radius 0.5 m, i_max 5000)
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
-
-FOOT_COLOURS = {True: "magenta", False: "cyan"}  # left, right: the thesis's colours
 
 
 def solve(scenario, cfg, seeds: int = 16):
@@ -22,6 +21,7 @@ def solve(scenario, cfg, seeds: int = 16):
     import jax.numpy as jnp
 
     from ismpc_jax.planner import PlannerSettings, plan
+    from ismpc_jax.planner.plots import plan_record
 
     settings = PlannerSettings.from_config(cfg)
     emap = scenario.elevation_map(float(cfg.terrain.map_resolution))
@@ -37,14 +37,7 @@ def solve(scenario, cfg, seeds: int = 16):
     if not success.any():
         return None, settings, info
     i = int(np.argmax(success))
-    one = jax.tree.map(lambda x: np.asarray(x[i]), result)
-    n = int(one.count)
-    data = {"seed": i, "footsteps": one.footsteps[:n], "is_left": one.is_left[:n], "apex": one.apex[:n],
-            "iterations": int(one.iterations), "tree_size": int(one.tree.size),
-            "tree_support": one.tree.support[: int(one.tree.size)], "tree_swing": one.tree.swing[: int(one.tree.size)],
-            "tree_parent": one.tree.parent[: int(one.tree.size)], "boxes": scenario.boxes,
-            "heights": np.asarray(emap.heights), "origin": scenario.origin, "size": scenario.size,
-            "goal": scenario.goal}
+    data = plan_record(scenario, emap.heights, jax.tree.map(lambda x: np.asarray(x[i]), result), seed=i)
     return data, settings, info
 
 
@@ -56,59 +49,29 @@ def check(data, settings) -> list[str]:
                       settings.foot_width, settings.max_height_step, data["origin"], data["size"])
 
 
-def sole_corners(pose, length, width):
-    """Corners (4, 2) of a sole at (x, y, ·, θ)."""
-    c, s = np.cos(pose[3]), np.sin(pose[3])
-    local = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]]) * [length / 2, width / 2]
-    return pose[:2] + local @ np.array([[c, s], [-s, c]])
+def closed_loop(world, data, lines, com_height_tolerance: float = 0.03) -> list[str]:
+    """Walk the plan with the 3-D IS-MPC (configs/hrp4_stairs.toml's gait and MPC); failures of: feasible throughout,
+    the ZMP inside (8.1) (within 2 mm: the solver's tolerance in float32), the CoM height within
+    ``com_height_tolerance`` [m] of the patch under it plus z̄_c. Appends a line of measured margins to ``lines``."""
+    import jax
 
+    from ismpc_jax import config, ismpc, terrain_walk
 
-def top_view(ax, data, settings, title):
-    """Map heights, tree (midpoints and edges), footsteps and goal disc, seen from above."""
-    from matplotlib.patches import Circle, Polygon
-
-    lo, hi = data["origin"], data["origin"] + data["size"]
-    image = ax.imshow(data["heights"].T, origin="lower", extent=(lo[0], hi[0], lo[1], hi[1]), cmap="Greys",
-                      vmin=min(-0.3, data["heights"].min()), vmax=max(0.4, data["heights"].max()))
-    mid = 0.5 * (data["tree_support"][:, :2] + data["tree_swing"][:, :2])
-    for v, p in enumerate(data["tree_parent"]):
-        if p >= 0:
-            ax.plot(*np.stack([mid[p], mid[v]]).T, color="tab:orange", lw=0.3, alpha=0.5)
-    for pose, left in zip(data["footsteps"], data["is_left"]):
-        ax.add_patch(Polygon(sole_corners(pose, settings.foot_length, settings.foot_width), closed=True, fill=False,
-                             edgecolor=FOOT_COLOURS[bool(left)], lw=1.0))
-    ax.add_patch(Circle(data["goal"], settings.goal_radius, fill=False, edgecolor="green", lw=1.5))
-    ax.set_aspect("equal")
-    ax.set_xlim(lo[0], hi[0])
-    ax.set_ylim(lo[1], hi[1])
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_title(title)
-    return image
-
-
-def side_view(ax, data, settings, title):
-    """Boxes projected on the x–z plane, the soles and every swing trajectory (s sampled at 201 points)."""
-    from matplotlib.patches import Rectangle
-
-    from ismpc_jax.planner import swing_trajectory
-
-    for x0, _, x1, _, top in data["boxes"]:  # raised boxes filled; every box's top drawn (ditch levels overlap)
-        if top > 0:
-            ax.add_patch(Rectangle((x0, 0.0), x1 - x0, top, color="0.8", zorder=0))
-        ax.plot([x0, x1], [top, top], color="0.4", lw=1.0, zorder=0)
-    steps, apex = data["footsteps"], data["apex"]
-    s = np.linspace(0, 1, 201)
-    for j in range(2, len(steps)):
-        traj = np.asarray(swing_trajectory(steps[j - 2], steps[j], apex[j], s))
-        ax.plot(traj[:, 0], traj[:, 2], color=FOOT_COLOURS[bool(data["is_left"][j])], lw=0.8)
-    for pose, left in zip(steps, data["is_left"]):
-        half = 0.5 * settings.foot_length * abs(np.cos(pose[3]))
-        ax.plot([pose[0] - half, pose[0] + half], [pose[2], pose[2]], color=FOOT_COLOURS[bool(left)], lw=2.5)
-    ax.axhline(0.0, color="0.5", lw=0.5)
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("z [m]")
-    ax.set_title(title)
+    cfg = config.load(Path(__file__).resolve().parent.parent / "configs" / "hrp4_stairs.toml")
+    walk = terrain_walk.walk_config(cfg, data["footsteps"], data["is_left"], len(data["footsteps"]))
+    t0 = time.perf_counter()
+    records = jax.jit(lambda c: ismpc.rollout(c, reduce=terrain_walk.box_records(c)).records)(walk)
+    failed = np.asarray(records.output.failed)
+    m = terrain_walk.walk_margins(walk, records)
+    outcome = ("feasible throughout" if not failed.any() else
+               f"FAILED at t = {float(np.asarray(records.output.time)[np.argmax(failed)]):.2f} s")
+    lines.append(f"{world}: closed loop {walk.simulation.duration:g} s, {outcome}; "
+                 f"ZMP beyond (8.1) by at most {m['zmp_xy'] * 1e3:+.2f} mm (x, y), {m['zmp_z'] * 1e3:+.2f} mm (z); "
+                 f"max |z_c − z_f − z̄_c| {m['com_height'] * 1e3:.1f} mm ({time.perf_counter() - t0:.1f} s)")
+    out = [f"{world}: the closed loop fails"] if failed.any() else []
+    out += [f"{world}: the ZMP leaves (8.1)"] if max(m["zmp_xy"], m["zmp_z"]) > 2e-3 else []
+    return out + ([f"{world}: the CoM height leaves the patches by {m['com_height']:.3f} m"]
+                  if m["com_height"] > com_height_tolerance else [])
 
 
 def describe(name, data, info) -> str:
