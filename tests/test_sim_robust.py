@@ -37,7 +37,8 @@ def automatic():
     return _runs(True)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 12 regression, open: on the models with arms and the 5 ms sole contact the "
+# run=False: its fixture costs ~90 s of CI's 15 minutes and its outcome is known (issue 12 stays open on it)
+@pytest.mark.xfail(run=False, reason="issue 12 regression, open: on the models with arms and the 5 ms sole contact the "
                    "3 N run loses its MPC at about 1.5 s with these observer poles (feed-forward: before 1.5 s; kinematic "
                    "inner loop: 1.55 s); the poles were tuned for the old models and need re-tuning")
 def test_the_observer_estimates_an_unknown_force_from_the_measurements(fixed):
