@@ -48,6 +48,7 @@ __all__ = [
     "preset_path",
     "find_config",
     "read_toml",
+    "read_text",
     "check_footstep_capacity",
     "PRESET_KINDS",
     "from_dict",
@@ -868,9 +869,8 @@ def _resolve(data: dict, origin: Path | None, seen: tuple[str, ...] = ()) -> dic
     return _deep_merge({k: v for k, v in parent_data.items() if k != "extends"}, child)
 
 
-def read_toml(path: str | Path) -> dict[str, Any]:
-    """The tables of a TOML file; any failure (missing, unreadable, not UTF-8, bad TOML) is a ConfigError
-    naming the file, and the line where the parser gives one."""
+def read_text(path: str | Path) -> str:
+    """The text of a config-like file; missing, unreadable or not UTF-8 is a ConfigError naming the file (and line)."""
     path = Path(path)
     try:
         raw = path.read_bytes()
@@ -882,6 +882,14 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         line = raw[: exc.start].count(b"\n") + 1
         raise ConfigError(f"{path}: not UTF-8 text (byte {raw[exc.start]:#04x} at line {line}); "
                           "save the file as UTF-8") from None
+    return text
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """The tables of a TOML file; any failure (missing, unreadable, not UTF-8, bad TOML) is a ConfigError
+    naming the file, and the line where the parser gives one."""
+    path = Path(path)
+    text = read_text(path)
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:  # its message ends with "(at line L, column C)"

@@ -119,3 +119,15 @@ def test_a_registered_spec_check_runs_on_every_spec():
     assert seen[-1] == "plain"
     checks = registry.spec_checks()
     assert standard_families.check_robust_axes in checks and standard_families.check_push_timing in checks
+
+
+def test_sweep_and_mjx_files_that_are_not_utf8_are_config_errors_naming_the_file(tmp_path):
+    """The sweep and MJX loaders read through config.read_text, as config.load does (no UnicodeDecodeError)."""
+    from ismpc_jax.config import ConfigError
+    from ismpc_jax.sim import options
+
+    bad = tmp_path / "bad.toml"
+    bad.write_bytes(b'x = "\xff"\n')
+    for load in (sweep.load_spec, options.load):
+        with pytest.raises(ConfigError, match=r"bad\.toml: not UTF-8 text \(byte 0xff at line 1\)"):
+            load(bad)

@@ -231,8 +231,9 @@ def load(path: str | Path) -> tuple[Config, Mjx]:
     path = Path(path)
     if not path.exists():
         raise ConfigError(f"config file {str(path)!r} does not exist")
+    text = config.read_text(path)  # unreadable or not UTF-8: a ConfigError that names the file
     try:
-        return loads(path.read_text(), origin=path)
+        return loads(text, origin=path)
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
 

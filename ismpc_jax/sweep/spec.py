@@ -635,8 +635,9 @@ def load_spec(path: str | Path) -> SweepSpec:
     path = Path(path)
     if not path.exists():
         raise SweepError(f"sweep file {str(path)!r} does not exist")
+    text = config.read_text(path)  # unreadable or not UTF-8: a ConfigError that names the file
     try:
-        return loads_spec(path.read_text(), origin=path)
+        return loads_spec(text, origin=path)
     except SweepError as exc:
         raise SweepError(f"{path}: {exc}") from None
 
