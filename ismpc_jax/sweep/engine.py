@@ -11,21 +11,26 @@
   are grouped by static values, one compiled program per group, compiled ahead of time
   (``jit(...).lower(...).compile()``) with its compile time reported apart.
 * **Chunks**: each group is cut into chunks of ``chunk_size`` instances (the last one padded
-  by repeating its last instance, the padding dropped on return). A chunk is one device call,
-  so memory is bounded by the chunk, whatever the sweep's size. The next chunk is prepared
-  and dispatched before the previous one is fetched and written (JAX's asynchronous dispatch),
-  so the host work overlaps the device's.
-* **Sharding**: a ``Mesh`` over the devices with one axis, ``batch``; every input leaf and
-  output is sharded along its leading (instance) axis with ``NamedSharding(mesh,
-  P("batch"))``. The same code runs on one CPU, one GPU or several: the chunk is padded to a
-  multiple of the device count. ``XLA_FLAGS=--xla_force_host_platform_device_count=2``
-  emulates two CPU devices.
+  by repeating its last instance, the padding dropped on return). A chunk is one device's share
+  of a device call, so a device's memory is bounded by the chunk, whatever the sweep's size.
+  The next call is prepared and dispatched before the previous one is fetched and written
+  (JAX's asynchronous dispatch), so the host work overlaps the device's.
+* **Sharding**: a ``Mesh`` over this process's devices with one axis, ``batch``; every input
+  leaf and output is sharded along its leading (instance) axis with ``NamedSharding(mesh,
+  P("batch"))``. A call on D devices holds D chunks, one per device (a call short of chunks is
+  filled with copies of its last one, never stored), so every device runs the same program on
+  ``chunk_size`` instances whatever D is. The same code runs on one CPU, one GPU or several.
+  ``XLA_FLAGS=--xla_force_host_platform_device_count=2`` emulates two CPU devices.
 * **Storage and resume** (``sweep.store``): one ``.npz`` per chunk written atomically, a
   manifest, the resolved spec and config, the versions and devices; an interrupted sweep
-  resumes from the chunk files, computing exactly the missing ones.
+  resumes from the chunk files, computing exactly the missing ones, on any device count.
+* **Several processes** (``sweep.processes``, ``run(..., process=)``): P processes (hosts)
+  write one folder; chunk k is computed by process k mod P, each with its own lock and run
+  record, and the manifest is merged from the files (docs/architecture.md#sweeps-past-one-host).
 
-Results are reproducible from the seed. Across chunk sizes and device counts they agree to
-floating-point round-off in the batched kernels (tests compare them).
+Results are reproducible from the seed. On any device count (and process count) they are
+bitwise identical, the per-device program and shapes being the same; across chunk sizes they
+agree to floating-point round-off in the batched kernels (tests compare both).
 """
 
 from __future__ import annotations
@@ -47,32 +52,39 @@ from ismpc_jax.sweep.batch import materialize
 from ismpc_jax.sweep.registry import families, tasks
 from ismpc_jax.sweep.results import Results, load
 from ismpc_jax.sweep.spec import Group, SweepSpec, load_spec
+from ismpc_jax.sweep.processes import SINGLE, Process
 from ismpc_jax.sweep.store import Store, atomic_write_text, chunk_name
 from ismpc_jax.sweep.summary import summarize
 from ismpc_jax.sweep.closed_loop import compose_disturbances, task_inputs
 
 __all__ = ["run", "resume", "device_description", "instance_function", "make_program", "put_batch", "Progress",
-           "CHUNK_DELAY_ENV"]
+           "CHUNK_DELAY_ENV", "JOIN_TIMEOUT_ENV"]
 
-CHUNK_DELAY_ENV = "ISMPC_SWEEP_CHUNK_DELAY"  # seconds to sleep after each chunk (tests: a window to kill in)
+CHUNK_DELAY_ENV = "ISMPC_SWEEP_CHUNK_DELAY"  # seconds to sleep after each device call (tests: a window to kill in)
+JOIN_TIMEOUT_ENV = "ISMPC_SWEEP_JOIN_TIMEOUT"  # seconds a process other than 0 waits for the folder's creation
 
 
 # --------------------------------------------------------------------------------------
 # devices and programs
 # --------------------------------------------------------------------------------------
 def _devices(devices: Any = None) -> list:
+    """This process's devices: every local one of the default backend, of a named backend, or a given list."""
     import jax
 
     if devices is None or devices == "all":
-        return list(jax.devices())
+        return list(jax.local_devices())
     if isinstance(devices, str):
         try:
-            return list(jax.devices(devices))
+            return list(jax.local_devices(backend=devices))
         except RuntimeError as exc:
             raise SweepError(f"devices = {devices!r}: no such backend here ({exc})") from None
     devs = list(devices)
     if not devs:
         raise SweepError("devices: the list is empty")
+    foreign = [d for d in devs if d.process_index != jax.process_index()]
+    if foreign:
+        raise SweepError(f"devices: {foreign[0]} belongs to process {foreign[0].process_index}; a process computes "
+                         "on its own (local) devices only")
     return devs
 
 
@@ -343,19 +355,25 @@ def _open(out: Path, spec: SweepSpec | None) -> tuple[Store, SweepSpec]:
 # running
 # --------------------------------------------------------------------------------------
 def run(spec: SweepSpec | str | Path, out: str | Path, *, devices: Any = None, progress: bool = True,
-        stream=None, plots: bool = True, max_chunks: int | None = None) -> Results:
+        stream=None, plots: bool = True, max_chunks: int | None = None, process: Process = SINGLE) -> Results:
     """Run (or continue) a sweep into the folder ``out``; returns its results.
 
     ``spec``: a SweepSpec or the path of a sweep TOML. An existing folder of the same sweep
     (same hash) is resumed; a folder of another sweep is refused. ``max_chunks``: stop after
     computing that many chunks (the folder can be resumed later). ``devices``: None or "all"
-    (every device of the default backend), a backend name ("cpu", "gpu"), or a list of devices.
+    (every local device of the default backend), a backend name ("cpu", "gpu"), or a list of
+    local devices. ``process``: this process's place among several writing ``out``
+    (``sweep.processes``): it computes the chunks it owns; process 0 creates the folder, the
+    others wait for it.
     """
     if not isinstance(spec, SweepSpec):
         spec = load_spec(spec)
     _check_dtype(spec)
+    if process.index > 0:
+        _wait_for_manifest(Path(out), process)
     store, spec = _open(Path(out), spec)
-    return _run(store, spec, devices=devices, progress=progress, stream=stream, plots=plots, max_chunks=max_chunks)
+    return _run(store, spec, devices=devices, progress=progress, stream=stream, plots=plots, max_chunks=max_chunks,
+                process=process)
 
 
 def resume(out: str | Path, **kwargs) -> Results:
@@ -364,88 +382,142 @@ def resume(out: str | Path, **kwargs) -> Results:
     return _run(store, spec, **kwargs)
 
 
+def _wait_for_manifest(out: Path, process: Process) -> None:
+    """A process other than 0 waits (up to ISMPC_SWEEP_JOIN_TIMEOUT s, default 600) for process 0 to create ``out``."""
+    timeout = float(os.environ.get(JOIN_TIMEOUT_ENV, "600") or 600)
+    deadline = time.monotonic() + timeout
+    while not (out / "manifest.json").exists():
+        if time.monotonic() > deadline:
+            raise SweepError(f"{out}: no manifest.json after {timeout:g} s; {process.describe()} waits for process 0 "
+                             f"to create the folder (is it running, with the same --out?)")
+        time.sleep(0.1)
+
+
+def _valid_chunks(store: Store, groups: Sequence[Group]) -> set[str]:
+    """Names of the chunks whose files are complete and belong to this sweep (the resume protocol's truth)."""
+    done = set()
+    for g in groups:
+        for c in range(g.chunks):
+            a, b = g.chunk_range(c)
+            if store.valid_chunk(g.index, c, np.arange(a, b, dtype=np.int64)):
+                done.add(chunk_name(g.index, c))
+    return done
+
+
+def _call_index(spec: SweepSpec, g: Group, call: Sequence[int], n_dev: int) -> tuple[list[np.ndarray], np.ndarray]:
+    """The instance numbers of each chunk of one device call, and the call's (n_dev · chunk_size,) padded index.
+
+    Device d computes slot d, ``chunk_size`` rows: chunk ``call[d]`` padded by repeating its last
+    instance, or, past the call's chunks, a copy of the last slot. Every device thus runs the
+    same program on the same shapes whatever the device count, and an instance's result does
+    not depend on it; padding rows are never stored.
+    """
+    size = spec.chunk_size
+    indices, slots = [], []
+    for c in call:
+        a, b = g.chunk_range(c)
+        index = np.arange(a, b, dtype=np.int64)
+        indices.append(index)
+        slots.append(np.concatenate([index, np.full(size - index.size, index[-1], np.int64)]))
+    slots += [slots[-1]] * (n_dev - len(slots))
+    return indices, np.concatenate(slots)
+
+
 def _run(store: Store, spec: SweepSpec, *, devices=None, progress=True, stream=None, plots=True,
-         max_chunks=None) -> Results:
+         max_chunks=None, process: Process = SINGLE) -> Results:
     import jax
 
     _check_dtype(spec)
     devs = _devices(devices)
     n_dev = len(devs)
-    B = -(-spec.chunk_size // n_dev) * n_dev  # chunk padded to a multiple of the device count
-    store.acquire()
+    size = spec.chunk_size
+    groups = spec.groups()
+    ordinal = [(g, c) for g in groups for c in range(g.chunks)]  # the ownership order (docs/architecture.md)
+    expected = {chunk_name(g.index, c) for g, c in ordinal}
+    owned = {chunk_name(g.index, c) for k, (g, c) in enumerate(ordinal) if process.owns(k)}
+    store.acquire(process, owned)
     try:
-        groups = spec.groups()
-        expected = {chunk_name(g.index, c) for g in groups for c in range(g.chunks)}
         stray = store.stray_chunks(expected)
         if stray:
             raise SweepError(f"{store.root}: chunk files that this sweep does not define: "
                              f"{', '.join(p.name for p in stray[:3])}{' …' if len(stray) > 3 else ''}")
-        done: set[str] = set()
-        for g in groups:
-            for c in range(g.chunks):
-                a, b = g.chunk_range(c)
-                if store.valid_chunk(g.index, c, np.arange(a, b, dtype=np.int64)):
-                    done.add(chunk_name(g.index, c))
-        listed = set(store.manifest.get("done", []))
-        lost = sorted(listed - done)
-        store.manifest["done"] = sorted(done)
-        run_info = {"started": _dt_now(), "pid": os.getpid(), "devices": device_description(devs),
-                    "ismpc_jax": _package_version(), "jax": jax.__version__, "chunks_computed": 0,
-                    "compile_s": {}, "finished": None}
-        store.manifest.setdefault("runs", []).append(run_info)
-        store.write_manifest()
-        total = spec.n_instances
-        done_instances = sum(g.chunk_range(c)[1] - g.chunk_range(c)[0] for g in groups for c in range(g.chunks)
+        done = _valid_chunks(store, groups)
+        dev = device_description(devs)
+        run_info = {"started": _dt_now(), "pid": os.getpid(), "devices": dev, "ismpc_jax": _package_version(),
+                    "jax": jax.__version__, "chunks_computed": 0, "compile_s": {}, "finished": None}
+        lost: list[str] = []
+        if process.single:
+            lost = sorted(set(store.manifest.get("done", [])) - done)
+            store.manifest["done"] = sorted(done)
+            store.manifest.setdefault("runs", []).append(run_info)
+            store.write_manifest()
+            run_id: int | str = len(store.manifest["runs"]) - 1
+            save = store.write_manifest  # run_info is in the manifest
+        else:
+            run_info.update(process=process.index, processes=process.count, host=socket.gethostname())
+            run_id = f"p{process.index:04d}-{run_info['started'].replace(':', '')}-{os.getpid()}"
+            save = lambda: store.write_record(run_id, run_info)  # noqa: E731
+            save()
+        mine = {g.index: [c for c in range(g.chunks) if chunk_name(g.index, c) in owned] for g in groups}
+        total = sum(g.chunk_range(c)[1] - g.chunk_range(c)[0] for g in groups for c in mine[g.index])
+        done_instances = sum(g.chunk_range(c)[1] - g.chunk_range(c)[0] for g in groups for c in mine[g.index]
                              if chunk_name(g.index, c) in done)
         bar = Progress(total, done_instances, stream=stream, enabled=progress)
-        dev = device_description(devs)
-        bar.note(f"sweep '{spec.name}' ({spec.hash}): {total} instances in {len(groups)} group(s), "
-                 f"{spec.n_chunks} chunk(s) of {spec.chunk_size}; {len(done)} done; "
-                 f"{n_dev} device(s) {', '.join(dev['kinds'])}; {spec.dtype}")
+        share = "" if process.single else f"; {process.describe()}, owning {len(owned)} chunk(s)"
+        bar.note(f"sweep '{spec.name}' ({spec.hash}): {spec.n_instances} instances in {len(groups)} group(s), "
+                 f"{spec.n_chunks} chunk(s) of {size}; {len(done)} done; "
+                 f"{n_dev} device(s) {', '.join(dev['kinds'])}; {spec.dtype}{share}")
         if lost:
             bar.note(f"warning: {len(lost)} chunk(s) listed as done have no valid file and are recomputed: "
                      f"{', '.join(lost[:4])}{' …' if len(lost) > 4 else ''}")
-        bar.compiles_left = sum(1 for g in groups if any(chunk_name(g.index, c) not in done for c in range(g.chunks)))
+        bar.compiles_left = sum(1 for g in groups if any(chunk_name(g.index, c) not in done for c in mine[g.index]))
         delay = float(os.environ.get(CHUNK_DELAY_ENV, "0") or 0)
         computed = 0
         dtype = np.dtype(spec.dtype)
         for g in groups:
-            pending = [c for c in range(g.chunks) if chunk_name(g.index, c) not in done]
+            pending = [c for c in mine[g.index] if chunk_name(g.index, c) not in done]
             if max_chunks is not None:
                 pending = pending[: max(0, max_chunks - computed)]
             if not pending:
                 continue
             program = sharding = None
             inflight = None
-            for c in pending:
-                a, b = g.chunk_range(c)
-                index = np.arange(a, b, dtype=np.int64)
-                padded = np.concatenate([index, np.full(B - index.size, index[-1], np.int64)])
+            for first in range(0, len(pending), n_dev):
+                call = pending[first:first + n_dev]  # one chunk per device
+                indices, padded = _call_index(spec, g, call, n_dev)
                 batch = materialize(spec, g, padded)
                 if program is None:
                     where = ", ".join(f"{k} = {v!r}" for k, v in g.static.items()) or "base"
-                    bar.note(f"group {g.index} ({where}): compiling for {B} instances on {n_dev} device(s)…")
+                    bar.note(f"group {g.index} ({where}): compiling for {size} instances on each of {n_dev} "
+                             "device(s)…")
                     program, sharding, secs = make_program(spec, g, devs, batch)
                     run_info["compile_s"][str(g.index)] = round(secs, 3)
                     bar.compiled(secs)
                     bar.note(f"group {g.index}: compiled in {secs:.1f} s")
                     bar.start_clock()
                 args = put_batch(batch, sharding, dtype)
-                outputs = program(*args)  # asynchronous: the device starts while we write the previous chunk
+                outputs = program(*args)  # asynchronous: the device starts while we write the previous call's chunks
                 if inflight is not None:
-                    _finish(store, spec, bar, run_info, *inflight, delay=delay)
-                inflight = (g, c, index, batch, outputs)
-                computed += 1
-            _finish(store, spec, bar, run_info, *inflight, delay=delay)
+                    _finish(store, spec, bar, run_info, run_id, save, *inflight, delay=delay)
+                inflight = (g, call, indices, batch, outputs)
+                computed += len(call)
+            _finish(store, spec, bar, run_info, run_id, save, *inflight, delay=delay)
         bar.close()
-        all_done = set(store.manifest["done"]) == expected
-        store.manifest["complete"] = all_done
         run_info["finished"] = _dt_now()
-        store.write_manifest()
+        if process.single:
+            store.manifest["complete"] = set(store.manifest["done"]) == expected
+            store.write_manifest()
+            complete = store.manifest["complete"]
+        else:
+            save()
+            # process 0 always records the folder's state; another only when it sees the sweep complete
+            complete = _valid_chunks(store, groups) == expected
+            if process.index == 0 or complete:
+                complete = store.merge(lambda: _valid_chunks(store, groups), expected)
     finally:
         store.release()
     results = load(store.root)
-    if results.complete:
+    if complete and results.complete:
         atomic_write_text(store.root / "summary.md", summarize(results))
         if plots:
             try:
@@ -457,21 +529,27 @@ def _run(store: Store, spec: SweepSpec, *, devices=None, progress=True, stream=N
     return results
 
 
-def _finish(store: Store, spec: SweepSpec, bar: Progress, run_info: dict, g: Group, c: int, index: np.ndarray,
-            batch, outputs, delay: float = 0.0) -> None:
-    n = index.size
-    host = {k: np.asarray(v)[:n] for k, v in outputs.items()}
-    arrays: dict[str, np.ndarray] = {"index": index}
-    for k, v in batch.params.items():
-        arrays[f"param:{k}"] = v[:n]
-    for k, v in batch.derived.items():
-        arrays[f"derived:{k}"] = v[:n]
-    for k, v in host.items():
-        arrays[f"out:{k}"] = v
-    meta = {"hash": spec.hash, "group": g.index, "chunk": c, "run": len(store.manifest.get("runs", [])) - 1}
-    store.write_chunk(g.index, c, arrays, meta)
-    run_info["chunks_computed"] += 1
-    store.record_done([chunk_name(g.index, c)])
-    bar.update(n)
+def _finish(store: Store, spec: SweepSpec, bar: Progress, run_info: dict, run_id: int | str, save, g: Group,
+            call: Sequence[int], indices: Sequence[np.ndarray], batch, outputs, delay: float = 0.0) -> None:
+    """Fetch one call's outputs and write each of its chunks (slot d: rows d·chunk_size + [0, n_d)), then the record."""
+    host = {k: np.asarray(v) for k, v in outputs.items()}
+    for slot, (c, index) in enumerate(zip(call, indices)):
+        rows = slice(slot * spec.chunk_size, slot * spec.chunk_size + index.size)
+        assert np.array_equal(batch.index[rows], index), (c, slot)  # the slot holds this chunk's instances
+        arrays: dict[str, np.ndarray] = {"index": index}
+        for k, v in batch.params.items():
+            arrays[f"param:{k}"] = v[rows]
+        for k, v in batch.derived.items():
+            arrays[f"derived:{k}"] = v[rows]
+        for k, v in host.items():
+            arrays[f"out:{k}"] = v[rows]
+        store.write_chunk(g.index, c, arrays, {"hash": spec.hash, "group": g.index, "chunk": c, "run": run_id})
+        run_info["chunks_computed"] += 1
+        if store.process.single:
+            store.record_done([chunk_name(g.index, c)])
+        bar.update(index.size)
+    if not store.process.single:
+        save()
+        store.heartbeat(chunks_computed=run_info["chunks_computed"])
     if delay > 0:
         time.sleep(delay)
