@@ -27,6 +27,7 @@ Ackermann runs in the δ-operator form (A_d − I)/T, which stays well condition
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 from jax.scipy.linalg import expm
 from jax.typing import ArrayLike
@@ -37,7 +38,9 @@ __all__ = ["Observer", "augmented_model", "discretize", "place", "design", "init
            "predict", "error_matrix", "STATE"]
 
 STATE = ("x_c", "ẋ_c", "x_z", "w", "ẇ")
-_SUB = jnp.array([0, 1, 3, 4])  # (x_c, ẋ_c, w, ẇ) inside the augmented state
+# (x_c, ẋ_c, w, ẇ) inside the augmented state; a NumPy constant, so that importing the package starts no JAX
+# backend (jax.distributed.initialize must come first: ismpc_jax.distributed)
+_SUB = np.array([0, 1, 3, 4])
 _ZMP = 2
 
 

@@ -6,6 +6,10 @@ Wire into the main parser with ``sweep.cli.add_parsers(subparsers)``; each sub-c
     ismpc sweep CONFIG --out DIR        run a sweep (resumes DIR if it holds the same sweep)
     ismpc sweep --resume DIR            continue an interrupted sweep from its own files
     ismpc sweep --summary DIR           print the summary of a results folder
+    ismpc sweep ... --distributed [--coordinator H:P --process-count P --process-id I]
+                                        one of P processes (hosts) writing one folder
+    ismpc sweep ... --process-count P --process-id I
+                                        the same without jax.distributed (independent jobs)
     ismpc verify regions|preview|prop7|all [--config TOML] [--out DIR] [--quick]
 
 CONFIG is a file or the name of a shipped spec (``ismpc_jax/presets/sweeps``); the default specs of
@@ -113,10 +117,40 @@ def _check_memory(spec, limit_gib: float | None) -> None:
         memory.check(group.cfg, batch=spec.chunk_size, itemsize=itemsize, limit_gib=limit_gib, per_step_outputs=False)
 
 
+def _process(args: argparse.Namespace):
+    """This process's identity among those writing the folder, from the flags (``ismpc_jax.distributed``).
+
+    Called before anything imports ``ismpc_jax.sweep`` (which starts JAX's backends):
+    ``jax.distributed.initialize`` must come first.
+    """
+    from ismpc_jax import distributed
+
+    if distributed.distributed_requested(args.distributed):
+        return distributed.initialize(args.coordinator, args.process_count, args.process_id)
+    if args.coordinator is not None:
+        raise UsageError(f"--coordinator {args.coordinator}: only with --distributed (or {distributed.DISTRIBUTED_ENV}=1)")
+    if args.process_count is None and args.process_id is None:
+        return distributed.SINGLE
+    if args.process_count is None or args.process_id is None:
+        raise UsageError("--process-count and --process-id go together (or use --distributed, which asks JAX)")
+    return distributed.given(args.process_id, args.process_count)
+
+
+def _missing_own(results, process) -> list[str]:
+    """The chunks of ``process`` missing from ``results`` (chunk k, in the manifest's order, is process k mod P's)."""
+    from ismpc_jax.sweep.store import chunk_name
+
+    missing = set(results.missing)
+    names = [chunk_name(g["index"], c) for g in results.manifest["groups"] for c in range(g["chunks"])]
+    return [n for k, n in enumerate(names) if process.owns(k) and n in missing]
+
+
 def _sweep(args: argparse.Namespace) -> int:
     given = [x for x in (args.config, args.resume, args.summary) if x is not None]
     if len(given) != 1:
         raise UsageError("give exactly one of CONFIG (with --out), --resume DIR or --summary DIR")
+    if args.summary is not None and (args.distributed or args.process_count is not None or args.process_id is not None):
+        raise UsageError("--summary reads a folder: no --distributed, --process-count or --process-id")
     if args.summary is not None:
         from ismpc_jax import sweep
 
@@ -133,14 +167,17 @@ def _sweep(args: argparse.Namespace) -> int:
             raise UsageError("--out DIR is required with a sweep CONFIG")
         spec_path = config.find_config(args.config, "sweeps")
         _enable_x64_if(_peek_dtype_from_toml(spec_path))
+    process = _process(args)
     from ismpc_jax import sweep
 
     if args.resume is None:
         spec = sweep.load_spec(spec_path)
         _check_memory(spec, args.memory_limit)
-        folder = prepare_output(Path(args.out))
+        # process 0 creates the folder; the others find it created (or being created) by it
+        folder = prepare_output(Path(args.out)) if process.index == 0 else Path(args.out)
 
-    kwargs = dict(devices=args.devices, progress=not args.quiet, plots=not args.no_plots, max_chunks=args.max_chunks)
+    kwargs = dict(devices=args.devices, progress=not args.quiet, plots=not args.no_plots, max_chunks=args.max_chunks,
+                  process=process)
     try:
         if args.resume is not None:
             try:
@@ -155,6 +192,11 @@ def _sweep(args: argparse.Namespace) -> int:
     if results.complete:
         print(sweep.summarize(results), end="")
         print(f"results in {folder}")
+        return 0
+    if not process.single and not _missing_own(results, process):
+        print(f"{process.describe()}: its chunks are done; {len(results.missing)} chunk(s) of the other processes are "
+              f"not in {folder} yet (the last process to finish merges the manifest; a process that failed: "
+              f"ismpc sweep --resume {folder}, with any process count)")
         return 0
     print(f"{len(results.missing)} chunk(s) left; continue with: ismpc sweep --resume {folder}")
     return 0
@@ -207,6 +249,16 @@ def add_parsers(subparsers) -> None:
     p.add_argument("--max-chunks", type=int, default=None, help="stop after computing this many chunks")
     p.add_argument("--no-plots", action="store_true", help="skip the heat maps and margin curves")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--distributed", action="store_true",
+                   help="one of several processes (hosts) writing the folder: jax.distributed.initialize, chunk k "
+                        "computed by process k mod P on its local devices (also ISMPC_DISTRIBUTED=1)")
+    p.add_argument("--coordinator", metavar="HOST:PORT", default=None,
+                   help="with --distributed: process 0's address (default JAX_COORDINATOR_ADDRESS, or the cluster's)")
+    p.add_argument("--process-count", type=int, default=None, metavar="P",
+                   help="processes writing the folder (default with --distributed: JAX_NUM_PROCESSES, or the cluster's)")
+    p.add_argument("--process-id", type=int, default=None, metavar="I",
+                   help="this process, 0 to P-1 (default with --distributed: JAX_PROCESS_ID, or the cluster's); "
+                        "without --distributed, --process-count and --process-id run independent jobs on one folder")
     add_memory_limit(p)
     p.set_defaults(func=_sweep)
 

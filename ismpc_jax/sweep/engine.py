@@ -24,7 +24,7 @@
 * **Storage and resume** (``sweep.store``): one ``.npz`` per chunk written atomically, a
   manifest, the resolved spec and config, the versions and devices; an interrupted sweep
   resumes from the chunk files, computing exactly the missing ones, on any device count.
-* **Several processes** (``sweep.processes``, ``run(..., process=)``): P processes (hosts)
+* **Several processes** (``ismpc_jax.distributed``, ``run(..., process=)``): P processes (hosts)
   write one folder; chunk k is computed by process k mod P, each with its own lock and run
   record, and the manifest is merged from the files (docs/architecture.md#sweeps-past-one-host).
 
@@ -52,7 +52,7 @@ from ismpc_jax.sweep.batch import materialize
 from ismpc_jax.sweep.registry import families, tasks
 from ismpc_jax.sweep.results import Results, load
 from ismpc_jax.sweep.spec import Group, SweepSpec, load_spec
-from ismpc_jax.sweep.processes import SINGLE, Process
+from ismpc_jax.distributed import SINGLE, Process
 from ismpc_jax.sweep.store import Store, atomic_write_text, chunk_name
 from ismpc_jax.sweep.summary import summarize
 from ismpc_jax.sweep.closed_loop import compose_disturbances, task_inputs
@@ -363,7 +363,7 @@ def run(spec: SweepSpec | str | Path, out: str | Path, *, devices: Any = None, p
     computing that many chunks (the folder can be resumed later). ``devices``: None or "all"
     (every local device of the default backend), a backend name ("cpu", "gpu"), or a list of
     local devices. ``process``: this process's place among several writing ``out``
-    (``sweep.processes``): it computes the chunks it owns; process 0 creates the folder, the
+    (``ismpc_jax.distributed``): it computes the chunks it owns; process 0 creates the folder, the
     others wait for it.
     """
     if not isinstance(spec, SweepSpec):

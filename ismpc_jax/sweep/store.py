@@ -34,7 +34,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ismpc_jax.sweep.base import FORMAT, SweepError
-from ismpc_jax.sweep.processes import SINGLE, Process
+from ismpc_jax.distributed import SINGLE, Process
 
 __all__ = ["Store", "atomic_write", "atomic_write_text", "chunk_name", "read_chunk"]
 

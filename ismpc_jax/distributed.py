@@ -8,7 +8,8 @@ address, process count and id from the arguments, else the standard environment 
 ``JAX_COORDINATOR_ADDRESS``, ``JAX_NUM_PROCESSES``, ``JAX_PROCESS_ID``, else JAX's cluster
 detection: SLURM, Open MPI, …), or given outright (``given``: independent jobs of a batch
 system sharing a folder, no coordinator). Each process computes on its own local devices only;
-see docs/architecture.md#sweeps-past-one-host.
+see docs/architecture.md#sweeps-past-one-host. Outside the sweep package, whose import starts
+JAX's backends: ``jax.distributed.initialize`` must come first.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import os
 
-from ismpc_jax.sweep.base import SweepError
+from ismpc_jax.config import ConfigError
 
 __all__ = ["Process", "SINGLE", "given", "initialize", "distributed_requested", "DISTRIBUTED_ENV",
            "PROCESS_COUNT_ENV", "PROCESS_ID_ENV", "COORDINATOR_ENV"]
@@ -54,9 +55,9 @@ SINGLE = Process()
 def given(index: int, count: int) -> Process:
     """A process identity stated outright (no coordinator); checked: 1 <= count, 0 <= index < count."""
     if not isinstance(count, int) or isinstance(count, bool) or count < 1:
-        raise SweepError(f"process count = {count!r}: must be an integer >= 1")
+        raise ConfigError(f"process count = {count!r}: must be an integer >= 1")
     if not isinstance(index, int) or isinstance(index, bool) or not 0 <= index < count:
-        raise SweepError(f"process id = {index!r}: must be an integer in [0, {count - 1}] (process count {count})")
+        raise ConfigError(f"process id = {index!r}: must be an integer in [0, {count - 1}] (process count {count})")
     return Process(index, count, False)
 
 
@@ -64,7 +65,7 @@ def distributed_requested(flag: bool = False) -> bool:
     """``flag``, or ISMPC_DISTRIBUTED set to 1/true/yes."""
     value = os.environ.get(DISTRIBUTED_ENV, "").strip().lower()
     if value not in ("", "0", "1", "true", "false", "yes", "no"):
-        raise SweepError(f"{DISTRIBUTED_ENV} = {value!r}: expected 1/true/yes or 0/false/no")
+        raise ConfigError(f"{DISTRIBUTED_ENV} = {value!r}: expected 1/true/yes or 0/false/no")
     return flag or value in ("1", "true", "yes")
 
 
@@ -75,7 +76,7 @@ def _env_int(name: str) -> int | None:
     try:
         return int(text)
     except ValueError:
-        raise SweepError(f"{name} = {text!r}: expected an integer") from None
+        raise ConfigError(f"{name} = {text!r}: expected an integer") from None
 
 
 def initialize(coordinator: str | None = None, count: int | None = None, index: int | None = None,
@@ -96,7 +97,7 @@ def initialize(coordinator: str | None = None, count: int | None = None, index: 
         jax.distributed.initialize(coordinator_address=coordinator, num_processes=count, process_id=index,
                                    local_device_ids=local_device_ids)
     except (ValueError, RuntimeError) as exc:
-        raise SweepError(f"jax.distributed.initialize failed ({exc}); give --coordinator HOST:PORT, --process-count "
+        raise ConfigError(f"jax.distributed.initialize failed ({exc}); give --coordinator HOST:PORT, --process-count "
                          f"and --process-id (or {COORDINATOR_ENV}, {PROCESS_COUNT_ENV}, {PROCESS_ID_ENV}) where no "
                          "cluster is detected") from None
     return Process(jax.process_index(), jax.process_count(), True)
