@@ -1,4 +1,5 @@
-"""The sweep engine: chunking, sharding over emulated devices, resume after SIGKILL, reproducibility, compiles per group.
+"""The sweep engine: chunking, sharding over emulated devices (bitwise identical on 1, 2 and 4), resume after SIGKILL on
+another device count, reproducibility, compiles per group.
 
 The closed-loop runs go through the CLI in subprocesses (two emulated devices need their own
 process, and killing needs one); they share a persistent compilation cache, so the same
@@ -75,18 +76,18 @@ def _check(proc: subprocess.CompletedProcess) -> None:
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    """Folders: 'chunked' (3 chunks), 'whole' (1 chunk), 'two_devices' (3 chunks on 2 devices), 'resumed'
-    (killed after its first chunk, then resumed)."""
+    """Folders: 'chunked' (3 chunks), 'whole' (1 chunk), 'four_devices' (3 chunks on 4 devices: one call, its fourth
+    slot padding), 'resumed' (killed after its first chunk on 1 device, then resumed on 2)."""
     base = tmp_path_factory.mktemp("sweeps")
     cache = base / "jax_cache"
     for chunk in (2, 6):
         (base / f"tiny{chunk}.toml").write_text(TINY.format(chunk=chunk))
-    out = {name: base / name for name in ("chunked", "whole", "two_devices", "resumed")}
+    out = {name: base / name for name in ("chunked", "whole", "four_devices", "resumed")}
     _check(subprocess.run(_cli(base / "tiny2.toml", "--out", out["chunked"]), env=_env(cache), capture_output=True,
                           text=True, timeout=600))
     _check(subprocess.run(_cli(base / "tiny6.toml", "--out", out["whole"]), env=_env(cache), capture_output=True,
                           text=True, timeout=600))
-    _check(subprocess.run(_cli(base / "tiny2.toml", "--out", out["two_devices"]), env=_env(cache, devices=2),
+    _check(subprocess.run(_cli(base / "tiny2.toml", "--out", out["four_devices"]), env=_env(cache, devices=4),
                           capture_output=True, text=True, timeout=600))
     # kill -9 once the first chunk is on disk (each chunk is followed by a pause, so the kill lands mid-sweep)
     proc = subprocess.Popen(_cli(base / "tiny2.toml", "--out", out["resumed"]), env=_env(cache, delay=3.0),
@@ -100,11 +101,20 @@ def runs(tmp_path_factory):
     proc.communicate(timeout=60)
     killed = sorted(p.name for p in (out["resumed"] / "chunks").glob("*.npz"))
     lock_left = (out["resumed"] / "lock.json").exists()
-    resumed = subprocess.run(_cli("--resume", out["resumed"]), env=_env(cache), capture_output=True, text=True,
-                             timeout=600)
+    resumed = subprocess.run(_cli("--resume", out["resumed"]), env=_env(cache, devices=2), capture_output=True,
+                             text=True, timeout=600)
     _check(resumed)
     return {"out": out, "killed_chunks": killed, "lock_left": lock_left, "resume_stdout": resumed.stdout,
             "specs": {c: base / f"tiny{c}.toml" for c in (2, 6)}}
+
+
+def _chunk_bytes(folder: Path) -> dict[str, dict[str, bytes]]:
+    """Every array of every chunk file (meta aside), as dtype and raw bytes."""
+    out = {}
+    for path in sorted((folder / "chunks").glob("*.npz")):
+        with np.load(path) as data:
+            out[path.stem] = {k: (str(data[k].dtype), data[k].tobytes()) for k in data.files if k != "meta"}
+    return out
 
 
 FLOAT_OUTCOMES = ("zmp_margin", "xu_margin", "com_offset_max", "iterations_mean", "primal_residual_max")
@@ -140,11 +150,12 @@ def test_chunked_results_equal_unchunked(runs):
     _assert_same(sweep.load(runs["out"]["chunked"]), sweep.load(runs["out"]["whole"]), exact=False)
 
 
-def test_two_emulated_devices_give_the_same_results_as_one(runs):
-    two = sweep.load(runs["out"]["two_devices"])
-    assert two.manifest["runs"][-1]["devices"]["count"] == 2
+def test_four_emulated_devices_give_bitwise_the_same_chunks_as_one(runs):
+    four = sweep.load(runs["out"]["four_devices"])
+    assert four.manifest["runs"][-1]["devices"]["count"] == 4
     assert sweep.load(runs["out"]["chunked"]).manifest["runs"][-1]["devices"]["count"] == 1
-    _assert_same(sweep.load(runs["out"]["chunked"]), two, exact=False)
+    assert four.index.tolist() == list(range(6))  # the padding slot was not stored
+    assert _chunk_bytes(runs["out"]["four_devices"]) == _chunk_bytes(runs["out"]["chunked"])
 
 
 def test_killed_then_resumed_equals_uninterrupted_without_lost_or_repeated_chunks(runs):
@@ -153,7 +164,9 @@ def test_killed_then_resumed_equals_uninterrupted_without_lost_or_repeated_chunk
     assert runs["lock_left"]  # SIGKILL left its lock; resume took it over
     r = sweep.load(runs["out"]["resumed"])
     assert r.complete
-    _assert_same(sweep.load(runs["out"]["chunked"]), r, exact=True)  # same program, same chunks: identical
+    assert [x["devices"]["count"] for x in r.manifest["runs"]] == [1, 2]  # resumed on another device count
+    _assert_same(sweep.load(runs["out"]["chunked"]), r, exact=True)
+    assert _chunk_bytes(runs["out"]["resumed"]) == _chunk_bytes(runs["out"]["chunked"])  # bitwise
     m = r.manifest
     assert len(m["runs"]) == 2 and m["complete"] and m["done"] == ["g0000_c000000", "g0000_c000001", "g0000_c000002"]
     # the chunks present before the kill were not recomputed, the others were computed once, by the resume

@@ -143,7 +143,14 @@ def make_program(spec: SweepSpec, group: Group, devices: Sequence, batch) -> tup
     instance = instance_function(spec)
     mesh = Mesh(np.asarray(devices), ("batch",))
     sharding = NamedSharding(mesh, PartitionSpec("batch"))
-    fn = jax.jit(jax.vmap(instance), in_shardings=(sharding, sharding), out_shardings=sharding)
+    if os.environ.get("ISMPC_SWEEP_SHARD_MAP", "1") == "1":
+        # shard_map: each device runs vmap(instance) on its own chunk_size rows, the same program whatever the
+        # device count (the SPMD partitioner never rewrites it), so results are bitwise independent of it
+        body = jax.shard_map(jax.vmap(instance), mesh=mesh, in_specs=PartitionSpec("batch"),
+                             out_specs=PartitionSpec("batch"), check_vma=False)
+    else:
+        body = jax.vmap(instance)
+    fn = jax.jit(body, in_shardings=(sharding, sharding), out_shardings=sharding)
     cfg_shape = jax.tree.map(lambda a: jax.ShapeDtypeStruct(a.shape, dtype), batch.cfg)
     in_shape = {k: jax.ShapeDtypeStruct(v.shape, _input_dtype(v, dtype)) for k, v in batch.inputs.items()}
     t0 = time.perf_counter()

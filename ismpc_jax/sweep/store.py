@@ -193,9 +193,8 @@ class Store:
                 f"results folder {self.root} is being written by {_holder(path)} (one process); wait for it, or stop "
                 f"it, before starting process {process.index} of {process.count}"))
             self._shared_fds.append(shared)
-            if os.fstat(shared).st_size == 0 or process.index == 0:  # names the run in a one-process run's refusal
-                os.ftruncate(shared, 0)
-                os.pwrite(shared, json.dumps({"processes": process.count, "since": _now()}).encode(), 0)
+            os.ftruncate(shared, 0)  # names the run in a one-process run's refusal (every process: same content)
+            os.pwrite(shared, json.dumps({"processes": process.count, "since": _now()}).encode(), 0)
             self.locks.mkdir(exist_ok=True)
             count_path = self.locks / f"count-{process.count}.lock"
             self._shared_fds.append(self._take(count_path, fcntl.LOCK_SH, lambda path: (
