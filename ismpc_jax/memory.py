@@ -128,7 +128,7 @@ def limit_bytes(limit_gib: float | None = None) -> tuple[int, str]:
         return int(limit_gib * GiB), source
     import jax
 
-    device = jax.devices()[0]
+    device = jax.local_devices()[0]  # this process's (jax.devices()[0] is process 0's under jax.distributed)
     if device.platform != "cpu":
         stats = device.memory_stats() or {}
         if "bytes_limit" in stats:

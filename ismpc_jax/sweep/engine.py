@@ -18,8 +18,10 @@
 * **Sharding**: a ``Mesh`` over this process's devices with one axis, ``batch``; every input
   leaf and output is sharded along its leading (instance) axis with ``NamedSharding(mesh,
   P("batch"))``. A call on D devices holds D chunks, one per device (a call short of chunks is
-  filled with copies of its last one, never stored), so every device runs the same program on
-  ``chunk_size`` instances whatever D is. The same code runs on one CPU, one GPU or several.
+  filled with copies of its last one, never stored), and each device runs the same
+  single-device executable on its ``chunk_size`` rows (``DevicePrograms``: no SPMD
+  partitioning, whose optimizations change the round-off), so an instance's result does not
+  depend on D. The same code runs on one CPU, one GPU or several.
   ``XLA_FLAGS=--xla_force_host_platform_device_count=2`` emulates two CPU devices.
 * **Storage and resume** (``sweep.store``): one ``.npz`` per chunk written atomically, a
   manifest, the resolved spec and config, the versions and devices; an interrupted sweep
@@ -29,8 +31,10 @@
   record, and the manifest is merged from the files (docs/architecture.md#sweeps-past-one-host).
 
 Results are reproducible from the seed. On any device count (and process count) they are
-bitwise identical, the per-device program and shapes being the same; across chunk sizes they
-agree to floating-point round-off in the batched kernels (tests compare both).
+bitwise identical, the per-device executable and shapes being the same (on a GPU, given the
+same XLA autotuning choices: the persistent compilation cache makes every device load one
+compile); across chunk sizes they agree to floating-point round-off in the batched kernels
+(tests compare both).
 """
 
 from __future__ import annotations
@@ -58,6 +62,7 @@ from ismpc_jax.sweep.summary import summarize
 from ismpc_jax.sweep.closed_loop import compose_disturbances, task_inputs
 
 __all__ = ["run", "resume", "device_description", "instance_function", "make_program", "put_batch", "Progress",
+           "DevicePrograms",
            "CHUNK_DELAY_ENV", "JOIN_TIMEOUT_ENV"]
 
 CHUNK_DELAY_ENV = "ISMPC_SWEEP_CHUNK_DELAY"  # seconds to sleep after each device call (tests: a window to kill in)
@@ -129,39 +134,84 @@ def instance_function(spec: SweepSpec):
     return instance
 
 
-def make_program(spec: SweepSpec, group: Group, devices: Sequence, batch) -> tuple[Any, Any, float]:
-    """Compile the group's program for ``batch``'s shapes: (compiled, sharding, compile seconds).
+class DevicePrograms:
+    """One group's program on D devices: the same single-device executable on each, on its own rows.
 
-    The program is ``jit(vmap(instance))`` with every input and output sharded on the
-    instance axis over a one-axis mesh of ``devices``.
+    Called like a jitted function on arrays sharded along the instance axis with ``sharding``
+    (``put_batch``), it hands device d its shard (rows d·n to (d+1)·n), dispatches the D
+    executables (asynchronously: the devices run at once) and returns the outputs as arrays
+    with the same sharding, assembled without a copy. No SPMD partitioning: a multi-device
+    compile optimizes differently from a single-device one (round-off differences in the
+    closed loop), so the per-device executable is compiled for one device, and an instance's
+    result is bitwise the same on any device count.
     """
+
+    def __init__(self, executables: Sequence, sharding, rows: int):
+        self.executables = list(executables)
+        self.sharding = sharding
+        self.rows = rows  # instances per device
+
+    def __call__(self, cfg, inputs):
+        import jax
+
+        leaves, tree = jax.tree.flatten((cfg, inputs))
+        parts: list[list] = [[None] * len(leaves) for _ in self.executables]
+        for j, leaf in enumerate(leaves):
+            for shard in leaf.addressable_shards:
+                parts[(shard.index[0].start or 0) // self.rows][j] = shard.data
+        outs = [exe(*jax.tree.unflatten(tree, part)) for exe, part in zip(self.executables, parts)]
+        n = len(self.executables) * self.rows
+        return jax.tree.map(lambda *pieces: jax.make_array_from_single_device_arrays(
+            (n,) + pieces[0].shape[1:], self.sharding, list(pieces)), *outs)
+
+    def memory_analysis(self):
+        """XLA's memory analysis of one device's executable (``rows`` instances)."""
+        return self.executables[0].memory_analysis()
+
+
+def make_program(spec: SweepSpec, group: Group, devices: Sequence, batch) -> tuple[Any, Any, float]:
+    """Compile the group's program for ``batch``'s shapes: (program, sharding, compile seconds).
+
+    ``batch`` holds D · n instances for the D ``devices``; the program (``DevicePrograms``) runs
+    ``jit(vmap(instance))`` compiled for n instances on each device, taking and returning arrays
+    sharded on the instance axis over a one-axis mesh of ``devices`` (``sharding``). The first
+    device's executable is compiled alone, the others' then at once (threads; with JAX's
+    persistent compilation cache on a GPU they are loaded from the first one's entry).
+    """
+    import concurrent.futures
+
     import jax
     import jax.numpy as jnp
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec, SingleDeviceSharding
 
     dtype = jnp.dtype(spec.dtype)
     instance = instance_function(spec)
     mesh = Mesh(np.asarray(devices), ("batch",))
     sharding = NamedSharding(mesh, PartitionSpec("batch"))
-    if os.environ.get("ISMPC_SWEEP_SHARD_MAP", "1") == "1":
-        # shard_map: each device runs vmap(instance) on its own chunk_size rows, the same program whatever the
-        # device count (the SPMD partitioner never rewrites it), so results are bitwise independent of it
-        body = jax.shard_map(jax.vmap(instance), mesh=mesh, in_specs=PartitionSpec("batch"),
-                             out_specs=PartitionSpec("batch"), check_vma=False)
-    else:
-        body = jax.vmap(instance)
-    fn = jax.jit(body, in_shardings=(sharding, sharding), out_shardings=sharding)
-    cfg_shape = jax.tree.map(lambda a: jax.ShapeDtypeStruct(a.shape, dtype), batch.cfg)
-    in_shape = {k: jax.ShapeDtypeStruct(v.shape, _input_dtype(v, dtype)) for k, v in batch.inputs.items()}
+    total = batch.index.shape[0]
+    if total % len(devices):
+        raise SweepError(f"make_program: a batch of {total} instances does not split over {len(devices)} devices")
+    rows = total // len(devices)
+    cfg_shape = jax.tree.map(lambda a: jax.ShapeDtypeStruct((rows,) + a.shape[1:], dtype), batch.cfg)
+    in_shape = {k: jax.ShapeDtypeStruct((rows,) + v.shape[1:], _input_dtype(v, dtype)) for k, v in batch.inputs.items()}
+
+    def compile_for(device):
+        one = SingleDeviceSharding(device)
+        return jax.jit(jax.vmap(instance), in_shardings=one, out_shardings=one).lower(cfg_shape, in_shape).compile()
+
     t0 = time.perf_counter()
     try:
-        compiled = fn.lower(cfg_shape, in_shape).compile()
+        first = compile_for(devices[0])
     except TypeError as exc:
         if spec.dtype == "float32" and bool(jax.config.read("jax_enable_x64")):
             raise SweepError(f"float32 sweep with x64 on failed to trace ({exc}); the core loop mixes dtypes under "
                              "x64: run float32 sweeps with x64 off, or set [sweep] dtype = 'float64'") from None
         raise
-    return compiled, sharding, time.perf_counter() - t0
+    rest = []
+    if len(devices) > 1:
+        with concurrent.futures.ThreadPoolExecutor(len(devices) - 1) as pool:
+            rest = list(pool.map(compile_for, devices[1:]))
+    return DevicePrograms([first, *rest], sharding, rows), sharding, time.perf_counter() - t0
 
 
 def _input_dtype(value: np.ndarray, dtype) -> Any:
@@ -451,7 +501,8 @@ def _run(store: Store, spec: SweepSpec, *, devices=None, progress=True, stream=N
         done = _valid_chunks(store, groups)
         dev = device_description(devs)
         run_info = {"started": _dt_now(), "pid": os.getpid(), "devices": dev, "ismpc_jax": _package_version(),
-                    "jax": jax.__version__, "chunks_computed": 0, "compile_s": {}, "finished": None}
+                    "jax": jax.__version__, "chunks_computed": 0, "instances_computed": 0, "busy_s": 0.0,
+                    "compile_s": {}, "finished": None}
         lost: list[str] = []
         if process.single:
             lost = sorted(set(store.manifest.get("done", [])) - done)
@@ -552,9 +603,11 @@ def _finish(store: Store, spec: SweepSpec, bar: Progress, run_info: dict, run_id
             arrays[f"out:{k}"] = v[rows]
         store.write_chunk(g.index, c, arrays, {"hash": spec.hash, "group": g.index, "chunk": c, "run": run_id})
         run_info["chunks_computed"] += 1
+        run_info["instances_computed"] += int(index.size)
+        bar.update(index.size)
+        run_info["busy_s"] = round(bar.busy, 4)  # steady-state seconds so far (compiles excluded)
         if store.process.single:
             store.record_done([chunk_name(g.index, c)])
-        bar.update(index.size)
     if not store.process.single:
         save()
         store.heartbeat(chunks_computed=run_info["chunks_computed"])

@@ -42,7 +42,7 @@ def random_words(seed: int, stream: str, index: np.ndarray, count: int) -> np.nd
             return jax.vmap(lambda i: jax.random.bits(jax.random.fold_in(base, i), (count,), jnp.uint32))(idx)
 
         fn = _WORDS_CACHE[count] = jax.jit(words)
-    cpu = jax.devices("cpu")[0]
+    cpu = jax.local_devices(backend="cpu")[0]  # this process's (under jax.distributed, devices("cpu")[0] is process 0's)
     with jax.default_device(cpu):
         out = fn(np.uint32(seed & 0xFFFFFFFF), np.uint32(_stream_id(stream)), jnp.asarray(index.astype(np.uint32)))
     return np.asarray(out, dtype=np.uint32).reshape(index.shape[0], count)
