@@ -10,6 +10,8 @@ Layout of ``DIR``::
     chunks/gNNNN_cNNNNNN.npz   one per chunk: instance numbers, parameters, derived values, outcomes
     summary.md, *.png    written at the end
     lock.json            while a process works on the folder: flock'ed by it, with its pid, host and start
+    locks/, runs/        several processes (``Store.acquire(process)``): each one's own lock and run
+                         record, the count and merge locks (docs/architecture.md#sweeps-past-one-host)
 
 Every file is written to a hidden temporary name in the same folder, flushed to disk and then
 renamed over the target (``os.replace`` is atomic on POSIX), so a reader, or a process killed at
@@ -170,13 +172,13 @@ class Store:
 
         One process: ``flock`` LOCK_EX on ``lock.json`` (a second run of the folder is refused).
         One of P > 1 processes: LOCK_SH on ``lock.json`` (a one-process run is refused while any
-        of them lives, and they are refused while it lives; the first writes the run's process count
-        into it), LOCK_SH on ``locks/count-P.lock``
-        (a live run of another process count is refused) and LOCK_EX on its own
+        of them lives, and they are refused while it lives; each writes the run's process count
+        into it), LOCK_SH on ``locks/count-P.lock`` (a live run of another process count is
+        refused: its chunk ownership would overlap) and LOCK_EX on its own
         ``locks/process-NNNN.json`` (a second process with the same id is refused), which holds its
-        pid, host and heartbeat; ``owned``: the names of its chunks (their temporaries are its own to
-        delete). The kernel's locks are the only arbiter (atomic, released when the
-        holder dies, SIGKILL included); the files' content only names the holder in the error.
+        pid, host and heartbeat; ``owned``: the names of its chunks (their temporaries are its own
+        to delete). The kernel's locks are the only arbiter (atomic, released when the holder
+        dies, SIGKILL included); the files' content only names the holder in the error.
         """
         if process.single:
             self._lock_fd = self._take(self.root / LOCK, fcntl.LOCK_EX, lambda path: (
