@@ -1,5 +1,5 @@
-"""The sweep engine: chunking, sharding over emulated devices (bitwise identical on 1, 2 and 4), resume after SIGKILL on
-another device count, reproducibility, compiles per group.
+"""The sweep engine: chunking, sharding over emulated devices (bitwise identical on 1 and 4), resume after SIGKILL on
+another device count, reproducibility, compiles per group (2 devices: tests/test_sweep_processes.py, test_sweep_multi_gpu.py).
 
 The closed-loop runs go through the CLI in subprocesses (two emulated devices need their own
 process, and killing needs one); they share a persistent compilation cache, so the same
@@ -77,7 +77,7 @@ def _check(proc: subprocess.CompletedProcess) -> None:
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     """Folders: 'chunked' (3 chunks), 'whole' (1 chunk), 'four_devices' (3 chunks on 4 devices: one call, its fourth
-    slot padding), 'resumed' (killed after its first chunk on 1 device, then resumed on 2)."""
+    slot padding), 'resumed' (killed after its first chunk on 1 device, then resumed on 4)."""
     base = tmp_path_factory.mktemp("sweeps")
     cache = base / "jax_cache"
     for chunk in (2, 6):
@@ -101,7 +101,8 @@ def runs(tmp_path_factory):
     proc.communicate(timeout=60)
     killed = sorted(p.name for p in (out["resumed"] / "chunks").glob("*.npz"))
     lock_left = (out["resumed"] / "lock.json").exists()
-    resumed = subprocess.run(_cli("--resume", out["resumed"]), env=_env(cache, devices=2), capture_output=True,
+    # resumed on 4 devices: another count, whose executables the 'four_devices' run left in the compilation cache
+    resumed = subprocess.run(_cli("--resume", out["resumed"]), env=_env(cache, devices=4), capture_output=True,
                              text=True, timeout=600)
     _check(resumed)
     return {"out": out, "killed_chunks": killed, "lock_left": lock_left, "resume_stdout": resumed.stdout,
@@ -164,7 +165,7 @@ def test_killed_then_resumed_equals_uninterrupted_without_lost_or_repeated_chunk
     assert runs["lock_left"]  # SIGKILL left its lock; resume took it over
     r = sweep.load(runs["out"]["resumed"])
     assert r.complete
-    assert [x["devices"]["count"] for x in r.manifest["runs"]] == [1, 2]  # resumed on another device count
+    assert [x["devices"]["count"] for x in r.manifest["runs"]] == [1, 4]  # resumed on another device count
     _assert_same(sweep.load(runs["out"]["chunked"]), r, exact=True)
     assert _chunk_bytes(runs["out"]["resumed"]) == _chunk_bytes(runs["out"]["chunked"])  # bitwise
     m = r.manifest
