@@ -1,5 +1,6 @@
-"""The sweep engine: chunking, sharding over emulated devices (bitwise identical on 1 and 4), resume after SIGKILL on
-another device count, reproducibility, compiles per group (2 devices: tests/test_sweep_processes.py, test_sweep_multi_gpu.py).
+"""The sweep engine: chunking, sharding over emulated devices (bitwise identical on 1 and 4; 2 devices:
+test_sweep_processes.py, test_sweep_multi_gpu.py), resume after SIGKILL on another device count, reproducibility,
+compiles per group.
 
 The closed-loop runs go through the CLI in subprocesses (two emulated devices need their own
 process, and killing needs one); they share a persistent compilation cache, so the same

@@ -1,4 +1,5 @@
-"""The Prop. 7 check (`ismpc verify prop7`) at 10⁶ draws on N devices beside one: throughput, scaling, identity, resume.
+"""The Prop. 7 check (`ismpc verify prop7`) at 10⁶ draws on N devices beside one: throughput, scaling, identity,
+resume.
 
 One call, on the N devices JAX sees (GPUs; ``--quick``: N emulated CPU devices), each phase a fresh process:
 
