@@ -7,7 +7,7 @@ A sweep is a base config, a list of axes and a seed::
     base = "nao"                    # a preset, or a config TOML (relative to this file)
     seed = 0
     samples = 8                     # random draws per grid cell (needed when an axis is random)
-    chunk_size = 256                # instances per stored chunk (and per device call)
+    chunk_size = 256                # instances per stored chunk (one device's share of a call)
     task = "closed_loop"            # what runs per instance (see TASKS)
     plugins = []                    # modules to import first: they register families and tasks
 
