@@ -88,8 +88,15 @@ def render(args: argparse.Namespace) -> int:
     import numpy as np
 
     out = Path(args.out)
-    if out.suffix.lower() not in (".gif", ".mp4"):
-        raise UsageError(f"--out {out}: the video must end in .gif or .mp4")
+    if args.strip and out.suffix.lower() != ".png":
+        raise UsageError(f"--out {out}: a frame strip (--strip {args.strip}) is a .png")
+    if not args.strip and out.suffix.lower() not in (".gif", ".mp4"):
+        raise UsageError(f"--out {out}: the video must end in .gif or .mp4 (or give --strip N for a .png frame strip)")
+    for flag, value, low in (("--fps", args.fps, 0.0), ("--width", args.width, 0), ("--height", args.height, 0)):
+        if not value > low:
+            raise UsageError(f"{flag} {value}: must be > {low}")
+    if args.strip < 0:
+        raise UsageError(f"--strip {args.strip}: must be >= 0")
     prepare_output(out.parent if str(out.parent) else ".")
 
     from ismpc_jax.sim import render as render_mod
@@ -106,18 +113,25 @@ def render(args: argparse.Namespace) -> int:
             from ismpc_jax.sim import options
 
             name = options.load(config_file)[0].robot.name
+        arrays = {k: arrays[k] for k in arrays.files}
         t, qpos = arrays["record_time"], arrays["record_qpos"]
     elif args.config:
         from ismpc_jax.sim import options, rollout
 
         cfg, opts = _load(args)
         opts = options.from_dict({"record": True}, base=opts)
-        result = rollout.simulate(cfg, opts)
-        name, t, qpos = cfg.robot.name, np.asarray(result.record.time), np.asarray(result.record.qpos)
+        arrays = rollout.to_numpy(rollout.simulate(cfg, opts))
+        name, t, qpos = cfg.robot.name, arrays["record_time"], arrays["record_qpos"]
     else:
         raise UsageError("give --config (run and render) or --trajectory (render a saved trajectory.npz)")
+    # the markers need the footsteps, the ZMPs and the CoM of the record; a bare posture file renders without them
+    drawn = not args.no_markers and all(k in arrays for k in render_mod.MARKER_FIELDS)
+    if not args.no_markers and not drawn:
+        print(f"note: no markers drawn: the trajectory lacks {', '.join(k for k in render_mod.MARKER_FIELDS if k not in arrays)}",
+              file=sys.stderr)
     try:
-        path = render_mod.render_rollout(name, t, qpos, args.out, fps=args.fps, height=args.height, width=args.width)
+        path = render_mod.render_rollout(name, t, qpos, args.out, fps=args.fps, height=args.height, width=args.width,
+                                         view=args.view, record=arrays if drawn else None, strip=args.strip)
     except render_mod.RenderError as exc:  # no GL backend: the message names EGL/OSMesa
         raise EnvironmentProblem(str(exc)) from None
     print(f"wrote {path}")
@@ -138,7 +152,7 @@ def add_parsers(subparsers) -> None:
     sim.add_argument("--dtype", choices=("float32", "float64"), default="float32")
     sim.set_defaults(func=simulate)
 
-    ren = subcommand(subparsers, "render", help="video (.mp4) or GIF of a rollout with mujoco.Renderer (EGL or OSMesa)")
+    ren = subcommand(subparsers, "render", help="video (.mp4), GIF or frame strip of a rollout with mujoco.Renderer (EGL or OSMesa)")
     ren.add_argument("--out", required=True, help="output .gif or .mp4")
     ren.add_argument("--config", metavar="FILE|PRESET", help="run this experiment TOML (or preset), then render it")
     ren.add_argument("--trajectory", help="render a trajectory.npz written by `ismpc simulate`")
@@ -148,6 +162,12 @@ def add_parsers(subparsers) -> None:
     ren.add_argument("--fps", type=float, default=30.0)
     ren.add_argument("--width", type=int, default=480)
     ren.add_argument("--height", type=int, default=360)
+    ren.add_argument("--view", choices=("iso", "side", "front", "rear"), default="iso",
+                     help="camera direction; the camera follows the CoM (docs/mjx_models.md#render-colour-key)")
+    ren.add_argument("--strip", type=int, default=0, metavar="N",
+                     help="write a .png strip of N frames evenly spaced in time instead of a video")
+    ren.add_argument("--no-markers", action="store_true",
+                     help="the robot only: no footsteps, ZMPs, CoM or force arrow")
     ren.set_defaults(func=render)
 
 

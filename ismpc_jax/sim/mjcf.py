@@ -80,6 +80,7 @@ class BipedSpec:
     # in at toe or heel (measured: a 7 mm rms tracking error on the NAO-like walk). 0.005 s is 2 timesteps of the
     # HRP-4-like model, the least MuJoCo allows (it clamps solref to 2 timesteps)
     contact_timeconst: float = 0.005
+    floor_grid: float = 0.1  # side [m] of one floor checker square (rendering only: no physics)
 
 
 SPECS: dict[str, BipedSpec] = {
@@ -138,6 +139,7 @@ SPECS: dict[str, BipedSpec] = {
         arm_kp=800.0,
         arm_kv=40.0,
         arm_max_torque=60.0,
+        floor_grid=0.25,
     ),
 }
 
@@ -212,6 +214,27 @@ def arm_posture(name: str) -> tuple[float, ...]:
     return (pitch, roll, elbow, pitch, -roll, elbow)
 
 
+def _looks(s: BipedSpec) -> list[str]:
+    """The rendering-only parts: an offscreen buffer for large frames, a sky, and the floor's checker grid.
+
+    A checker tile is 2 × 2 squares of ``floor_grid``; ``texuniform`` repeats it per metre of floor.
+    """
+    repeat = 1.0 / (2 * s.floor_grid)
+    return [
+        "  <visual>",
+        '    <global offwidth="1280" offheight="960"/>',
+        '    <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5" specular="0.1 0.1 0.1"/>',
+        '    <quality shadowsize="4096"/>',
+        "  </visual>",
+        "  <asset>",
+        '    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.75 0.85 0.95" rgb2="0.98 0.98 1" width="256" height="256"/>',
+        '    <texture name="grid" type="2d" builtin="checker" rgb1="0.86 0.87 0.89" rgb2="0.74 0.76 0.80" mark="edge" '
+        'markrgb="0.55 0.57 0.62" width="256" height="256"/>',
+        f'    <material name="grid" texture="grid" texrepeat="{repeat:.6g} {repeat:.6g}" texuniform="true" reflectance="0.05"/>',
+        "  </asset>",
+    ]
+
+
 def _leg(s: BipedSpec, side: str, hip_y: float, foot_length: float, foot_width: float) -> list[str]:
     a, b, h, t, r = s.thigh_length, s.shank_length, s.ankle_height, s.foot_thickness, s.link_radius
     m = dict(zip(LEG_LINKS, s.link_masses))
@@ -235,7 +258,8 @@ def _leg(s: BipedSpec, side: str, hip_y: float, foot_length: float, foot_width: 
             _inertial(m["foot"], (0, 0, -h + t), (foot_length, foot_width, 2 * t)),
             [
                 # the only colliding geoms of the robot, through the explicit <pair>s below
-                f'<geom name="{side}_foot" type="box" pos="0 0 {-h + t / 2:.6g}" size="{_vec((foot_length / 2, foot_width / 2, t / 2))}"/>',
+                f'<geom name="{side}_foot" type="box" pos="0 0 {-h + t / 2:.6g}" size="{_vec((foot_length / 2, foot_width / 2, t / 2))}" '
+                'rgba="0.3 0.3 0.35 1"/>',
                 f'<site name="{side}_sole" pos="0 0 {-h:.6g}"/>',
             ],
         ),
@@ -293,18 +317,22 @@ def mjcf(name: str) -> str:
         "  </option>",
         "  <default>",
         # nothing collides unless listed in <contact>: only the sole-floor pairs reach the solver
-        '    <geom contype="0" conaffinity="0" rgba="0.7 0.7 0.75 1"/>',
+        '    <geom contype="0" conaffinity="0" rgba="0.55 0.56 0.6 1"/>',
         # no joint limits (they would add constraint rows); the servo ctrlrange bounds the targets
         f'    <joint type="hinge" armature="{s.armature:.6g}" damping="0"/>',
         f'    <position kp="{s.kp:.6g}" kv="{s.kv:.6g}" forcerange="{-s.max_torque:.6g} {s.max_torque:.6g}"/>',
         "  </default>",
+        *_looks(s),
         "  <worldbody>",
-        '    <geom name="floor" type="plane" size="0 0 0.05" rgba="0.85 0.85 0.85 1"/>',
+        # the material only colours the plane: its contact parameters are the <pair>s' below
+        '    <geom name="floor" type="plane" size="0 0 0.05" material="grid"/>',
         '    <light pos="0 0 3" dir="0 0 -1" directional="true"/>',
+        # a second light from the front left, so that the sides of the robot are not dark (rendering only)
+        '    <light pos="2 2 3" dir="-0.5 -0.5 -0.7" directional="true" diffuse="0.35 0.35 0.35" castshadow="false"/>',
         f'    <body name="pelvis" pos="0 0 {standing:.6g}">',
         '      <freejoint name="root"/>',
         f"      {_inertial(torso_mass, (torso_x, 0, torso_com), s.torso_size)}",
-        f'      <geom type="box" pos="{torso_x:.6g} 0 {torso_com:.6g}" size="{_vec(x / 2 for x in s.torso_size)}"/>',
+        f'      <geom type="box" pos="{torso_x:.6g} 0 {torso_com:.6g}" size="{_vec(x / 2 for x in s.torso_size)}" rgba="0.35 0.45 0.62 1"/>',
         f'      <geom type="box" size="{_vec((s.link_radius, hip_y + s.link_radius, s.link_radius))}"/>',
     ]
     for side, sign in zip(SIDES, (1.0, -1.0)):

@@ -5,17 +5,28 @@
     <flag eulerdamp="disable"/>
   </option>
   <default>
-    <geom contype="0" conaffinity="0" rgba="0.7 0.7 0.75 1"/>
+    <geom contype="0" conaffinity="0" rgba="0.55 0.56 0.6 1"/>
     <joint type="hinge" armature="0.01" damping="0"/>
     <position kp="300" kv="4" forcerange="-20 20"/>
   </default>
+  <visual>
+    <global offwidth="1280" offheight="960"/>
+    <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5" specular="0.1 0.1 0.1"/>
+    <quality shadowsize="4096"/>
+  </visual>
+  <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.75 0.85 0.95" rgb2="0.98 0.98 1" width="256" height="256"/>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.86 0.87 0.89" rgb2="0.74 0.76 0.80" mark="edge" markrgb="0.55 0.57 0.62" width="256" height="256"/>
+    <material name="grid" texture="grid" texrepeat="5 5" texuniform="true" reflectance="0.05"/>
+  </asset>
   <worldbody>
-    <geom name="floor" type="plane" size="0 0 0.05" rgba="0.85 0.85 0.85 1"/>
+    <geom name="floor" type="plane" size="0 0 0.05" material="grid"/>
     <light pos="0 0 3" dir="0 0 -1" directional="true"/>
+    <light pos="2 2 3" dir="-0.5 -0.5 -0.7" directional="true" diffuse="0.35 0.35 0.35" castshadow="false"/>
     <body name="pelvis" pos="0 0 0.32">
       <freejoint name="root"/>
       <inertial pos="-0.00617637 0 0.206872" mass="1.8" diaginertia="0.01734 0.015 0.00534"/>
-      <geom type="box" pos="-0.00617637 0 0.206872" size="0.05 0.08 0.15"/>
+      <geom type="box" pos="-0.00617637 0 0.206872" size="0.05 0.08 0.15" rgba="0.35 0.45 0.62 1"/>
       <geom type="box" size="0.025 0.075 0.025"/>
       <body name="left_hip_yaw_link" pos="0 0.05 0">
         <joint name="left_hip_yaw" axis="0 0 1"/>
@@ -37,7 +48,7 @@
                 <body name="left_foot" pos="0 0 0">
                   <joint name="left_ankle_roll" axis="1 0 0"/>
                   <inertial pos="0 0 -0.025" mass="0.17" diaginertia="0.000122457 0.000375417 0.000472373"/>
-                  <geom name="left_foot" type="box" pos="0 0 -0.0325" size="0.08 0.044 0.0075"/>
+                  <geom name="left_foot" type="box" pos="0 0 -0.0325" size="0.08 0.044 0.0075" rgba="0.3 0.3 0.35 1"/>
                   <site name="left_sole" pos="0 0 -0.04"/>
                 </body>
               </body>
@@ -65,7 +76,7 @@
                 <body name="right_foot" pos="0 0 0">
                   <joint name="right_ankle_roll" axis="1 0 0"/>
                   <inertial pos="0 0 -0.025" mass="0.17" diaginertia="0.000122457 0.000375417 0.000472373"/>
-                  <geom name="right_foot" type="box" pos="0 0 -0.0325" size="0.08 0.044 0.0075"/>
+                  <geom name="right_foot" type="box" pos="0 0 -0.0325" size="0.08 0.044 0.0075" rgba="0.3 0.3 0.35 1"/>
                   <site name="right_sole" pos="0 0 -0.04"/>
                 </body>
               </body>
