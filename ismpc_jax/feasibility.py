@@ -19,10 +19,11 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jax import Array
 
-from ismpc_jax import constraints
-from ismpc_jax.timeline import Timeline
+from ismpc_jax import constraints, zmp_geometry
+from ismpc_jax.config import Config
+from ismpc_jax.timeline import Timeline, switch_tolerance, timeline
 
-__all__ = ["region", "region_width", "discrete_width", "min_preview_horizon", "stability_affine"]
+__all__ = ["region", "region_at", "region_width", "discrete_width", "min_preview_horizon", "stability_affine"]
 
 
 def region_width(eta: Array, d: Array, T_c: Array) -> Array:
@@ -83,3 +84,14 @@ def region(tl: Timeline, zmp: Array, eta: Array, delta: float, C: int, P: int, t
     s_hi = coef @ hi_box + base
     g, b0 = stability_affine(tl, zmp, eta, delta, C, P, tail, residual, disturbance)
     return (s_lo - b0) / g, (s_hi - b0) / g
+
+
+def region_at(cfg: Config, eta: Array, time: Array, zmp: Array, plan, w_known: Array | None = None) -> tuple[Array, Array, Array]:
+    """Prop. 4's region (lo (2,), hi (2,)) [m] at t_k = ``time`` for the step's ``plan`` and ZMP x_z^k (2,), with
+    (7.9)'s compensation ``w_known`` and the configured restriction R; and the largest |box orientation| [rad]
+    over the control horizon (the region is exact when it is 0, Assumption 4)."""
+    C, P, delta = cfg.mpc.control_samples, cfg.mpc.preview_samples, cfg.mpc.sampling_time
+    tl = timeline(plan, time, delta, P, switch_tolerance(delta, cfg.mpc.period))
+    shrink = zmp_geometry.restriction(cfg, tl, eta, C)  # the R of the step's QP
+    lo, hi = region(tl, zmp, eta, delta, C, P, cfg.mpc.tail, cfg.mpc.residual_tail, w_known, shrink)
+    return lo, hi, jnp.max(jnp.abs(tl.angle[:C + 1]))

@@ -36,7 +36,7 @@ import numpy as np
 from jax import Array
 from mujoco import mjx
 
-from ismpc_jax import config, footsteps, ismpc, lip
+from ismpc_jax import config, feasibility, footsteps, ismpc, lip
 from ismpc_jax._pytree import pytree_dataclass, replace, static_field
 from ismpc_jax.config import Config
 from ismpc_jax.sim import controller, dynamics, feedforward, measure, model, variations, zmp
@@ -227,6 +227,9 @@ class Record:
 class Rollout:
     summary: Summary
     record: Record | None  # None when ``mjx.record = false``
+    # with a CoM velocity kick (``rollout(..., kick=...)``): (2, 5) per axis (x, y) the MPC's (x_c, ẋ_c, x_z) it
+    # solved from at the kick's period (the kick included) and Prop. 4's region [x_u^m, x_u^M] there; else None
+    kick: Array | None = None
 
 
 @pytree_dataclass
@@ -237,6 +240,7 @@ class _Carry:
     fallen: Array
     fall_time: Array
     stats: Stats
+    kick: Array | None = None  # (2, 5) see Rollout.kick
 
 
 def _measured_lip(rb: Robot, m: mjx.Model, data: mjx.Data, fallback: Array) -> Array:
@@ -263,7 +267,7 @@ INITIAL_DEPTH = 1e-4  # [m], below the static contact penetration of both robots
 _FEEDBACK_COLUMNS = {"none": (0.0, 0.0, 0.0), "com": (1.0, 1.0, 0.0), "com_zmp": (1.0, 1.0, 1.0)}
 
 
-def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Rollout:
+def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: tuple[Array, Array] | None = None) -> Rollout:
     """One coupled IS-MPC + IK + MJX rollout (traceable: jit it, vmap it over ``opts`` and/or ``cfg``).
 
     Args:
@@ -271,6 +275,10 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
         cfg: the IS-MPC configuration (validated; its traced leaves may be tracers).
         opts: the MJX options (one instance: scalar traced fields).
         steps: number of MPC periods; default ``simulation.duration / period``.
+        kick: (time [s], Δv (2,) [m/s]): at the start of the MPC period nearest ``time`` every body's horizontal
+            velocity (so the CoM's) jumps by Δv, and so does the MPC's model ẋ_c (it is told of the kick,
+            as a perfect measurement would; with ``mjx.feedback`` it measures it anyway); ``Rollout.kick``
+            holds the MPC's state and Prop. 4's region there (docs/deviations.md#mjx-kick).
     """
     shapes = {jnp.shape(leaf) for leaf in jax.tree.leaves(opts)} - {()}
     if shapes - {(2,)} or any(jnp.ndim(x) != 1 for x in (opts.force_constant, opts.force_amplitude)):
@@ -321,6 +329,12 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
 
     def period_step(c: _Carry, k: Array):
         t_k = k.astype(dtype) * period
+        if kick is not None:
+            hit = jnp.abs(t_k - kick[0]) < period / 2
+            dv = jnp.where(hit, jnp.asarray(kick[1], dtype), 0.0)
+            # the free joint's linear velocity is in the world frame: every body moves by Δv more
+            c = replace(c, data=c.data.replace(qvel=c.data.qvel.at[:2].add(dv)),
+                        mpc=replace(c.mpc, lip=c.mpc.lip.at[:, 1].add(dv)))
         # at t_0 nothing has been measured yet (the robot stands at the MPC's initial state)
         measured = jnp.where(k == 0, c.mpc.lip, _measured_lip(rb, m, c.data, c.mpc.lip))
         state = replace(c.mpc, lip=c.mpc.lip + columns * (measured - c.mpc.lip))
@@ -334,6 +348,12 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
                       failed=jnp.where(c.fallen, state.failed, nxt.failed),
                       failed_step=jnp.where(c.fallen, state.failed_step, nxt.failed_step))
         tk = controller.tick(state, out, plan, eta, height, cfg.gait.step_height)
+        kicked = c.kick
+        if kick is not None:
+            # (7.9): the region moves with the w the MPC compensates (as the sweep's closed_loop task draws it)
+            w_comp = out.compensation if compensation != "none" else None
+            lo, hi, _ = feasibility.region_at(cfg, eta, state.time, state.lip[:, 2], plan, w_comp)
+            kicked = jnp.where(hit, jnp.concatenate([state.lip, lo[:, None], hi[:, None]], axis=1), c.kick)
 
         def substep(s, i):
             data, pelvis, fallen, fall_time, stats = s
@@ -418,11 +438,11 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
                 mpc_status=out.status, mpc_failed=nxt.failed, compensation=out.compensation, mpc_state=state.lip,
                 measured_state=measured, **first,
             )
-        nc = _Carry(nxt, data, pelvis, fallen, fall_time, stats)
+        nc = _Carry(nxt, data, pelvis, fallen, fall_time, stats, kicked)
         return nc, record
 
     carry0 = _Carry(state0, data0, posture0.pelvis_position, jnp.asarray(False), jnp.asarray(-1.0, dtype),
-                    Stats.zeros(dtype, m.nu))
+                    Stats.zeros(dtype, m.nu), None if kick is None else jnp.zeros((2, 5), dtype))
     final, record = jax.lax.scan(period_step, carry0, jnp.arange(K))
     s = final.stats
     ss_n, ds_n = jnp.maximum(s.ss[0], 1.0), jnp.maximum(s.ds[0], 1.0)
@@ -441,7 +461,7 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
         measured_fraction=s.samples / (K * n_sub), ik_unreachable_fraction=s.unreachable / jnp.maximum(s.samples, 1.0),
         final_com=zmp.measured_com(final.data.sensordata, layout),
     )
-    return Rollout(summary, record)
+    return Rollout(summary, record, final.kick)
 
 
 def _split(name: str, acc: Array, on: bool) -> dict[str, Array]:

@@ -12,11 +12,10 @@ from typing import Any, Callable, Mapping, Sequence
 import jax.numpy as jnp
 from jax import Array
 
-from ismpc_jax import disturbances, feasibility, ismpc, lip, zmp_geometry
+from ismpc_jax import disturbances, feasibility, ismpc, lip
 from ismpc_jax.config import Config
 from ismpc_jax.qp.problem import Status
 from ismpc_jax.sweep.registry import Task, register_task
-from ismpc_jax.timeline import switch_tolerance, timeline
 
 __all__ = ["closed_loop", "zmp_box_margin", "region_margin", "compose_disturbances", "task_inputs", "CLOSED_LOOP",
            "DRAWS_KEY"]
@@ -41,12 +40,7 @@ def region_margin(xu: Array, lo: Array, hi: Array) -> Array:
 def _region(cfg: Config, model: ismpc.Model, state: ismpc.MpcState, plan, w_known: Array | None) -> tuple[Array, Array, Array]:
     """The Prop. 4 region (lo (2,), hi (2,)) at t_k, with (7.9)'s compensation and restriction if configured,
     and the largest |box orientation| over the control horizon (the region is exact when it is 0)."""
-    C, P, delta = cfg.mpc.control_samples, cfg.mpc.preview_samples, cfg.mpc.sampling_time
-    tl = timeline(plan, state.time, delta, P, switch_tolerance(delta, cfg.mpc.period))
-    shrink = zmp_geometry.restriction(cfg, tl, model.eta, C)  # the R of the step's QP
-    lo, hi = feasibility.region(tl, state.lip[:, 2], model.eta, delta, C, P, cfg.mpc.tail, cfg.mpc.residual_tail,
-                                w_known, shrink)
-    return lo, hi, jnp.max(jnp.abs(tl.angle[:C + 1]))
+    return feasibility.region_at(cfg, model.eta, state.time, state.lip[:, 2], plan, w_known)
 
 
 DRAWS_KEY = "draws.key"  # task input of the ``draws`` family: the instance's PRNG key (2,) uint32

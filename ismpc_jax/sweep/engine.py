@@ -105,6 +105,7 @@ def instance_function(spec: SweepSpec):
     task = tasks()[spec.task]
     fams = [families()[n] for n in spec.active_families]
     dtype = jnp.dtype(spec.dtype)
+    fn = task.fn if task.bind is None else task.bind(spec)
 
     def instance(cfg: Config, inputs: dict):
         cfg = config.cast(cfg, dtype)
@@ -112,7 +113,7 @@ def instance_function(spec: SweepSpec):
         for fam in fams:
             if fam.disturbance is not None:
                 makers.append(lambda fam=fam: fam.disturbance(cfg, task_inputs(inputs, fam.name)))
-        return dict(task.fn(cfg, inputs, compose_disturbances(makers)))
+        return dict(fn(cfg, inputs, compose_disturbances(makers)))
 
     return instance
 

@@ -78,6 +78,9 @@ class Task:
     success: str = "feasible"
     margins: tuple[str, ...] = ()
     doc: str = ""
+    # optional ``bind(spec) -> fn``: for a task whose compiled program depends on the sweep's fixed family
+    # settings (e.g. an MJX rollout's static options); the engine then calls bind(spec) instead of using ``fn``
+    bind: Callable[[Any], Callable[..., Mapping[str, Any]]] | None = None
 
 
 _FAMILIES: dict[str, Family] = {}
