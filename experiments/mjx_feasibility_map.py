@@ -1,7 +1,7 @@
 """Issue 13, map 1: the MJX survive/fall map of CoM velocity kicks beside Prop. 4's region, per gait phase.
 
-Runs (or resumes) the sweep configs/sweeps/mjx_feasibility_region.toml (``--reduced``: a CPU-sized copy, fewer
-kicks and phases, the kick on step 1 and 2.5 s rollouts; labelled as such), or reads a finished results folder
+Runs (or resumes) the sweep configs/sweeps/mjx_feasibility_region.toml (``--reduced``: a CPU-sized copy into
+results/mjx_feasibility_map_reduced, fewer kicks and phases; labelled as such), or reads a finished results folder
 (``--results DIR``, e.g. of ``ismpc sweep configs/sweeps/mjx_feasibility_region.toml --out DIR``), then writes
 into --out: ``mjx_feasibility_map.png`` (one panel per phase: survived / fell / MPC failed per kick, Prop. 4's
 region outlined, ``sim.feasibility_map.draw``) and ``mjx_feasibility_map.md`` (the agreement per phase:
@@ -24,13 +24,13 @@ SPEC = ROOT / "configs" / "sweeps" / "mjx_feasibility_region.toml"
 
 
 def reduced_spec(kicks: int, phases: list[float]) -> str:
-    """The sweep TOML at CPU size: ``kicks`` × ``kicks`` velocities, ``phases`` of step 1, 2.5 s rollouts."""
+    """The sweep TOML at CPU size: ``kicks`` × ``kicks`` velocities and ``phases`` (of step 3, 3.5 s rollouts, as
+    the full sweep); ``base`` made absolute, so that the copy loads from anywhere."""
     text = SPEC.read_text()
     text = text.replace('base = "../nao_robust.toml"', f'base = "{(ROOT / "configs" / "nao_robust.toml").as_posix()}"')
     text = text.replace('name = "mjx_feasibility_region"', 'name = "mjx_feasibility_region_reduced"')
     text = re.sub(r"linspace = \[-0.4, 0.4, 41\]", f"linspace = [-0.4, 0.4, {kicks}]", text)
     text = re.sub(r"values = \[0.0, 0.2, 0.4, 0.6, 0.8, 0.9\]", f"values = {phases}", text)
-    text = text.replace("step = 3\n", "step = 1\n").replace("simulation.duration = 3.5", "simulation.duration = 2.5")
     text = re.sub(r"chunk_size = \d+", f"chunk_size = {kicks * kicks}", text)
     return text
 
@@ -38,16 +38,16 @@ def reduced_spec(kicks: int, phases: list[float]) -> str:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--results", type=Path, help="a finished (or partial) results folder of the sweep")
-    p.add_argument("--reduced", action="store_true", help="run the CPU-sized copy first (into --out/sweep)")
+    p.add_argument("--reduced", action="store_true", help="run the CPU-sized copy first (into results/mjx_feasibility_map_reduced)")
     p.add_argument("--kicks", type=int, default=8, help="--reduced: kicks per axis")
-    p.add_argument("--phases", type=float, nargs="+", default=[0.2, 0.8], help="--reduced: phases of step 1")
+    p.add_argument("--phases", type=float, nargs="+", default=[0.2, 0.8], help="--reduced: phases of step 3")
     p.add_argument("--out", type=Path, default=ROOT / "experiments" / "results" / "mjx_feasibility_map")
     p.add_argument("--devices", default=None)
     args = p.parse_args(argv)
 
     import jax
 
-    jax.config.update("jax_enable_x64", True)
+    jax.config.update("jax_enable_x64", True)  # the sweep's dtype
     from ismpc_jax import sweep
     from ismpc_jax.sim import feasibility_map
 
@@ -57,18 +57,18 @@ def main(argv=None) -> int:
         text = reduced_spec(args.kicks, args.phases)
         spec = sweep.loads_spec(text, origin=args.out / "reduced.toml")
         start = time.perf_counter()
-        results = sweep.run(spec, args.out / "sweep", devices=args.devices, plots=False)
+        results = sweep.run(spec, ROOT / "results" / "mjx_feasibility_map_reduced", devices=args.devices, plots=False)
         wall = time.perf_counter() - start
     elif args.results:
         results = sweep.load(args.results)
     else:
         p.error("give --results DIR or --reduced")
     maps = feasibility_map.maps(results)
-    title = "reduced CPU run (step 1, 2.5 s)" if args.reduced else results.manifest.get("name", "")
+    title = results.manifest.get("name", "")
     figure = feasibility_map.draw(maps, title=f"MJX kicks vs Prop. 4: {title}")
     figure.savefig(args.out / "mjx_feasibility_map.png", dpi=110)
     table = feasibility_map.table(maps)
-    device = sweep.device_description() if hasattr(sweep, "device_description") else ""
+    device = ", ".join(sorted({f"{d.platform}:{getattr(d, 'device_kind', '?')}" for d in jax.devices()}))
     lines = [f"# MJX feasibility map ({title})", "",
              f"{results.index.size} rollouts; {'wall time %.0f s (compile included); ' % wall if wall else ''}{device}", "",
              table]

@@ -158,7 +158,7 @@ def draw(phase_maps: list[PhaseMap], title: str = ""):
     for ax in list(axes.flat)[n:]:
         ax.axis("off")
     handles = [Patch(color="#2e9e4f", label="MJX survived"), Patch(color="#d64541", label="MJX fell"),
-               Patch(color="#f0a830", label="MPC failed (standing)"),
+               Patch(color="#f0a830", label="MPC failed, did not fall"),
                Patch(facecolor="none", edgecolor="black", label="Prop. 4 region (LIP at the kick)")]
     fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=8, frameon=False)
     if title:
