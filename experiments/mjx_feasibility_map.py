@@ -21,6 +21,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = ROOT / "configs" / "sweeps" / "mjx_feasibility_region.toml"
+NOTE = ("The MPC is told of the kick (docs/deviations.md#mjx-kick) and Prop. 4's region is exact for its QP, so a kick "
+        "outside the region fails its QP at once (column 'outside'); the disagreement is in the kicks inside it: the "
+        "robot fell, or a later QP failed (Prop. 4 speaks of t_k only). Columns: docs/mjx_models.md#feasibility-map.")
 
 
 def reduced_spec(kicks: int, phases: list[float]) -> str:
@@ -71,7 +74,7 @@ def main(argv=None) -> int:
     device = ", ".join(sorted({f"{d.platform}:{getattr(d, 'device_kind', '?')}" for d in jax.devices()}))
     lines = [f"# MJX feasibility map ({title})", "",
              f"{results.index.size} rollouts; {'wall time %.0f s (compile included); ' % wall if wall else ''}{device}", "",
-             table]
+             table, "", NOTE]
     (args.out / "mjx_feasibility_map.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0

@@ -90,6 +90,9 @@ def test_agreement_scores_the_overlap_and_boundaries():
     assert a["overlap_area"] == pytest.approx(6 * 13 * 0.02**2)
     assert a["hausdorff"] == pytest.approx(0.1, abs=0.011)
     assert a["survived_not_predicted"] > 0 and a["predicted_not_survived"] > 0
+    # the synthetic failures above the x axis are falls, the others failed QPs; outside the region, 10 columns
+    assert a["inside_fell"] == 5 * 6 and a["inside_mpc_failed"] == 5 * 7
+    assert a["outside_mpc_failed"] == pytest.approx(np.mean(out["mpc_failed"][~out["predicted_feasible"]]))
     with pytest.raises(ValueError, match="grid"):
         feasibility_map.from_arrays(0.2, 1.6, X[:-1], Y[:-1], {k: v[:-1] for k, v in out.items()})
 

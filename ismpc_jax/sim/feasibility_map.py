@@ -99,7 +99,9 @@ def agreement(m: PhaseMap) -> dict[str, float]:
     predicted set (the rectangle clipped to the grid) and of their overlap, the overlap over the union (IoU),
     and the distances [m/s] between the empirical boundary (grid midpoints) and the rectangle's: mean and max
     from the empirical one to the rectangle's, and the Hausdorff distance (both ways, the rectangle sampled
-    where it lies in the grid). NaN where a set has no boundary in the grid."""
+    where it lies in the grid). NaN where a set has no boundary in the grid. The disagreement split: kicks inside
+    the region where the robot fell, or did not fall but a later QP failed, and the share of kicks outside it
+    whose MPC failed."""
     cell = float(np.mean(np.diff(m.vx)) * np.mean(np.diff(m.vy))) if m.vx.size > 1 and m.vy.size > 1 else float("nan")
     s, p = m.survived, m.predicted
     both, either = np.sum(s & p), np.sum(s | p)
@@ -121,7 +123,11 @@ def agreement(m: PhaseMap) -> dict[str, float]:
             "survived_area": float(np.sum(s) * cell), "predicted_area": float(np.sum(p) * cell),
             "overlap_area": float(both * cell), "iou": float(both / either) if either else float("nan"),
             "survived_not_predicted": float(np.mean(s & ~p)), "predicted_not_survived": float(np.mean(p & ~s)),
-            "boundary_mean": mean, "boundary_max": top, "hausdorff": hausdorff}
+            "boundary_mean": mean, "boundary_max": top, "hausdorff": hausdorff,
+            # why they disagree: inside the region, the robot fell, or a later QP failed (Prop. 4 is about t_k only)
+            "inside_fell": float(np.sum(p & m.fallen)), "inside_mpc_failed": float(np.sum(p & ~m.fallen & m.mpc_failed)),
+            # outside it, the share of kicks whose MPC failed (at once, if the region is exact for the QP)
+            "outside_mpc_failed": float(np.mean(m.mpc_failed[~p])) if np.any(~p) else float("nan")}
 
 
 def draw(phase_maps: list[PhaseMap], title: str = ""):
@@ -170,12 +176,14 @@ def draw(phase_maps: list[PhaseMap], title: str = ""):
 def table(phase_maps: list[PhaseMap]) -> str:
     """The agreement of every phase as a Markdown table."""
     head = ("| phase | t [s] | kicks | agree | IoU | survived area | predicted area | overlap [(m/s)²] | "
-            "survived, not predicted | predicted, not survived | boundary mean / max / Hausdorff [m/s] |")
-    lines = [head, "|" + "---|" * 11]
+            "survived, not predicted | predicted, not survived (fell / later QP failed) | boundary mean / max / "
+            "Hausdorff [m/s] | outside: MPC failed |")
+    lines = [head, "|" + "---|" * 12]
     for m in phase_maps:
         a = agreement(m)
         lines.append(f"| {a['phase']:.2f} | {a['time']:.2f} | {int(a['kicks'])} | {a['agree']:.1%} | {a['iou']:.2f} | "
                      f"{a['survived_area']:.3f} | {a['predicted_area']:.3f} | {a['overlap_area']:.3f} | "
-                     f"{a['survived_not_predicted']:.1%} | {a['predicted_not_survived']:.1%} | "
-                     f"{a['boundary_mean']:.3f} / {a['boundary_max']:.3f} / {a['hausdorff']:.3f} |")
+                     f"{a['survived_not_predicted']:.1%} | {a['predicted_not_survived']:.1%} "
+                     f"({int(a['inside_fell'])} / {int(a['inside_mpc_failed'])}) | "
+                     f"{a['boundary_mean']:.3f} / {a['boundary_max']:.3f} / {a['hausdorff']:.3f} | {a['outside_mpc_failed']:.1%} |")
     return "\n".join(lines)
