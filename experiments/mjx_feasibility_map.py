@@ -21,8 +21,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = ROOT / "configs" / "sweeps" / "mjx_feasibility_region.toml"
-NOTE = ("The MPC is told of the kick (docs/deviations.md#mjx-kick) and Prop. 4's region is exact for its QP, so a kick "
-        "outside the region fails its QP at once (column 'outside'); the disagreement is in the kicks inside it: the "
+NOTE = ("The MPC is told of the kick (docs/deviations.md#mjx-kick) and Prop. 4's region is exact for its QP: the last "
+        "column gives the share of kicks outside the region whose MPC failed, and in brackets those whose QP failed at "
+        "the kick's own step (nan: a results folder without failure times). The disagreement inside the region: the "
         "robot fell, or a later QP failed (Prop. 4 speaks of t_k only). Columns: docs/mjx_models.md#feasibility-map.")
 
 

@@ -93,6 +93,12 @@ def test_agreement_scores_the_overlap_and_boundaries():
     # the synthetic failures above the x axis are falls, the others failed QPs; outside the region, 10 columns
     assert a["inside_fell"] == 5 * 6 and a["inside_mpc_failed"] == 5 * 7
     assert a["outside_mpc_failed"] == pytest.approx(np.mean(out["mpc_failed"][~out["predicted_feasible"]]))
+    assert np.isnan(a["outside_failed_at_kick"])  # no failure times given
+    # failure times: those at the kick's time count as failed at the kick
+    out["mpc_failed_time"] = np.where(out["mpc_failed"], np.where(X < 0, 1.6, 2.0), -1.0)
+    a = feasibility_map.agreement(feasibility_map.from_arrays(0.2, 1.6, X, Y, out))
+    outside = ~out["predicted_feasible"]
+    assert a["outside_failed_at_kick"] == pytest.approx(np.mean((out["mpc_failed"] & (X < 0))[outside]))
     with pytest.raises(ValueError, match="grid"):
         feasibility_map.from_arrays(0.2, 1.6, X[:-1], Y[:-1], {k: v[:-1] for k, v in out.items()})
 

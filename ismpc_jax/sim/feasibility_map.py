@@ -29,6 +29,7 @@ class PhaseMap:
     predicted: np.ndarray  # x_u inside Prop. 4's region at the kick (from the MPC's state)
     region: tuple[float, float, float, float]  # (vx_lo, vx_hi, vy_lo, vy_hi): the predicted set in kick space
     eta: float
+    failed_at_kick: np.ndarray | None = None  # the QP of the kick's own step failed (None: not recorded)
 
 
 def from_arrays(phase: float, time: float, vx: np.ndarray, vy: np.ndarray, out: dict[str, np.ndarray]) -> PhaseMap:
@@ -57,8 +58,11 @@ def from_arrays(phase: float, time: float, vx: np.ndarray, vy: np.ndarray, out: 
     for axis, v in (("x", vx), ("y", vy)):
         xu0 = float(np.median(xu[axis] - v / e))
         rect += [e * (lo[axis] - xu0), e * (hi[axis] - xu0)]
+    at_kick = None
+    if "mpc_failed_time" in out:  # the failing step's time [s] is the kick's when its own QP failed
+        at_kick = grid(np.asarray(out["mpc_failed"], bool) & np.isclose(np.asarray(out["mpc_failed_time"], float), time, atol=1e-6))
     return PhaseMap(float(phase), float(time), xs, ys, grid(out["survived"]), grid(out["fallen"]), grid(out["mpc_failed"]),
-                    grid(out["predicted_feasible"]), tuple(float(r) for r in rect), e)
+                    grid(out["predicted_feasible"]), tuple(float(r) for r in rect), e, at_kick)
 
 
 def maps(results) -> list[PhaseMap]:
@@ -127,7 +131,10 @@ def agreement(m: PhaseMap) -> dict[str, float]:
             # why they disagree: inside the region, the robot fell, or a later QP failed (Prop. 4 is about t_k only)
             "inside_fell": float(np.sum(p & m.fallen)), "inside_mpc_failed": float(np.sum(p & ~m.fallen & m.mpc_failed)),
             # outside it, the share of kicks whose MPC failed (at once, if the region is exact for the QP)
-            "outside_mpc_failed": float(np.mean(m.mpc_failed[~p])) if np.any(~p) else float("nan")}
+            "outside_mpc_failed": float(np.mean(m.mpc_failed[~p])) if np.any(~p) else float("nan"),
+            # of those, the share whose QP failed at the kick's own step (NaN: failure times not recorded)
+            "outside_failed_at_kick": (float(np.mean(m.failed_at_kick[~p])) if m.failed_at_kick is not None and np.any(~p)
+                                       else float("nan"))}
 
 
 def draw(phase_maps: list[PhaseMap], title: str = ""):
@@ -177,7 +184,7 @@ def table(phase_maps: list[PhaseMap]) -> str:
     """The agreement of every phase as a Markdown table."""
     head = ("| phase | t [s] | kicks | agree | IoU | survived area | predicted area | overlap [(m/s)²] | "
             "survived, not predicted | predicted, not survived (fell / later QP failed) | boundary mean / max / "
-            "Hausdorff [m/s] | outside: MPC failed |")
+            "Hausdorff [m/s] | outside: MPC failed (at the kick) |")
     lines = [head, "|" + "---|" * 12]
     for m in phase_maps:
         a = agreement(m)
@@ -185,5 +192,6 @@ def table(phase_maps: list[PhaseMap]) -> str:
                      f"{a['survived_area']:.3f} | {a['predicted_area']:.3f} | {a['overlap_area']:.3f} | "
                      f"{a['survived_not_predicted']:.1%} | {a['predicted_not_survived']:.1%} "
                      f"({int(a['inside_fell'])} / {int(a['inside_mpc_failed'])}) | "
-                     f"{a['boundary_mean']:.3f} / {a['boundary_max']:.3f} / {a['hausdorff']:.3f} | {a['outside_mpc_failed']:.1%} |")
+                     f"{a['boundary_mean']:.3f} / {a['boundary_max']:.3f} / {a['hausdorff']:.3f} | {a['outside_mpc_failed']:.1%} "
+                     f"({a['outside_failed_at_kick']:.1%}) |")
     return "\n".join(lines)

@@ -7,7 +7,8 @@ the ``push`` family), rounded to the MPC period that starts nearest it. Its fixe
 ``inner_loop``, ``kv_scale``); recording is off.
 
 Task ``mjx_kick``: one MJX rollout (``rollout.rollout(..., kick=...)``) reduced to scalars: ``survived``,
-``fallen``, ``mpc_failed``, ``status`` (``rollout.STATUS_BITS``), ``fall_time`` [s], and the LIP-level
+``fallen``, ``mpc_failed``, ``status`` (``rollout.STATUS_BITS``), ``fall_time``, ``mpc_failed_time`` [s] (−1:
+none), and the LIP-level
 prediction at the kick's period, from the MPC's state there (the kick included): ``xu_margin`` [m], the signed
 distance of x_u = x_c + ẋ_c/η to Prop. 4's region (> 0 inside), ``predicted_feasible`` (xu_margin ≥ 0), and
 ``xu_x``, ``xu_y``, ``region_lo_x``, ``region_lo_y``, ``region_hi_x``, ``region_hi_y`` [m].
@@ -78,7 +79,7 @@ def kick_outcome(result: rollout.Rollout, eta) -> dict:
     xu = lip.unstable_component(k[:, :3], eta)
     margin = region_margin(xu, k[:, 3], k[:, 4])
     return {"survived": s.survived, "fallen": s.fallen, "mpc_failed": s.mpc_failed, "status": s.status,
-            "fall_time": s.fall_time, "xu_margin": margin, "predicted_feasible": margin >= 0,
+            "fall_time": s.fall_time, "mpc_failed_time": s.mpc_failed_time, "xu_margin": margin, "predicted_feasible": margin >= 0,
             "xu_x": xu[0], "xu_y": xu[1], "region_lo_x": k[0, 3], "region_lo_y": k[1, 3],
             "region_hi_x": k[0, 4], "region_hi_y": k[1, 4]}
 
@@ -113,7 +114,7 @@ MJX_KICK = register_task(Task(
     name="mjx_kick",
     fn=_unbound,
     bind=_bind,
-    version="1",
+    version="2",  # 2: mpc_failed_time
     success="survived",
     margins=("xu_margin",),
     doc="MJX rollout with a CoM velocity kick (family kick): survived/fell, and Prop. 4's region at the kick",
