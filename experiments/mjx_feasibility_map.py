@@ -1,7 +1,8 @@
 """Issue 13, map 1: the MJX survive/fall map of CoM velocity kicks beside Prop. 4's region, per gait phase.
 
-Runs (or resumes) the sweep configs/sweeps/mjx_feasibility_region.toml (``--reduced``: a CPU-sized copy into
-results/mjx_feasibility_map_reduced, fewer kicks and phases; labelled as such), or reads a finished results folder
+Runs (or resumes) the sweep configs/sweeps/mjx_feasibility_region.toml (``--reduced``: a CPU-sized copy, fewer
+kicks and phases, into results/mjx_feasibility_map_reduced_<kicks>x<kicks>x<phases>; labelled as such), or reads
+a finished results folder
 (``--results DIR``, e.g. of ``ismpc sweep configs/sweeps/mjx_feasibility_region.toml --out DIR``), then writes
 into --out: ``mjx_feasibility_map.png`` (one panel per phase: survived / fell / MPC failed per kick, Prop. 4's
 region outlined, ``sim.feasibility_map.draw``) and ``mjx_feasibility_map.md`` (the agreement per phase:
@@ -42,7 +43,8 @@ def reduced_spec(kicks: int, phases: list[float]) -> str:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--results", type=Path, help="a finished (or partial) results folder of the sweep")
-    p.add_argument("--reduced", action="store_true", help="run the CPU-sized copy first (into results/mjx_feasibility_map_reduced)")
+    p.add_argument("--reduced", action="store_true",
+                   help="run the CPU-sized copy first (into results/mjx_feasibility_map_reduced_*)")
     p.add_argument("--kicks", type=int, default=8, help="--reduced: kicks per axis")
     p.add_argument("--phases", type=float, nargs="+", default=[0.2, 0.8], help="--reduced: phases of step 3")
     p.add_argument("--out", type=Path, default=ROOT / "experiments" / "results" / "mjx_feasibility_map")
@@ -61,7 +63,8 @@ def main(argv=None) -> int:
         text = reduced_spec(args.kicks, args.phases)
         spec = sweep.loads_spec(text, origin=args.out / "reduced.toml")
         start = time.perf_counter()
-        results = sweep.run(spec, ROOT / "results" / "mjx_feasibility_map_reduced", devices=args.devices, plots=False)
+        folder = ROOT / "results" / f"mjx_feasibility_map_reduced_{args.kicks}x{args.kicks}x{len(args.phases)}"
+        results = sweep.run(spec, folder, devices=args.devices, plots=False)
         wall = time.perf_counter() - start
     elif args.results:
         results = sweep.load(args.results)
