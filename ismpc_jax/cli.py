@@ -15,7 +15,10 @@
 
 * ``ismpc tune CONFIG [--out DIR] [--steps N] [--batch B] [--seed S]`` tunes the restriction slope r
   by gradient (``ismpc_jax.tune``; float64) and writes config.toml, tune.toml, history.npz,
-  summary.json, tune.md and tune.png under DIR (default results/<config stem>).
+  summary.json, tune.md and tune.png under DIR (default results/<config stem>). With
+  ``--target-failure ε [--confidence 1−β] [--certify-draws N] [--certify-rounds R]`` it tunes the
+  chance-constrained objective and certifies the result on fresh draws (DIR/result.json); exit 1
+  when the verdict is ``not certified``.
 
 Only what the user passes is overridden (``--duration`` sets ``simulation.duration``). A config is a
 file or a preset name (``ismpc walk --config nao``). Before anything is traced, the run's memory is
@@ -220,27 +223,47 @@ def _tune(args: argparse.Namespace) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)  # the implicit gradients are checked in float64
-    from ismpc_jax import tune
-
-    from ismpc_jax import config
+    from ismpc_jax import config, tune
 
     spec = tune.load_spec(config.find_config(args.config, "tune"))  # a file, or a shipped tune spec's name
-    changes = {k: getattr(args, k) for k in ("steps", "batch", "seed") if getattr(args, k) is not None}
+    changes = {k: getattr(args, k) for k in _TUNE_FLAGS if getattr(args, k) is not None}
     if changes:
-        spec = dataclasses.replace(spec, **changes)
-        tune.check_spec(spec)
+        try:
+            spec = dataclasses.replace(spec, **changes)
+            tune.check_spec(spec)  # before anything runs: ε, 1 − β, enough certification draws
+        except tune.TuneError as exc:
+            raise tune.TuneError(f"{args.config}: {exc}") from None
+    if spec.target_failure is None and any(k in changes for k in _CERTIFY_FLAGS):
+        raise tune.TuneError("--confidence, --certify-draws, --certify-rounds and --certify-chunk need --target-failure "
+                             "(or [tune] target_failure)")
     out = prepare_output(args.out if args.out is not None else Path("results") / Path(args.config).stem)
 
     def progress(step, hist):
         if not args.quiet:
-            theta = ", ".join(f"{p} = {v:.5g}" for p, v in zip(spec.params, hist["theta"][-1]))
-            print(f"  step {step:3d}: {theta}, J = {hist['loss'][-1]:.4g}, violating draws "
+            theta = ", ".join(f"{v:.5g}" for v in hist["theta"][-1])
+            print(f"  step {step:3d}: θ = ({theta}), J = {hist['loss'][-1]:.4g}, violating draws "
                   f"{hist['violating_draws'][-1]}/{spec.batch} ({hist['seconds'][-1]:.1f} s)", flush=True)
 
-    summary = tune.run(spec, out, progress)
-    print(tune.table(summary), end="")
-    print(f"  wrote {out}/{{config.toml, tune.toml, history.npz, summary.json, tune.md, tune.png}}")
-    return 0
+    def certify_progress(rnd):
+        if not args.quiet:
+            print(f"  certification round {rnd.index}: r = {rnd.r:.5g}, {rnd.failures}/{rnd.draws} fail, "
+                  f"upper bound {rnd.upper:.4g} at {rnd.confidence:.4g} ({rnd.seconds:.1f} s)", flush=True)
+
+    summary = tune.run(spec, out, progress, certify_progress)
+    print((out / "tune.md").read_text(), end="")
+    files = "config.toml, tune.toml, history.npz, summary.json, tune.md, tune.png"
+    if spec.chance:
+        print(f"  {summary['verdict']}: r = {summary['certified_r']:.5g} m/s, failure probability <= "
+              f"{spec.target_failure:g} at confidence {spec.confidence:g} (upper bound {summary['upper_bound']:.4g}, "
+              f"{summary['rounds']} round(s))")
+        files += ", result.json"
+    print(f"  wrote {out}/{{{files}}}")
+    return 0 if not spec.chance or summary["verdict"] == "certified" else 1
+
+
+_TUNE_FLAGS = ("steps", "batch", "seed", "target_failure", "confidence", "certify_draws", "certify_rounds", "chunk",
+               "certify_chunk")
+_CERTIFY_FLAGS = ("confidence", "certify_draws", "certify_rounds", "certify_chunk")
 
 
 def _common_options(p: argparse.ArgumentParser, default_out: str) -> None:
@@ -280,6 +303,17 @@ def build_parser() -> argparse.ArgumentParser:
     tune_p.add_argument("--steps", type=int, default=None, help="Adam iterations (overrides [tune] steps)")
     tune_p.add_argument("--batch", type=int, default=None, help="disturbance draws (overrides [tune] batch)")
     tune_p.add_argument("--seed", type=int, default=None, help="seed of the draws (overrides [tune] seed)")
+    tune_p.add_argument("--target-failure", type=float, default=None, metavar="EPS",
+                        help="tune the chance constraint P(failure) <= EPS in (0, 1) and certify it on fresh draws "
+                             "(overrides [tune] target_failure)")
+    tune_p.add_argument("--confidence", type=float, default=None, metavar="1-BETA",
+                        help="confidence of the certificate, in (0, 1) (default 0.95)")
+    tune_p.add_argument("--certify-draws", type=int, default=None, metavar="N", help="fresh draws per certification round")
+    tune_p.add_argument("--certify-rounds", type=int, default=None, metavar="R",
+                        help="most certification rounds (beta is split over them)")
+    tune_p.add_argument("--chunk", type=int, default=None, metavar="C",
+                        help="draws per gradient evaluation (0: the whole batch)")
+    tune_p.add_argument("--certify-chunk", type=int, default=None, metavar="C", help="draws per certification evaluation")
     tune_p.add_argument("--quiet", action="store_true", help="no per-step lines")
     tune_p.set_defaults(func=_tune)
     from ismpc_jax.sweep import cli as sweep_cli  # sweeps and statistical verification
