@@ -22,6 +22,17 @@ no draw fails with the analytic r, and with r = 0 at least 5 % fail.
 
 Writes results/prop7_check/{config.toml, config_<case>.toml, prop7_check.npz, prop7_check.png, prop7_check.md}.
 Run: ``python experiments/prop7_check.py [--draws 1000] [--duration 3.0] [--out results]``.
+
+Side by side (``--certify EPS``): for the three cases (A linear; B and C saturated at d/2), the
+analytic bound, the empirical minimum (bisection on the tuner's --train-draws training draws), and
+the chance-constrained tuned r certified at failure probability EPS (``ismpc_jax.tune``: CVaR at EPS/2
+on the training draws, Clopper–Pearson rounds of --certify-draws fresh draws, Bonferroni over 3), each
+measured on one common set of --test-draws fresh draws (key indices from 2^31 on, disjoint from the
+tuner's training and certification indices by construction). Writes
+results/prop7_check/{side_by_side.md, side_by_side.json, config_side_<case>.toml}; exit 0 (a table, no
+outcome to check beyond the certificates it reports). Run:
+``python experiments/prop7_check.py --certify 0.01 [--train-draws 1000] [--steps 30] [--certify-draws 2000]
+[--test-draws 10000] [--chunk 1000]``.
 """
 
 from __future__ import annotations
@@ -63,10 +74,20 @@ def main(argv=None) -> None:
     parser.add_argument("--draws", type=int, default=1000)
     parser.add_argument("--duration", type=float, default=None, help="walking time per draw [s] (default: the config's 3 s)")
     parser.add_argument("--out", type=Path, default=common.ROOT / "results")
+    parser.add_argument("--certify", type=float, default=None, metavar="EPS",
+                        help="side by side: analytic, empirical and certified tuned r at failure probability EPS")
+    parser.add_argument("--confidence", type=float, default=0.95, help="of the certificate (--certify)")
+    parser.add_argument("--train-draws", type=int, default=1000, help="the tuner's training draws (--certify)")
+    parser.add_argument("--steps", type=int, default=30, help="Adam steps (--certify)")
+    parser.add_argument("--certify-draws", type=int, default=2000, help="draws per certification round (--certify)")
+    parser.add_argument("--test-draws", type=int, default=10000, help="the common fresh draws (--certify)")
+    parser.add_argument("--chunk", type=int, default=1000, help="draws per evaluation (--certify)")
     args = parser.parse_args(argv)
     import jax
 
     jax.config.update("jax_enable_x64", True)
+    if args.certify is not None:
+        return side_by_side(args)
     import jax.numpy as jnp
     import numpy as np
 
@@ -168,6 +189,107 @@ def main(argv=None) -> None:
                                     f"({jax.devices()[0].platform}).\n")
     summary = "\n".join([head, table] + details + [f"  wrote {out}; total {wall:.0f} s"])
     common.finish(not failures, summary, failures)
+
+
+SIDE_CASES = {"A": ("constant", 0.10, "linear"), "B": ("constant", 0.14, "saturated"), "C": ("walk", 0.08, "saturated")}
+TEST_START = 2**31  # first key index of the common fresh draws: above every training and certification index
+
+
+def side_by_side(args) -> None:
+    """The analytic, the empirical and the certified tuned r of cases A, B, C on one common set of fresh draws."""
+    import numpy as np
+
+    from ismpc_jax import config, stats, tune
+
+    start = time.perf_counter()
+    out = common.results_dir(args.out, NAME)
+    changes = {"solver.max_iter": 1000, "robust.slope_rule": "given", "solver.eps_abs": 1e-6, "solver.eps_rel": 1e-6}
+    if args.duration is not None:
+        changes["simulation.duration"] = args.duration
+    base = common.load("nao_robust_prop7", changes)
+    rows = []
+    for case, (midrange, dmax, kind) in SIDE_CASES.items():
+        raw = config.override(base, {"disturbance.random": midrange, "disturbance.random_range": dmax,
+                                     "robust.disturbance_range": dmax, "robust.restriction": kind,
+                                     "robust.restriction_margin": 0.0})
+        common.write_config(out / f"config_side_{case}.toml", raw)
+        spec = tune.TuneSpec(base=raw, base_source=f"prop7_check case {case}", seed=1, batch=args.train_draws,
+                             steps=args.steps, learning_rate=1.5e-3, initial=(0.0,), bisection_iterations=BISECTIONS + 3,
+                             target_failure=args.certify, confidence=args.confidence, certify_draws=args.certify_draws,
+                             certify_rounds=3, chunk=min(args.chunk, args.train_draws),
+                             certify_chunk=min(args.chunk, args.certify_draws))
+        tune.check_spec(spec)
+        cfg = config.cast(raw)
+        t0 = time.perf_counter()
+        bounds = tune.analytic_bounds(cfg)
+        keys = tune.training_keys(spec)
+        top = TOP * max(bounds["analytic"], bounds["discrete"] if math.isfinite(bounds["discrete"]) else 0.0)
+        per_draw = tune.empirical_min_slope(cfg, keys, top, spec.bisection_iterations)
+        empirical = float(np.max(per_draw))  # inf when a draw fails at every r ≤ top
+        hist = tune.tune(spec)
+        best = int(np.argmin(hist["loss"]))
+        cert = tune.certify_spec(spec, hist["theta"][best])
+        test = tune.indexed_keys(spec.seed, TEST_START, args.test_draws)
+        failure = tune.lip_failure(spec, cfg)
+        measured = {}
+        for name, r in (("analytic", bounds["analytic"]), ("empirical", empirical), ("certified", cert.rounds[-1].r)):
+            if not math.isfinite(r):
+                measured[name] = None
+                continue
+            k = int(tune.count_failures(failure, np.asarray([r]), test, spec.certify_chunk).sum())
+            measured[name] = {"r": r, "rate": stats.rate(k, args.test_draws).as_dict()}
+        rows.append({"case": case, "midrange": midrange, "delta_max": dmax, "restriction": kind,
+                     "rule": bounds["rule"], "tuned_r": float(hist["theta"][best][0]), "empirical_top": top,
+                     "empirical_draws_failing_at_top": int(np.sum(~np.isfinite(per_draw))),
+                     "certificate": cert.as_dict(), "measured": measured, "seconds": time.perf_counter() - t0})
+        print(f"  {case}: analytic {bounds['analytic']:.4f}, empirical {empirical:.4f}, tuned "
+              f"{rows[-1]['tuned_r']:.4f}, {cert.verdict} {cert.rounds[-1].r:.4f} ({rows[-1]['seconds']:.0f} s)",
+              flush=True)
+        text = _side_write(out, rows, args, base, start)  # after each case: a time cap keeps the cases done
+    print(text)
+
+
+def _side_write(out, rows, args, base, start) -> str:
+    import json
+
+    import jax
+
+    device = jax.devices()[0]
+    meta = {"eps": args.certify, "confidence": args.confidence, "train_draws": args.train_draws, "steps": args.steps,
+            "certify_draws": args.certify_draws, "test_draws": args.test_draws, "test_key_indices":
+            [TEST_START, TEST_START + args.test_draws], "seed": 1, "duration": float(base.simulation.duration),
+            "device": f"{device.device_kind} ({device.platform})", "wall_s": time.perf_counter() - start}
+    (out / "side_by_side.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2) + "\n")
+    text = _side_table(rows, meta)
+    (out / "side_by_side.md").write_text(text)
+    return text
+
+
+def _side_table(rows, meta) -> str:
+    def cell(m):
+        if m is None:
+            return "— | — (a training draw fails at every r ≤ the bisection's top)"
+        r = m["rate"]
+        return f"{m['r']:.4f} | {r['k']}/{r['n']} = {r['rate']:.4f} [{r['lower']:.4f}, {r['upper']:.4f}]"
+
+    head = (f"Side by side (`python experiments/prop7_check.py --certify {meta['eps']:g} --train-draws "
+            f"{meta['train_draws']} --steps {meta['steps']} --certify-draws {meta['certify_draws']} --test-draws "
+            f"{meta['test_draws']}`; {meta['duration']:g} s walks, float64, {meta['device']}, {meta['wall_s']:.0f} s). "
+            f"Empirical minimum: bisection on the tuner's {meta['train_draws']} training draws. Certified: CVaR at "
+            f"ε/2 on the same draws, then Clopper–Pearson rounds at confidence {meta['confidence']:g} (Bonferroni over 3 "
+            f"rounds, r ← max(1.25 r, r_max/10) between rounds). Every r measured on the same {meta['test_draws']} fresh "
+            f"draws (key indices {meta['test_key_indices'][0]}…, disjoint from the tuner's); two-sided 95 % "
+            f"Clopper–Pearson intervals.\n\n")
+    lines = ["| case | mid-range, Δ_max [m/s²] | R, bound | analytic r [m/s] | its failures (95 % CI) | empirical min r | "
+             "its failures | certified r | its failures | rounds (failures/draws, upper bound) | verdict |",
+             "|" + "---|" * 11]
+    for row in rows:
+        c = row["certificate"]
+        rounds = "; ".join(f"r {q['r']:.4f}: {q['failures']}/{q['draws']}, U {q['upper']:.4f}" for q in c["rounds"])
+        lines.append(f"| {row['case']} | {row['midrange']}, {row['delta_max']:g} | {row['restriction']} {row['rule']} | "
+                     f"{cell(row['measured']['analytic'])} | {cell(row['measured']['empirical'])} | "
+                     f"{cell(row['measured']['certified'])} | {rounds} | {c['verdict']} (ε = {c['target_failure']:g}) |")
+    return head + "\n".join(lines) + "\n"
 
 
 def _why(f, s, Status) -> str:

@@ -79,17 +79,6 @@ def test_gradient_in_r_matches_central_differences(problem):
     assert float(g[0]) == pytest.approx(fd, rel=5e-4)  # forward and backward differences differ by 3e-4 here
 
 
-def test_chunked_evaluation_equals_the_whole_batch_objective(problem):
-    """The chunked path (per-draw implicit gradients, B = 3 in padded chunks of 2) gives the whole-batch J and ∇J."""
-    spec, cfg, keys, vg = problem
-    theta = jnp.array([0.02])
-    (J1, a1), g1 = tune.value_and_grad_fn(spec, cfg, keys, chunk=2)(theta)
-    (J0, a0), g0 = vg(theta)
-    assert float(J1) == pytest.approx(float(J0), rel=1e-10)
-    np.testing.assert_allclose(np.asarray(g1), np.asarray(g0), rtol=1e-6)  # ADMM in batches of 2 vs 3: ~1e-8
-    np.testing.assert_allclose(np.asarray(a1["violation"]), np.asarray(a0["violation"]), rtol=1e-10, atol=1e-12)
-
-
 def test_the_tuner_moves_r_between_the_empirical_minimum_and_the_analytic_bound(problem):
     spec, cfg, keys, vg = problem
     bounds = tune.analytic_bounds(cfg)

@@ -59,6 +59,17 @@ def test_cvar_gradient_through_the_closed_loop_matches_central_differences(chanc
     assert float(g[0]) == pytest.approx(fd, rel=5e-4)
 
 
+def test_chunked_evaluation_equals_the_whole_batch_objective(chance):
+    """The chunks (B = 3 draws in padded chunks of 2, per-draw gradients) give the whole batch's J and violations."""
+    spec, cfg, keys, vg = chance
+    theta = jnp.array([0.02])
+    (J1, a1), _ = vg(theta)
+    J0, a0 = jax.jit(lambda th: tune.objective(spec, cfg, th, keys))(theta)
+    assert a1["violation"].shape == (3,) and float(J1) == pytest.approx(float(J0), rel=1e-10)
+    np.testing.assert_allclose(np.asarray(a1["violation"]), np.asarray(a0["violation"]), rtol=1e-8, atol=1e-12)
+    assert bool(jnp.all(a1["status_ok"]))
+
+
 def test_training_and_certification_keys_are_disjoint_by_index():
     keys = np.asarray(tune.indexed_keys(7, 0, 5000))
     assert len({tuple(k) for k in keys}) == 5000

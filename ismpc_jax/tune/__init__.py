@@ -51,7 +51,7 @@ becomes the conditional value at risk of the per-draw surrogate x_b = log(1 + V_
 
     J(θ) = μ · CVaR_ε'(x)  +  λ · 𝒜(r),   CVaR_α(x) = min_t t + (1/(αB)) Σ_b (x_b − t)₊,   ε' = training_fraction · ε,
 
-the mean of the ⌈ε'B⌉ largest x_b (``objective.cvar``). Why CVaR and not a soft quantile: x_b ≥ 0
+the mean of the ⌈ε'B⌉ largest x_b (``loss.cvar``). Why CVaR and not a soft quantile: x_b ≥ 0
 vanishes exactly when draw b survives (the ℓ1 penalty is exact), so CVaR_ε'(x) = 0 exactly when at
 most ⌊ε'B⌋ draws fail, i.e. the empirical chance constraint P̂(fail) ≤ ε' holds, and J's kink sits
 where the batch's failure rate crosses ε'. Among the convex surrogates of the indicator 1[x > 0] it
@@ -63,7 +63,7 @@ two x_b swap ranks); with ε'B < 1 it is max_b x_b, the worst draw, and for ε' 
 Training at ε' < ε (default ε/2) leaves room for the certificate: the empirical ε'-quantile of B
 draws is itself a random quantity.
 
-Certification (``tune.certify``): the tuned θ is run in the *hard* closed loop on n =
+Certification (``tune.certification``): the tuned θ is run in the *hard* closed loop on n =
 ``certify_draws`` fresh draws, whose keys ``fold_in(PRNGKey(seed), index)`` have indices after the
 B training draws (disjoint by construction); the one-sided Clopper–Pearson upper bound U on the
 failure probability at confidence 1 − β/R (``stats.upper_bound``) must be ≤ ε. If not, the margin
@@ -78,7 +78,8 @@ index ranges, the failures and bound of every round, the confidence and the verd
 Several parameters: ``params`` may list any traced config field, scalar or vector (θ is their
 concatenation): with a saturated R, ``robust.restriction_margin`` (the saturation level d/2 −
 margin), and with observer compensation ``robust.observer_poles`` (5,). Each step projects θ onto
-r ≥ 0, 0 ≤ margin ≤ d/2, poles ≤ −1/s.
+r ≥ 0, 0 ≤ margin ≤ d/2, poles ≤ −1/s; ``step_scale`` gives each field its own Adam step
+(learning_rate × step_scale), since Adam's step is in the units of θ (r ~ 0.01 m/s, poles ~ 20/s).
 
 A tune file::
 
@@ -106,24 +107,25 @@ A tune file::
     margin_factor = 1.25                # r ← max(margin_factor · r, r_max/10) after a round that fails
     chunk = 0                           # draws per gradient evaluation (0: all)
     certify_chunk = 1024                # draws per certification evaluation
+    step_scale = [1.0]                  # per params entry: its Adam step is learning_rate × this
     [config]                            # overrides of the base config (dotted or nested)
     simulation.duration = 3.0
 """
 
-from ismpc_jax.tune.certify import (Certificate, Round, certify, certify_spec, closed_loop_failures, count_failures,
+from ismpc_jax.tune.certification import (Certificate, Round, certify, certify_spec, closed_loop_failures, count_failures,
                                     lip_failure, margin_rule)
-from ismpc_jax.tune.objective import (conservativeness, cvar, cvar_weights, draw_keys, draw_terms, indexed_keys,
+from ismpc_jax.tune.loss import (conservativeness, cvar, cvar_weights, draw_keys, draw_terms, indexed_keys,
                                       objective, slope_index, value_and_grad_fn)
 from ismpc_jax.tune.optimize import training_keys, tune
 from ismpc_jax.tune.references import analytic_bounds, empirical_min_slope
 from ismpc_jax.tune.report import figure, result_record, run, table, write_results
 from ismpc_jax.tune.spec import (MARGIN, POLES, SLOPE, TuneError, TuneSpec, check_spec, initial_theta, load_spec,
                                  min_certify_draws, parameter_sizes, per_round_confidence, project, spec_from_dict,
-                                 with_params)
+                                 step_scales, with_params)
 
 __all__ = ["TuneError", "TuneSpec", "load_spec", "spec_from_dict", "check_spec", "conservativeness", "objective",
            "value_and_grad_fn", "draw_keys", "indexed_keys", "training_keys", "draw_terms", "cvar", "cvar_weights",
            "empirical_min_slope", "analytic_bounds", "tune", "run", "write_results", "result_record", "table", "figure",
-           "SLOPE", "MARGIN", "POLES", "parameter_sizes", "with_params", "initial_theta", "project", "slope_index",
+           "SLOPE", "MARGIN", "POLES", "parameter_sizes", "with_params", "initial_theta", "step_scales", "project", "slope_index",
            "min_certify_draws", "per_round_confidence", "Round", "Certificate", "certify", "certify_spec",
            "closed_loop_failures", "lip_failure", "count_failures", "margin_rule"]

@@ -7,8 +7,8 @@ import time
 import numpy as np
 
 from ismpc_jax import config
-from ismpc_jax.tune.objective import draw_keys, indexed_keys, value_and_grad_fn
-from ismpc_jax.tune.spec import TuneSpec, initial_theta, project
+from ismpc_jax.tune.loss import draw_keys, indexed_keys, value_and_grad_fn
+from ismpc_jax.tune.spec import TuneSpec, initial_theta, project, step_scales
 
 __all__ = ["training_keys", "tune"]
 
@@ -36,6 +36,7 @@ def tune(spec: TuneSpec, progress=None, value_and_grad=None) -> dict[str, np.nda
     opt = optax.adam(optax.cosine_decay_schedule(spec.learning_rate, spec.steps, alpha=0.05), b1=spec.beta1,
                      b2=spec.beta2)
     state = opt.init(theta)
+    scales = jnp.asarray(step_scales(spec), theta.dtype)
     hist: dict[str, list] = {k: [] for k in ("theta", "loss", "violation_mean", "violating_draws", "area", "grad",
                                              "solved_draws", "seconds")}
     for step in range(spec.steps + 1):
@@ -55,5 +56,7 @@ def tune(spec: TuneSpec, progress=None, value_and_grad=None) -> dict[str, np.nda
         if step == spec.steps:
             break
         updates, state = opt.update(g, state, theta)
+        if spec.step_scale:
+            updates = updates * scales
         theta = project(spec, optax.apply_updates(theta, updates))  # r ≥ 0 (and the other fields' ranges)
     return {k: np.asarray(v) for k, v in hist.items()}

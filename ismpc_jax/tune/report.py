@@ -10,8 +10,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from ismpc_jax import config
-from ismpc_jax.tune.certify import Certificate, certify_spec
-from ismpc_jax.tune.objective import slope_index
+from ismpc_jax.tune.certification import Certificate, certify_spec
+from ismpc_jax.tune.loss import slope_index
 from ismpc_jax.tune.optimize import training_keys, tune
 from ismpc_jax.tune.references import analytic_bounds, empirical_min_slope
 from ismpc_jax.tune.spec import TuneSpec
@@ -22,7 +22,7 @@ __all__ = ["run", "write_results", "result_record", "table", "figure"]
 def run(spec: TuneSpec, out: str | Path, progress=None, certify_progress=None, failure=None) -> dict[str, Any]:
     """Tune, compute the references on the same batch, certify (with a target failure), write everything under ``out``.
 
-    ``failure``: the certification's failure function (default: the LIP closed loop, ``certify.lip_failure``).
+    ``failure``: the certification's failure function (default: the LIP closed loop, ``certification.lip_failure``).
     Returns the summary (summary.json); with a target failure also DIR/result.json (``result_record``).
     """
     out = Path(out)

@@ -21,7 +21,7 @@ from ismpc_jax.config import Config, ConfigError
 from ismpc_jax.sweep.spec import flatten_table
 
 __all__ = ["TuneError", "TuneSpec", "SLOPE", "MARGIN", "POLES", "load_spec", "spec_from_dict", "check_spec",
-           "parameter_sizes", "with_params", "initial_theta", "project", "min_certify_draws", "per_round_confidence"]
+           "parameter_sizes", "with_params", "initial_theta", "step_scales", "project", "min_certify_draws", "per_round_confidence"]
 
 SLOPE = "robust.restriction_slope"
 MARGIN = "robust.restriction_margin"  # the saturated R's level is d/2 − margin
@@ -30,7 +30,7 @@ POLE_LIMIT = -1.0  # [1/s] the projection keeps every tuned observer pole at or 
 _TUNE_KEYS = ("base", "seed", "batch", "steps", "learning_rate", "beta1", "beta2", "params", "initial", "violation_weight",
               "violation_scale", "area_weight", "slack_penalty", "slack_quadratic", "bisection_iterations",
               "target_failure", "confidence", "training_fraction", "certify_draws", "certify_rounds", "margin_factor",
-              "chunk", "certify_chunk", "description")
+              "chunk", "certify_chunk", "step_scale", "description")
 _TOP_KEYS = ("tune", "config")
 
 
@@ -58,6 +58,7 @@ class TuneSpec:
     slack_penalty: float = 1e3
     slack_quadratic: float = 1e3
     bisection_iterations: int = 12  # 0: no empirical-minimum reference
+    step_scale: tuple[float, ...] = ()  # per params entry: its Adam step is learning_rate × this (default 1)
     # the chance constraint and its certificate (None: the mean surrogate, no certification)
     target_failure: float | None = None  # ε
     confidence: float = 0.95  # 1 − β
@@ -147,10 +148,15 @@ def check_spec(spec: TuneSpec) -> None:
         _traced_field(cfg, path)
     size = sum(parameter_sizes(cfg, spec.params))
     if spec.initial and len(spec.initial) != size:
-        raise _fail("initial", list(spec.initial), f"must give one value per entry of params ({size} in all: "
+        raise _fail("initial", list(spec.initial), f"must give one value per params entry, per element for a vector field ({size} in all: "
                                                    f"{', '.join(f'{p} ({n})' for p, n in zip(spec.params, parameter_sizes(cfg, spec.params)))})")
     if any(not np.isfinite(v) for v in spec.initial):
         raise _fail("initial", list(spec.initial), "must be finite")
+    if spec.step_scale and (len(spec.step_scale) != len(spec.params)
+                            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) and v > 0
+                                       for v in spec.step_scale)):
+        raise _fail("step_scale", list(spec.step_scale), f"must give one finite number > 0 per params entry "
+                                                         f"({len(spec.params)})")
     reason = robust.given_slope_unused(cfg.robust)
     if reason is not None:
         raise TuneError(f"{reason} (the tuner tunes the given r, robust.restriction_slope)")
@@ -260,6 +266,13 @@ def initial_theta(spec: TuneSpec) -> np.ndarray:
                            for p in spec.params])
 
 
+def step_scales(spec: TuneSpec) -> np.ndarray:
+    """(P,): each θ entry's factor on the Adam step (its field's ``step_scale``), so that fields of different units
+    (r in m/s, poles in 1/s) move at their own pace."""
+    scales = spec.step_scale or (1.0,) * len(spec.params)
+    return np.concatenate([np.full(n, float(f)) for f, n in zip(scales, parameter_sizes(spec.base, spec.params))])
+
+
 def project(spec: TuneSpec, theta):
     """θ onto its admissible set: r ≥ 0, 0 ≤ margin ≤ d/2 (a saturation level d/2 − margin ≥ 0), poles ≤ −1/s."""
     import jax.numpy as jnp
@@ -310,7 +323,7 @@ def spec_from_dict(data: Mapping[str, Any], origin: Path | None = None) -> TuneS
     if overrides:
         cfg = config.override(cfg, flatten_table("", overrides))
     kwargs = {k: table[k] for k in _TUNE_KEYS if k in table and k != "base"}
-    for key in ("params", "initial"):
+    for key in ("params", "initial", "step_scale"):
         if key in kwargs:
             if not isinstance(kwargs[key], list):
                 raise _fail(key, kwargs[key], "must be a list")

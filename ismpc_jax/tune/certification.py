@@ -1,7 +1,7 @@
 """Certification of a tuned θ: the one-sided Clopper–Pearson bound on its failure rate, on fresh draws, round by round.
 
 Round j = 1 … R_max runs θ_j on n draws never used before (indices after the training draws and
-the earlier rounds: ``objective.indexed_keys``, disjoint by construction), counts the failures k_j
+the earlier rounds: ``loss.indexed_keys``, disjoint by construction), counts the failures k_j
 and bounds the failure probability by the one-sided Clopper–Pearson upper bound U_j at confidence
 1 − β/R_max. θ_j is certified, and the rounds stop, when U_j ≤ ε. Otherwise the margin is raised,
 θ_{j+1} = ``raise_margin(θ_j)`` (the tuner's rule: r ← max(margin_factor · r, r_max/10), r_max = d/(2T_c) of (7.7)), and the next round draws anew.
@@ -26,7 +26,7 @@ import numpy as np
 
 from ismpc_jax import stats
 from ismpc_jax.config import Config
-from ismpc_jax.tune.objective import indexed_keys, slope_index
+from ismpc_jax.tune.loss import indexed_keys, slope_index
 from ismpc_jax.tune.spec import TuneSpec, per_round_confidence, with_params
 
 __all__ = ["Round", "Certificate", "closed_loop_failures", "lip_failure", "count_failures", "margin_rule", "certify",
