@@ -1,7 +1,7 @@
 """Several parameters at once: r alone, r with the saturation level, r with the observer poles, and all three.
 
 Config: configs/tune_joint.toml (Prop. 7's setting with observer compensation and a saturated R; draws
-about a constant mid-range, Δ_max = 0.2 m/s², half of it a per-draw offset). Four runs of the
+about a constant mid-range, Δ_max = 0.2 m/s², no per-draw offset). Four runs of the
 chance-constrained tuner (``tune.tune``, CVaR at ε' = 0.05 of the slack surrogate plus the area term) on
 the same training draws, from the same start (r = 0, margin 0, poles −20 … −24 /s), each tuning a subset
 of θ = (r, margin, poles) with the rest held at the start; then every tuned θ on --heldout common fresh

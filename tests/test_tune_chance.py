@@ -191,3 +191,26 @@ def test_cli_tunes_and_certifies_end_to_end(tmp_path, capsys, chance):
         assert (tmp_path / "out" / name).exists()
     again = tune.load_spec(tmp_path / "out" / "tune.toml")  # the saved declaration reloads, target included
     assert again.target_failure == 0.2 and again.certify_draws == 16
+
+
+def test_several_parameters_lay_out_theta_project_it_and_scale_their_steps():
+    """r, the margin and the observer poles (a vector) in one θ: layout, nested initial values, projection, steps."""
+    data = {"tune": {**CHANCE["tune"], "params": ["robust.restriction_slope", "robust.restriction_margin",
+                                                  "robust.observer_poles"],
+                     "initial": [0.01, 0.002, [-20.0, -21.0, -22.0, -23.0, -24.0]], "step_scale": [1.0, 0.5, 1000.0]},
+            "config": {**CHANCE["config"], "robust.compensation": "observer", "robust.restriction": "saturated"}}
+    spec = tune.spec_from_dict(data)
+    assert tune.parameter_sizes(spec.base, spec.params) == (1, 1, 5) and spec.initial[2:] == (-20, -21, -22, -23, -24)
+    np.testing.assert_array_equal(tune.step_scales(spec), [1, 0.5, 1000, 1000, 1000, 1000, 1000])
+    theta = jnp.asarray([-0.01, 0.5, -20.0, 3.0, -22.0, -0.5, -24.0])
+    p = np.asarray(tune.project(spec, theta))
+    np.testing.assert_allclose(p, [0.0, 0.025, -20.0, -1.0, -22.0, -1.0, -24.0])  # r ≥ 0, margin ≤ d/2, poles ≤ −1
+    c = jax.jit(lambda th: tune.with_params(config.cast(spec.base), spec.params, th))(jnp.asarray(p))
+    np.testing.assert_allclose(np.asarray(c.robust.observer_poles), p[2:])
+    assert float(c.robust.restriction_margin) == pytest.approx(0.025) and float(c.robust.restriction_slope) == 0.0
+    bad = {"tune": {**data["tune"], "step_scale": [1.0, 0.0, 1.0]}, "config": data["config"]}
+    with pytest.raises(tune.TuneError, match=r"step_scale = \[1.0, 0.0, 1.0\]: must give one finite number > 0"):
+        tune.spec_from_dict(bad)
+    short = {"tune": {**data["tune"], "initial": [0.01, 0.002, -20.0]}, "config": data["config"]}
+    with pytest.raises(tune.TuneError, match=r"one value per params entry, per element for a vector field \(7 in all"):
+        tune.spec_from_dict(short)

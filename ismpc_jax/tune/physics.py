@@ -10,6 +10,7 @@ Imports mujoco (``ismpc_jax.sim``) only when called.
 
 from __future__ import annotations
 
+import functools
 from typing import Sequence
 
 import jax
@@ -19,7 +20,7 @@ from ismpc_jax._pytree import replace
 from ismpc_jax.config import Config
 from ismpc_jax.tune.spec import with_params
 
-__all__ = ["push_draws", "mjx_failure"]
+__all__ = ["push_draws", "push_failures", "mjx_failure"]
 
 
 def push_draws(opts, keys, force_max: float, start_min: float, start_max: float):
@@ -35,6 +36,17 @@ def push_draws(opts, keys, force_max: float, start_min: float, start_max: float)
     return jax.vmap(one)(keys)
 
 
+@functools.partial(jax.jit, static_argnames=("params",))
+def push_failures(rb, cfg: Config, opts, theta, keys, family, params: tuple[str, ...]):
+    """(n,) bool: the rollouts of ``with_params(cfg, params, θ)`` under the pushes ``push_draws(opts, keys, *family)``
+    that did not survive; family = (force_max [N], start_min [s], start_max [s]) is traced (one compile for all)."""
+    from ismpc_jax.sim import rollout
+
+    c = with_params(cfg, params, theta)
+    batch = push_draws(opts, keys, family[0], family[1], family[2])
+    return ~jax.vmap(lambda o: rollout.rollout(rb, c, o).summary.survived)(batch)
+
+
 def mjx_failure(cfg: Config, opts, params: Sequence[str], force_max: float, start_min: float, start_max: float):
     """failure(θ, keys) -> (n,) bool: the MJX rollout of ``with_params(cfg, params, θ)`` under a push per key did
     not survive. ``cfg``, ``opts``: an MJX experiment config (``sim.options.load``), validated here."""
@@ -43,12 +55,5 @@ def mjx_failure(cfg: Config, opts, params: Sequence[str], force_max: float, star
     options.validate(cfg, opts)
     opts = options.from_dict({"record": False}, base=opts)
     rb = rollout.robot(cfg.robot.name)  # loaded outside the trace (cached)
-    params = tuple(params)
-
-    @jax.jit
-    def failure(theta, keys):
-        c = with_params(cfg, params, theta)
-        batch = push_draws(opts, keys, force_max, start_min, start_max)
-        return ~jax.vmap(lambda o: rollout.rollout(rb, c, o).summary.survived)(batch)
-
-    return failure
+    family = jnp.asarray([force_max, start_min, start_max], jnp.result_type(float))
+    return lambda theta, keys: push_failures(rb, cfg, opts, jnp.asarray(theta, family.dtype), keys, family, tuple(params))
