@@ -1,9 +1,14 @@
 """The MJX certification path (tune.physics): a random push per key, the rollout's survival, Clopper–Pearson rounds."""
 
+import os
+
 import numpy as np
 import pytest
 
 pytest.importorskip("mujoco")
+# one MJX rollout compile: 456 s on this project's loaded 2-core CPU, beyond CI's budget; run it with ISMPC_MJX_SMOKE=1
+pytestmark = pytest.mark.skipif(not os.environ.get("ISMPC_MJX_SMOKE"),
+                                reason="MJX certification smoke (one rollout compile, minutes): set ISMPC_MJX_SMOKE=1")
 
 from ismpc_jax import stats, tune  # noqa: E402
 from ismpc_jax.sim import options  # noqa: E402
