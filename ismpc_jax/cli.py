@@ -296,7 +296,10 @@ def build_parser() -> argparse.ArgumentParser:
     demo.set_defaults(func=_demo)
     tune_p = subcommand(sub, "tune", help="tune the ZMP restriction slope r by gradient (optax) over sampled disturbances",
                         description="Minimize the slack surrogate of ismpc_jax.tune over a seeded batch of "
-                                    "disturbances of the class (7.1)/(7.2); report r against Prop. 7.")
+                                    "disturbances of the class (7.1)/(7.2); report r against Prop. 7. With "
+                                    "--target-failure EPS: a CVaR surrogate of the failure rate, then a one-sided "
+                                    "Clopper-Pearson certificate on fresh draws, round by round (DIR/result.json; exit 1 "
+                                    "when not certified).")
     tune_p.add_argument("config", metavar="CONFIG",
                         help="tune TOML, or the name of a shipped one: " + ", ".join(_preset_names("tune")))
     tune_p.add_argument("--out", type=Path, default=None, metavar="DIR", help="output directory (default results/<stem>)")
