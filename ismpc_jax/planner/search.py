@@ -23,7 +23,7 @@ class PlannerStatus(enum.IntEnum):
     SOLVED = 0  # the feet's midpoint entered the goal disc
     MAX_ITER = 1  # i_max iterations without reaching the goal
     INVALID_START = 2  # a start foot is off the map or not finite (found only when traced; eagerly a ValueError)
-    TREE_FULL = 3  # the vertex capacity filled up before i_max (only when capacity < i_max + 1)
+    TREE_FULL = 3  # the vertex capacity filled up before the i_max-th iteration (only when capacity < i_max + 1)
 
 
 @pytree_dataclass
@@ -138,9 +138,11 @@ def plan(emap: ElevationMap, start, goal, settings: PlannerSettings, key: Array)
     distance = jnp.where(slots < tree.size, jnp.linalg.norm(m[:, :2] - goal, axis=-1), jnp.inf)
     end = jnp.where(done, end, jnp.argmin(distance)).astype(jnp.int32)
     footsteps, is_left, apex, count = _path(tree, end, dtype)
+    # a tree that fills at the i_max-th iteration was stopped by i_max as well: TREE_FULL only when it stopped early
+    full_early = (tree.size >= cap) & (iterations < settings.max_iterations)
     status = jnp.where(
         ~valid_start, PlannerStatus.INVALID_START,
         jnp.where(done, PlannerStatus.SOLVED,
-                  jnp.where(tree.size >= cap, PlannerStatus.TREE_FULL, PlannerStatus.MAX_ITER))).astype(jnp.int32)
+                  jnp.where(full_early, PlannerStatus.TREE_FULL, PlannerStatus.MAX_ITER))).astype(jnp.int32)
     return PlanResult(success=done, status=status, footsteps=footsteps, is_left=is_left, count=count.astype(jnp.int32),
                       apex=apex, iterations=iterations, tree=tree)
