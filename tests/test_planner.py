@@ -213,11 +213,11 @@ def test_ditch_scenario_by_construction_and_a_plan():
 def test_a_tree_that_fills_at_i_max_is_max_iter_not_tree_full():
     wall = np.array([[1.0, -0.8, 1.4, 0.8, 0.5]])  # the goal is unreachable: the tree only grows
     emap = ElevationMap.from_boxes(wall, ORIGIN, SIZE, 0.02)
-    key = jax.random.key(5)
-    full = plan(emap, START, GOAL, PlannerSettings(max_iterations=200, capacity=12, goal_radius=0.4), key)
-    n = int(full.iterations)  # the capacity filled at iteration n < i_max
-    assert int(full.status) == PlannerStatus.TREE_FULL and int(full.tree.size) == 12 and n < 200
-    # the same run with i_max = n: the capacity fills at the last allowed iteration, so i_max is what stopped it
-    at_limit = plan(emap, START, GOAL, PlannerSettings(max_iterations=n, capacity=12, goal_radius=0.4), key)
-    assert int(at_limit.iterations) == n and int(at_limit.tree.size) == 12
-    assert int(at_limit.status) == PlannerStatus.MAX_ITER
+    s = PlannerSettings(max_iterations=14, capacity=12, goal_radius=0.4)
+    r = jax.jit(jax.vmap(lambda k: plan(emap, START, GOAL, s, k)))(jax.random.split(jax.random.key(5), 16))
+    iterations, size, status = (np.asarray(a) for a in (r.iterations, r.tree.size, r.status))
+    early = (size == 12) & (iterations < 14)  # the capacity filled before i_max
+    at_limit = (size == 12) & (iterations == 14)  # it filled at the i_max-th iteration: i_max stopped it as well
+    assert early.any() and at_limit.any() and (size < 12).any()  # all three cases among these keys
+    assert np.all(status[early] == PlannerStatus.TREE_FULL)
+    assert np.all(status[~early] == PlannerStatus.MAX_ITER)
