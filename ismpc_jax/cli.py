@@ -138,7 +138,7 @@ def _plan_footsteps(cfg, source: str):
         return None
     print(f"{source}: planned {steps} steps in {int(result.iterations)} iterations (seed {cfg.simulation.seed}), "
           "R1–R3 checked; walking them")
-    return terrain_walk.walk_config(cfg, result.footsteps, result.is_left, int(result.count))
+    return terrain_walk.walk_config(cfg, result.footsteps, result.is_left, int(result.count), result.apex)
 
 
 def plan_command(cfg, out: Path, source: str) -> int:

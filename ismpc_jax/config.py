@@ -527,8 +527,14 @@ class Terrain(_Section):
     map_resolution: float = _traced(0.02, positive, "elevation-map cell size [m]")
     goal_radius: float = _traced(0.5, positive, "goal region radius [m]")
     max_iterations: int = _static(5000, positive_int, "planner iteration cap i_max")
+    planner_step_lengths: np.ndarray = _traced([-0.1, 0.0, 0.1, 0.2, 0.3, 0.35], vector(),
+                                               "sagittal displacements [m] of the planner's primitives U from the support "
+                                               "foot (Fig. 8.1), each at three coronal distances and three rotations")
     footstep_heights: np.ndarray = _traced([], vector(min_length=0),
                                            "z_f of the given footsteps [m], one per footsteps.x entry; empty: all 0")
+    swing_apexes: np.ndarray = _traced([], vector(min_length=0, elem=nonnegative),
+                                       "apex h [m] of the swing onto each given footstep, above the higher end (the planner's "
+                                       "choice, Sect. 8.1), one per footsteps.x entry; empty: gait.step_height")
     com_displacement: float = _traced(0.0, nonnegative, "Δx_c, largest expected CoM offset from the support foot's centre [m] (d̃ of (8.1))")
     min_com_height: float = _traced(0.0, nonnegative, "z_c^min, least expected CoM height above the ZMP box [m] (d̃ of (8.1)); 0: robot.com_height")
     vertical_tail: str = _static("anticipative", choice("anticipative", "truncated", "periodic"),

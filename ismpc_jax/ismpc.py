@@ -47,7 +47,6 @@ from ismpc_jax.schemes import StepOptions
 from ismpc_jax.schemes.base import reference_velocities, shifted_warm_start
 from ismpc_jax.schemes.placement import build_qp as _build_placement
 from ismpc_jax.schemes.standard import jerk_map, velocity_map
-from ismpc_jax.swing import swing_foot
 from ismpc_jax.timeline import Timeline, switch_tolerance, timeline
 
 __all__ = ["MpcState", "StepOutput", "StepDetail", "Trajectory", "Rollout", "Model", "StepOptions", "FILL",
@@ -347,7 +346,7 @@ def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array
         keep(next_chosen, state.footsteps),
         keep(new_observer, state.observer),
     )
-    swing, _ = swing_foot(state.gait, plan, t, cfg.gait.step_height)
+    swing = scheme.swing_foot(cfg, state.gait, plan, t)
     applied = jnp.where(ok & ~state.failed, u0, 0.0)
     com, com_velocity, zmp = scheme.body_outputs(cfg, model, state, plan, tl)
     out = StepOutput(

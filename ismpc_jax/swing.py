@@ -1,14 +1,17 @@
-"""Swing-foot trajectories from the footstep plan: quintic in the plane, a smooth bump in height."""
+"""Swing-foot trajectories from the footstep plan: quintic in the plane, a smooth bump in height; on uneven ground
+(Ch. 8) the planner's polynomial from z_f^j to z_f^{j+1} with its apex (``planner.swing_trajectory``)."""
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 from jax import Array
 
 from ismpc_jax.footsteps import GaitState, Plan
+from ismpc_jax.planner.swing import swing_trajectory
 from ismpc_jax.timeline import wrap_angle
 
-__all__ = ["quintic", "swing_pose", "swing_foot"]
+__all__ = ["quintic", "swing_pose", "swing_foot", "terrain_swing_pose", "terrain_swing_foot"]
 
 
 def quintic(tau: Array) -> tuple[Array, Array]:
@@ -47,3 +50,34 @@ def swing_foot(state: GaitState, plan: Plan, t: Array, height: Array) -> tuple[A
     pos = jnp.where(resting, still, pos)
     vel = jnp.where(resting, jnp.zeros(4, dtype), vel)
     return pos, vel
+
+
+def terrain_swing_pose(origin: Array, target: Array, apex: Array, t0: Array, t1: Array, t: Array) -> tuple[Array, Array]:
+    """Swing foot (x, y, z, θ) and its velocity (4,) at t on ``planner.swing_trajectory`` from origin to target
+    (poses (4,) x, y, z, θ) with ``apex`` h [m] above the higher end, s = (t − t0)/(t1 − t0) clipped to [0, 1].
+
+    The path R3 checked (Sect. 8.1), timed over the single support [t0, t1]; zero velocity at both ends.
+    """
+    duration = jnp.maximum(t1 - t0, 1e-9)
+
+    def at(time):
+        return swing_trajectory(origin, target, apex, jnp.clip((time - t0) / duration, 0.0, 1.0))
+
+    t = jnp.asarray(t, origin.dtype)
+    return jax.jvp(at, (t,), (jnp.ones_like(t),))
+
+
+def terrain_swing_foot(state: GaitState, plan: Plan, t: Array, z_origin: Array, z_target: Array, apex: Array,
+                       moving: Array) -> tuple[Array, Array]:
+    """Pose (x, y, z, θ) and velocity of the swing foot at t on uneven ground: from its origin at height z_origin
+    to p_1 at z_target [m] during single support, by ``terrain_swing_pose`` with ``apex`` [m].
+
+    It rests at its origin (at z_origin) while p_0 is the initial midpoint and where ``moving`` is False (no
+    footstep left to swing to).
+    """
+    dtype = state.swing_origin.dtype
+    origin = jnp.concatenate([state.swing_origin[:2], jnp.asarray(z_origin, dtype)[None], state.swing_origin[2:]])
+    target = jnp.concatenate([plan.pose[1, :2], jnp.asarray(z_target, dtype)[None], plan.pose[1, 2:]])
+    pos, vel = terrain_swing_pose(origin, target, jnp.asarray(apex, dtype), state.step_start, plan.ds_start[0], t)
+    resting = (state.support_side == 0) | ~moving
+    return jnp.where(resting, origin, pos), jnp.where(resting, jnp.zeros(4, dtype), vel)

@@ -85,15 +85,17 @@ def walk_duration(cfg: Config, count: int) -> float:
     return (count - 1) * float(cfg.gait.step_duration) + SETTLE_TIME
 
 
-def walk_config(cfg: Config, footsteps, is_left, count: int) -> Config:
-    """``cfg`` walking a plan's first ``count`` footsteps (F, 4): given footsteps with heights, gait.first_support
-    the side of footsteps[1], starting at rest over the midpoint of the two initial feet, for ``walk_duration``."""
+def walk_config(cfg: Config, footsteps, is_left, count: int, apex=None) -> Config:
+    """``cfg`` walking a plan's first ``count`` footsteps (F, 4): given footsteps with heights (and, with ``apex`` (F,),
+    the plan's swing apexes), gait.first_support the side of footsteps[1], starting at rest over the midpoint of the
+    two initial feet, for ``walk_duration``."""
     if count < 3:
         raise ConfigError(f"count = {count}: a plan to walk needs at least one step (count >= 3)")
     f = np.asarray(footsteps, float)[:count]
     first = "left" if bool(np.asarray(is_left)[1]) else "right"
     start = 0.5 * (f[0, :2] + f[1, :2])
-    cfg = vertical.given_footsteps(cfg, f)  # footsteps.mode = "given": the walk no longer plans
+    a = None if apex is None else np.asarray(apex, float)[:count]
+    cfg = vertical.given_footsteps(cfg, f, apex=a)  # footsteps.mode = "given": the walk no longer plans
     gait = dataclasses.replace(cfg.gait, first_support=first)
     sim = dataclasses.replace(cfg.simulation, initial_com=start, initial_zmp=start,
                               initial_com_velocity=np.zeros(2), duration=walk_duration(cfg, count))
@@ -173,7 +175,7 @@ def plan_then_walk(cfg: Config, world: Scenario, key, start=None, goal=None, dty
         return PlannedWalk(WalkStatus.NO_PLAN, result, [], None, None)
     if problems:
         return PlannedWalk(WalkStatus.PLAN_REJECTED, result, problems, None, None)
-    walk = walk_config(cfg, result.footsteps, result.is_left, int(result.count))
+    walk = walk_config(cfg, result.footsteps, result.is_left, int(result.count), result.apex)
     records = jax.jit(lambda c: ismpc.rollout(c, reduce=box_records(c), dtype=dtype).records)(walk)
     failed = bool(np.any(np.asarray(records.output.failed)))
     return PlannedWalk(WalkStatus.WALK_FAILED if failed else WalkStatus.WALKED, result, [], walk, records)

@@ -259,3 +259,45 @@ def test_planar_disturbances_act_on_x_and_y_only(cfg):
     assert float(jnp.abs(pushed[:2, 1] - calm[:2, 1]).max()) > 1e-2
     np.testing.assert_array_equal(np.asarray(pushed[2]), np.asarray(calm[2]))
     np.testing.assert_allclose(np.asarray(calm[2]), np.asarray(lip.vertical_step(state[2], 0.05, model.eta, 0.1, G)))
+
+
+def test_swing_foot_goes_between_the_footstep_heights_with_the_plans_apex(cfg):
+    """StepOutput.swing on uneven ground is planner.swing_trajectory from z_f^{k−1} to z_f^{k+1} with apex h_{k+1},
+    timed over the single support; it rests before the first step and once no footstep is left."""
+    from ismpc_jax.planner import swing_trajectory
+
+    f = stairs()
+    apex = np.array([0.0, 0.0] + [0.02, 0.04, 0.06, 0.08, 0.10, 0.12, 0.02, 0.04, 0.06])
+
+    def reduce(carry, state, out, detail):
+        g = state.gait
+        return carry, (out.swing, g.step_count, g.step_start, detail.plan.ds_start[0], g.support_side, out.time)
+
+    run = jax.jit(lambda c: ismpc.rollout(c, reduce=reduce).records)
+
+    def expected(records, apex):
+        _, count, start, ds_start, side, time = records
+        rows, swinging = [], []
+        for i in range(len(time)):
+            k = int(count[i])
+            if side[i] == 0 or k + 1 > len(f) - 1:
+                rows.append(f[max(k - 1, 0)])
+                continue
+            s = np.clip((time[i] - start[i]) / (ds_start[i] - start[i]), 0.0, 1.0)
+            rows.append(np.asarray(swing_trajectory(jnp.asarray(f[k - 1]), jnp.asarray(f[k + 1]), apex[k + 1], s)))
+            swinging.append(k)
+        return np.stack(rows), swinging
+
+    records = [np.asarray(a) for a in run(vertical.given_footsteps(cfg, f, apex=apex))]
+    swing, count = records[0], records[1]
+    want, swinging = expected(records, apex)
+    np.testing.assert_allclose(swing, want, atol=1e-9)
+    assert set(swinging) == set(range(1, len(f) - 1))  # every step swings, nothing after the last footstep
+    # up onto the platform (k = 2: entry 1 at 0 → entry 3 at 0.05) the sole lifts off the ground, rises above the
+    # platform and lands on it; between two footsteps on it (k = 4) it stays above it
+    up = swing[count == 2, 2]
+    assert up[0] == 0.0 and up.max() > UP and up[-1] == pytest.approx(UP, abs=1e-9)
+    assert np.all(swing[count == 4, 2] >= UP - 1e-9) and swing[count == 4, 2].max() > UP
+    # without the plan's apexes the apex is gait.step_height
+    plain = [np.asarray(a) for a in run(vertical.given_footsteps(cfg, f))]
+    np.testing.assert_allclose(plain[0], expected(plain, np.full(len(f), float(cfg.gait.step_height)))[0], atol=1e-9)

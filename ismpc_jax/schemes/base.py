@@ -5,7 +5,7 @@ the footstep plan, its timeline and the w the controller compensates (``build``)
 first input and the footsteps back from the solution (``extract``). The rest of the step (the
 plant, the observer, the gait, freezing a failed instance) is the loop's and is the same for
 every scheme. The defaults are those of the planar LIP with axes (x, y): a scheme with a third,
-vertical axis (Ch. 8) overrides ``axes``, ``initial_lip``, ``integrate`` and ``com``; a scheme whose
+vertical axis (Ch. 8) overrides ``axes``, ``initial_lip``, ``integrate``, ``com`` and ``swing_foot``; a scheme whose
 ZMP box moves with a second mass (Ch. 9) overrides ``zmp_box`` and ``body_outputs``.
 """
 
@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from ismpc_jax import lip, zmp_geometry
+from ismpc_jax import lip, swing, zmp_geometry
 from ismpc_jax._pytree import pytree_dataclass
 from ismpc_jax.config import Config
 from ismpc_jax.qp.problem import Solution, WarmStart
@@ -113,6 +113,10 @@ class Scheme:
         kinematic controller tracks, while ``MpcState.lip`` stays its primary mass.
         """
         return self.com(cfg, state.lip), state.lip[:, 1], state.lip[:, 2]
+
+    def swing_foot(self, cfg: Config, gait, plan, t: Array) -> Array:
+        """Swing foot pose (4,) (x, y, z, θ) [m, rad] at t: ``swing.swing_foot`` with apex gait.step_height above the floor."""
+        return swing.swing_foot(gait, plan, t, cfg.gait.step_height)[0]
 
     def com(self, cfg: Config, state: Array) -> Array:
         """CoM position (3,) p_c = (x_c, y_c, z̄_c) [m] of a LIP state (axes, 3)."""

@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from ismpc_jax import constraints, lip, zmp_geometry
+from ismpc_jax import constraints, lip, swing, zmp_geometry
 from ismpc_jax._pytree import pytree_dataclass, replace
 from ismpc_jax.config import Config, ConfigError
 from ismpc_jax.qp import structured
@@ -31,7 +31,7 @@ from ismpc_jax.schemes.base import QpParts, Scheme, reference_velocities, shifte
 from ismpc_jax.schemes.registry import register
 from ismpc_jax.timeline import Timeline
 
-__all__ = ["VerticalData", "IsMpc3d", "check", "given_footsteps", "footstep_heights", "support_heights",
+__all__ = ["VerticalData", "IsMpc3d", "check", "given_footsteps", "footstep_heights", "swing_apexes", "swing_ends", "support_heights",
            "height_centers", "reduced_half_size", "min_com_height"]
 
 
@@ -50,6 +50,11 @@ def check(cfg: Config) -> None:
     if cfg.robust.compensation == "observer":
         raise ConfigError("robust.compensation = 'observer': not available with the 3-D IS-MPC (terrain.enabled): "
                           "its observer has no model of gravity on z; use 'none' or 'known'")
+    n_a = np.shape(cfg.terrain.swing_apexes)[-1]
+    if n_a and (cfg.footsteps.mode != "given" or n_a != np.shape(cfg.footsteps.x)[-1]):
+        raise ConfigError(f"terrain.swing_apexes has {n_a} entries: needs footsteps.mode = 'given' (got "
+                          f"{cfg.footsteps.mode!r}) and one entry per footsteps.x entry "
+                          f"({np.shape(cfg.footsteps.x)[-1]}), or none")
     n_h = np.shape(cfg.terrain.footstep_heights)[-1]
     if n_h:
         if cfg.footsteps.mode != "given":
@@ -85,6 +90,34 @@ def support_heights(cfg: Config, gait, count: int) -> Array:
     return z.at[0].set(jnp.where(gait.support_side == 0, midpoint, z[0]))
 
 
+def swing_apexes(cfg: Config) -> Array | None:
+    """Apex h (N,) [m] of the swing onto each given footstep (``terrain.swing_apexes``), or None (gait.step_height)."""
+    if cfg.footsteps.mode != "given" or not np.shape(cfg.terrain.swing_apexes)[-1]:
+        return None
+    return jnp.asarray(cfg.terrain.swing_apexes)
+
+
+def swing_ends(cfg: Config, gait) -> tuple[Array, Array, Array, Array]:
+    """The swing of the current support p_0 (given entry k = step_count): z_f [m] of its origin (entry k − 1) and of
+    its target p_1 (entry k + 1), its apex h [m] (entry k + 1's, else gait.step_height), and whether entry k + 1
+    exists (beyond the last entry nothing swings: the robot stands)."""
+    dtype = gait.support.dtype
+    k = gait.step_count
+    heights, apexes = footstep_heights(cfg), swing_apexes(cfg)
+    n = np.shape(cfg.footsteps.x)[-1] if cfg.footsteps.mode == "given" else None
+    if heights is None:
+        z_origin = z_target = jnp.zeros((), dtype)
+    else:
+        h = heights.astype(dtype)
+        z_origin, z_target = h[jnp.clip(k - 1, 0, h.shape[0] - 1)], h[jnp.clip(k + 1, 0, h.shape[0] - 1)]
+    if apexes is None:
+        apex = jnp.asarray(cfg.gait.step_height, dtype)
+    else:
+        apex = apexes.astype(dtype)[jnp.clip(k + 1, 0, apexes.shape[0] - 1)]
+    moving = jnp.asarray(True) if n is None else (k + 1 <= n - 1)
+    return z_origin, z_target, apex, moving
+
+
 def height_centers(tl: Timeline, heights: Array) -> Array:
     """Centre z (N,) [m] of the box (8.1) at the timeline's samples: z_f of p_j, sliding to z_f of p_{j+1} in double support."""
     nxt = jnp.clip(tl.index + 1, 0, heights.shape[0] - 1)
@@ -103,8 +136,9 @@ def reduced_half_size(cfg: Config, half: Array) -> Array:
     return jnp.maximum(half * (1 - ratio) - ratio * cfg.terrain.com_displacement, 0.0)
 
 
-def given_footsteps(cfg: Config, footsteps, count=None) -> Config:
-    """``cfg`` walking the footsteps (N, 4) of rows (x, y, z, θ): footsteps.mode = "given" and terrain.footstep_heights.
+def given_footsteps(cfg: Config, footsteps, count=None, apex=None) -> Config:
+    """``cfg`` walking the footsteps (N, 4) of rows (x, y, z, θ): footsteps.mode = "given" and terrain.footstep_heights;
+    with ``apex`` (N,) [m], the planner's swing apexes, terrain.swing_apexes (else it is emptied: gait.step_height).
 
     Entry 0 is the foot that swings first, entry 1 the first support foot (``gait.first_support``
     names its side), as the planner returns them; with ``count``, rows ≥ count repeat row count − 1.
@@ -115,10 +149,15 @@ def given_footsteps(cfg: Config, footsteps, count=None) -> Config:
     if f.ndim != 2 or f.shape[-1] != 4 or f.shape[0] < 2:
         raise ConfigError(f"footsteps of shape {f.shape}: must be (N, 4) rows (x, y, z, θ) with N >= 2 "
                           "(the two initial feet first)")
+    if apex is not None and xp.shape(apex) != (f.shape[0],):
+        raise ConfigError(f"apex of shape {xp.shape(apex)}: must be ({f.shape[0]},), one per footstep")
     if count is not None:
-        f = f[xp.minimum(xp.arange(f.shape[0]), xp.asarray(count) - 1)]
+        slots = xp.minimum(xp.arange(f.shape[0]), xp.asarray(count) - 1)
+        f = f[slots]
+        apex = None if apex is None else xp.where(xp.arange(f.shape[0]) < xp.asarray(count), xp.asarray(apex), 0.0)
     steps = dataclasses.replace(cfg.footsteps, mode="given", x=f[:, 0], y=f[:, 1], theta=f[:, 3])
-    terrain = dataclasses.replace(cfg.terrain, footstep_heights=f[:, 2])
+    apexes = np.zeros(0) if apex is None else xp.asarray(apex)
+    terrain = dataclasses.replace(cfg.terrain, footstep_heights=f[:, 2], swing_apexes=apexes)
     return dataclasses.replace(cfg, footsteps=steps, terrain=terrain)
 
 
@@ -197,6 +236,11 @@ class IsMpc3d(Scheme):
         z0 = jnp.zeros((), xy.dtype) if h is None else ((h[0] + h[min(1, h.shape[0] - 1)]) / 2).astype(xy.dtype)
         com_z = z0 + jnp.asarray(cfg.robot.com_height, xy.dtype)  # g/η²: z̈_c = 0 at z_c − z_z = g/η² (3.21)
         return jnp.concatenate([xy, jnp.stack([com_z, jnp.zeros_like(z0), z0])[None]], axis=0)
+
+    def swing_foot(self, cfg: Config, gait, plan, t: Array) -> Array:
+        """Swing foot (4,) (x, y, z, θ) at t on the planner's polynomial from z_f of its origin to z_f of p_1 with the
+        plan's apex (``swing_ends``, ``swing.terrain_swing_foot``): the trajectory R3 checked."""
+        return swing.terrain_swing_foot(gait, plan, t, *swing_ends(cfg, gait))[0]
 
     def com(self, cfg: Config, state: Array) -> Array:
         """CoM position (3,) p_c = (x_c, y_c, z_c) [m]."""
