@@ -43,6 +43,14 @@ def _concrete_float(section: str, name: str, value: Any) -> float:
     return float(arr.reshape(()))
 
 
+def _step_lengths(value: Any) -> tuple[float, ...]:
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except Exception as exc:  # a tracer
+        raise ValueError(f"terrain.planner_step_lengths: must be concrete numbers to build PlannerSettings, got {value!r}") from exc
+    return tuple(float(v) for v in arr)
+
+
 @pytree_dataclass
 class PlannerSettings:
     """Algorithm 1's parameters. Lengths [m], angles [rad]; shape-setting fields are static.
@@ -136,7 +144,8 @@ class PlannerSettings:
             foot_width=get("robot", "foot_width", r.foot_width),
             catalogue=default_catalogue(get("gait", "coronal_distance", g.coronal_distance),
                                         get("gait", "kinematic_box_y", g.kinematic_box_y),
-                                        get("gait", "max_step_rotation", g.max_step_rotation)),
+                                        get("gait", "max_step_rotation", g.max_step_rotation),
+                                        _step_lengths(t.planner_step_lengths)),
             max_iterations=int(t.max_iterations),
             first_support=g.first_support,
         )
