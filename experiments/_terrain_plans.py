@@ -49,25 +49,34 @@ def check(data, settings) -> list[str]:
                       settings.foot_width, settings.max_height_step, data["origin"], data["size"])
 
 
-def closed_loop(world, data, lines, com_height_tolerance: float = 0.03) -> list[str]:
-    """Walk the plan with the 3-D IS-MPC (configs/hrp4_stairs.toml's gait and MPC); failures of: feasible throughout,
-    the ZMP inside (8.1) (within 2 mm: the solver's tolerance in float32), the CoM height within
-    ``com_height_tolerance`` [m] of the patch under it plus z̄_c. Appends a line of measured margins to ``lines``."""
+def walk(data):
+    """Walk the plan with the 3-D IS-MPC (configs/hrp4_stairs.toml's gait and MPC) under jit.
+
+    Returns (the walk's config, its ``terrain_walk.box_records``, the margins of ``terrain_walk.walk_margins``, wall s).
+    """
     import jax
 
     from ismpc_jax import config, ismpc, terrain_walk
 
     cfg = config.load(Path(__file__).resolve().parent.parent / "configs" / "hrp4_stairs.toml")
-    walk = terrain_walk.walk_config(cfg, data["footsteps"], data["is_left"], len(data["footsteps"]))
+    walk_cfg = terrain_walk.walk_config(cfg, data["footsteps"], data["is_left"], len(data["footsteps"]), data["apex"])
     t0 = time.perf_counter()
-    records = jax.jit(lambda c: ismpc.rollout(c, reduce=terrain_walk.box_records(c)).records)(walk)
+    records = jax.jit(lambda c: ismpc.rollout(c, reduce=terrain_walk.box_records(c)).records)(walk_cfg)
+    records = jax.block_until_ready(records)
+    return walk_cfg, records, terrain_walk.walk_margins(walk_cfg, records), time.perf_counter() - t0
+
+
+def closed_loop(world, data, lines, com_height_tolerance: float = 0.03, walked=None) -> list[str]:
+    """Failures of the plan's walk (``walk``; or ``walked``, its result): feasible throughout, the ZMP inside (8.1)
+    (within 2 mm: the solver's tolerance in float32), the CoM height within ``com_height_tolerance`` [m] of the
+    patch under it plus z̄_c. Appends a line of measured margins to ``lines``."""
+    walk_cfg, records, m, wall = walk(data) if walked is None else walked
     failed = np.asarray(records.output.failed)
-    m = terrain_walk.walk_margins(walk, records)
     outcome = ("feasible throughout" if not failed.any() else
                f"FAILED at t = {float(np.asarray(records.output.time)[np.argmax(failed)]):.2f} s")
-    lines.append(f"{world}: closed loop {walk.simulation.duration:g} s, {outcome}; "
+    lines.append(f"{world}: closed loop {walk_cfg.simulation.duration:g} s, {outcome}; "
                  f"ZMP beyond (8.1) by at most {m['zmp_xy'] * 1e3:+.2f} mm (x, y), {m['zmp_z'] * 1e3:+.2f} mm (z); "
-                 f"max |z_c − z_f − z̄_c| {m['com_height'] * 1e3:.1f} mm ({time.perf_counter() - t0:.1f} s)")
+                 f"max |z_c − z_f − z̄_c| {m['com_height'] * 1e3:.1f} mm ({wall:.1f} s)")
     out = [f"{world}: the closed loop fails"] if failed.any() else []
     out += [f"{world}: the ZMP leaves (8.1)"] if max(m["zmp_xy"], m["zmp_z"]) > 2e-3 else []
     return out + ([f"{world}: the CoM height leaves the patches by {m['com_height']:.3f} m"]
@@ -85,8 +94,11 @@ def describe(name, data, info) -> str:
             f"(compile {info['compile_s']:.1f} s, run {info['run_s']:.1f} s)")
 
 
-def run_worlds(argv, doc: str, name: str, draw, extra_checks, figsize) -> None:
-    """Plan both worlds, check R1–R3 and ``extra_checks(world, data, settings, lines)`` (failures), draw, save, exit."""
+def run_worlds(argv, doc: str, name: str, draw, extra_checks, figsize, columns: int = 1) -> None:
+    """Plan both worlds, check R1–R3 and ``extra_checks(world, data, settings, lines)`` (failures), draw, save, exit.
+
+    One row of ``columns`` axes per world; ``draw(fig, ax, world, data, settings)`` gets the row's axis (its array
+    when columns > 1). ``extra_checks`` may add arrays to ``data``: they are drawn and saved with the plan."""
     import _common
 
     args = _common.parse_args(doc.splitlines()[0], "float32", argv)
@@ -101,7 +113,8 @@ def run_worlds(argv, doc: str, name: str, draw, extra_checks, figsize) -> None:
     out = _common.results_dir(args.out, name)
     cfg = config.preset("hrp4")
     _common.write_config(out / "config.toml", cfg)
-    fig, axes = plt.subplots(2, 1, figsize=figsize)
+    fig, axes = plt.subplots(2, columns, figsize=figsize, squeeze=False)
+    axes = [row[0] if columns == 1 else row for row in axes]
     lines, failures, runs = [], [], {}
     for ax, (world, make) in zip(axes, SCENARIOS.items()):
         data, settings, info = solve(make(), cfg)
