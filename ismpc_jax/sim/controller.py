@@ -11,7 +11,10 @@ Between two MPC samples t_k and t_k + period the references are evaluated at any
 :func:`joint_targets` turns them into joint targets with the whole-body IK (closed-form legs plus a few
 warm-started fixed-point iterations on the pelvis, so that the true CoM, not the pelvis, follows p_c*).
 On a tilted floor (``mjx.slope_mode = "floor"``) footsteps are projected onto the plane and the soles
-are rotated to it. One instance per call; vmap at the top.
+are rotated to it. On a world of stairs (the 3-D IS-MPC, Ch. 8; ``Tick.terrain`` set) the CoM height is the
+3-D LIP's z_c (3.21) integrated like x and y, the soles stand at their footsteps' heights z_f and the swing
+foot follows the planner's polynomial between them with its apex (``swing.terrain_swing_pose``, the path R3
+checked). One instance per call; vmap at the top.
 """
 
 from __future__ import annotations
@@ -26,10 +29,10 @@ from ismpc_jax.footsteps import GaitState, Plan
 from ismpc_jax.ismpc import MpcState, StepOutput
 from ismpc_jax.sim import ik
 from ismpc_jax.sim.model import LegGeometry
-from ismpc_jax.swing import swing_pose
+from ismpc_jax.swing import swing_pose, terrain_swing_pose
 from ismpc_jax.timeline import wrap_angle
 
-__all__ = ["Floor", "flat_floor", "tilted_floor", "Tick", "References", "tick", "references", "joint_targets",
+__all__ = ["Floor", "flat_floor", "tilted_floor", "TerrainTick", "Tick", "References", "tick", "references", "joint_targets",
            "commanded_motion"]
 
 
@@ -57,12 +60,28 @@ def tilted_floor(slope: Array, direction: Array) -> Floor:
 
 
 @pytree_dataclass
+class TerrainTick:
+    """What the controller needs on a world of stairs (Ch. 8) for one MPC step: heights [m] of the soles and the swing."""
+
+    gravity: Array  # () g [m/s²] of the 3-D LIP's z row (3.21)
+    com_offset: Array  # () CoM-height error the IK tracks on top of z_c [m] (mjx.com_height_error)
+    support: Array  # () z_f of the support sole (while p_0 is the initial midpoint: the first support foot's)
+    origin: Array  # () z_f where the swing foot stands now
+    target: Array  # () z_f of p_1, where it lands
+    apex: Array  # () the swing's apex h above the higher end [m]
+    moving: Array  # () bool: there is a footstep to swing to (beyond the last one the robot stands)
+    standing: Array  # () bool: the last footstep has landed and supports; the feet stay at ``stance``
+    stance: Array  # (2, 4) the final left and right soles (x, y, z, θ): the last two footsteps
+    stance_side: Array  # () +1 when the last footstep is the left foot's, −1 the right's
+
+
+@pytree_dataclass
 class Tick:
     """What the controller keeps from one MPC step at t_k to interpolate the references until t_k + period."""
 
     time: Array  # () t_k [s]
-    lip: Array  # (2, 3) the MPC's initial state (x_c, ẋ_c, x_z) per axis, as it solved from it
-    zmp_velocity: Array  # (2,) the applied input ẋ_z^k (0 after a failure)
+    lip: Array  # (axes, 3) the MPC's initial state (x_c, ẋ_c, x_z) per axis, as it solved from it (axes 3: z too)
+    zmp_velocity: Array  # (axes,) the applied input ẋ_z^k (0 after a failure)
     failed: Array  # () bool: the MPC has failed; the CoM reference holds still
     gait: GaitState  # gait state at t_k
     next_footstep: Array  # (3,) p_1, the swing foot's target
@@ -71,12 +90,14 @@ class Tick:
     eta: Array  # () η [1/s]
     com_height: Array  # () the height the IK tracks [m] (z̄_c plus any CoM-height model error)
     step_height: Array  # () swing apex [m]
+    terrain: TerrainTick | None = None  # on a world of stairs (the 3-D IS-MPC); None: the floor
 
 
-def tick(state: MpcState, out: StepOutput, plan: Plan, eta: Array, com_height: Array, step_height: Array) -> Tick:
+def tick(state: MpcState, out: StepOutput, plan: Plan, eta: Array, com_height: Array, step_height: Array,
+         terrain: TerrainTick | None = None) -> Tick:
     """The :class:`Tick` of an MPC step from its input ``state`` and its outputs ``out``, ``plan``."""
     return Tick(out.time, state.lip, out.zmp_velocity, out.failed, state.gait, out.next_footstep, plan.ds_start[0], plan.ds_end[0],
-                eta, com_height, step_height)
+                eta, com_height, step_height, terrain)
 
 
 @pytree_dataclass
@@ -91,6 +112,7 @@ class References:
     support_side: Array  # () +1 left, −1 right in single support; 0 during the initial double support
     double_support: Array  # () bool
     transfer: Array  # () fraction [0, 1] of the current double support elapsed (0 in single support)
+    plane: Array = 0.0  # () height [m] of the plane the ZMP is taken on: the stance sole's (sliding in double support)
 
 
 def _feet(gait: GaitState, target: Array, ds_start: Array, t: Array, height: Array) -> tuple[Array, Array, Array]:
@@ -111,20 +133,64 @@ def _feet(gait: GaitState, target: Array, ds_start: Array, t: Array, height: Arr
     return jnp.stack([left, right]), lifts, resting
 
 
+def _terrain_feet(gait: GaitState, target: Array, ds_start: Array, t: Array, th: TerrainTick) -> tuple[Array, Array, Array]:
+    """Sole positions (2, 3) (left, right) at their footsteps' heights, sole yaws (2,), and whether both rest, at t."""
+    dtype = gait.swing_origin.dtype
+    lift = lambda pose, z: jnp.concatenate([pose[:2], jnp.asarray(z, dtype)[None], pose[2:]])  # noqa: E731  (x, y, z, θ)
+    origin, landing = lift(gait.swing_origin, th.origin), lift(target, th.target)
+    swing, _ = terrain_swing_pose(origin, landing, th.apex, gait.step_start, ds_start, t)
+    resting = gait.support_side == 0
+    swing = jnp.where(resting | ~th.moving, origin, swing)
+    support = lift(gait.support, th.support)
+    first = lift(gait.first_foot, th.support)  # while p_0 is the initial midpoint, th.support is the first foot's
+    left_first = gait.first_side > 0
+    init_left = jnp.where(left_first, first, origin)
+    init_right = jnp.where(left_first, origin, first)
+    walk_left = jnp.where(gait.support_side > 0, support, swing)
+    walk_right = jnp.where(gait.support_side > 0, swing, support)
+    feet = jnp.stack([jnp.where(resting, init_left, walk_left), jnp.where(resting, init_right, walk_right)])
+    return feet[:, :3], feet[:, 3], resting
+
+
 def references(k: Tick, t: Array, floor: Floor) -> References:
     """Controller references at time t ∈ [t_k, t_k + period] (extrapolated a little beyond for a lead)."""
     tau = t - k.time
-    state = jax.vmap(lambda s, u: lip.step(s, u, k.eta, tau))(k.lip, k.zmp_velocity)  # (2, 3)
-    state = jnp.where(k.failed, k.lip, state)
-    feet, lifts, resting = _feet(k.gait, k.next_footstep, k.ds_start, t, k.step_height)
-    soles = jnp.concatenate([feet[:, :2], (floor.height(feet[:, :2]) + lifts)[:, None]], axis=1)
-    com = jnp.concatenate([state[:, 0], (k.com_height + floor.height(state[:, 0]))[None]])
-    yaws = feet[:, 2]
-    torso = yaws[0] + 0.5 * wrap_angle(yaws[1] - yaws[0])
-    double = resting | (t >= k.ds_start)
-    side = jnp.where(resting, 0.0, k.gait.support_side)
+    planar = k.lip[:2]  # (2, 3); a 3-D LIP's z row is integrated below by (3.21)
+    state = jax.vmap(lambda s, u: lip.step(s, u, k.eta, tau))(planar, k.zmp_velocity[:2])
+    state = jnp.where(k.failed, planar, state)
+    double_after = t >= k.ds_start
     transfer = jnp.clip((t - k.ds_start) / jnp.maximum(k.ds_end - k.ds_start, 1e-9), 0.0, 1.0)
-    return References(com, state[:, 2], soles, yaws, torso, side, double, transfer)
+    if k.terrain is None:
+        feet, lifts, resting = _feet(k.gait, k.next_footstep, k.ds_start, t, k.step_height)
+        soles = jnp.concatenate([feet[:, :2], (floor.height(feet[:, :2]) + lifts)[:, None]], axis=1)
+        com = jnp.concatenate([state[:, 0], (k.com_height + floor.height(state[:, 0]))[None]])
+        yaws = feet[:, 2]
+        plane = jnp.zeros_like(tau)
+    else:
+        th = k.terrain
+        soles, yaws, resting = _terrain_feet(k.gait, k.next_footstep, k.ds_start, t, th)
+        # once the last footstep supports, the plan repeats it with alternating sides (footsteps.plan): the feet
+        # stay on the last two footsteps, the last one supporting (the MPC's ZMP box stays on it)
+        soles = jnp.where(th.standing, th.stance[:, :3], soles)
+        yaws = jnp.where(th.standing, th.stance[:, 3], yaws)
+        vertical = lip.vertical_step(k.lip[2], k.zmp_velocity[2], k.eta, tau, th.gravity)  # (3.21)
+        z_c = jnp.where(k.failed, k.lip[2, 0], vertical[0])
+        com = jnp.concatenate([state[:, 0], (z_c + th.com_offset)[None]])
+        # the ZMP's plane: the stance sole's, sliding to the landing sole's over the double support like (8.1)'s
+        # centre (from the two initial feet's mean to the first support foot's in the initial double support)
+        start = jnp.where(resting, (th.origin + th.support) / 2, th.support)
+        end = jnp.where(resting | ~th.moving, th.support, th.target)
+        plane = start + (end - start) * jnp.where(double_after, transfer, 0.0)
+    torso = yaws[0] + 0.5 * wrap_angle(yaws[1] - yaws[0])
+    double = resting | double_after
+    side = jnp.where(resting, 0.0, k.gait.support_side)
+    if k.terrain is not None:  # standing on the last footstep: its single support, on its plane
+        th = k.terrain
+        double = double & ~th.standing
+        side = jnp.where(th.standing, th.stance_side, side)
+        transfer = jnp.where(th.standing, 0.0, transfer)
+        plane = jnp.where(th.standing, jnp.where(th.stance_side > 0, th.stance[0, 2], th.stance[1, 2]), plane)
+    return References(com, state[:, 2], soles, yaws, torso, side, double, transfer, plane)
 
 
 def joint_targets(geometry: LegGeometry, ref: References, floor: Floor, pelvis: Array | None, iterations: int) -> ik.Posture:

@@ -38,20 +38,24 @@ def free_joint_wrench(m: mjx.Model, data: mjx.Data, qpos: Array, qvel: Array, qa
     return d.qfrc_bias[0:3], root @ d.qfrc_bias[3:6]
 
 
-def plane_zmp(force: Array, torque: Array, point: Array, normal: Array) -> Array:
-    """ZMP (3,) [m] on the plane n·x = 0 of a floor wrench (force, torque about ``point``), world frame.
+def plane_zmp(force: Array, torque: Array, point: Array, normal: Array, offset: Array = 0.0) -> Array:
+    """ZMP (3,) [m] on the plane n·x = offset of a floor wrench (force, torque about ``point``), world frame.
 
-    z = n × M_O / (F·n) with M_O = τ + p × F the moment about the origin: the moment about z is then parallel
-    to n (Sardain and Bessonnet's definition), and n·z = 0. Zeros when F·n <= ``MIN_NORMAL_FORCE``.
+    z = c n + n × M_c / (F·n) with M_c = τ + (p − c n) × F the moment about c n, c = ``offset``: the moment about
+    z is then parallel to n (Sardain and Bessonnet's definition), and n·z = c. Zeros when F·n <= ``MIN_NORMAL_FORCE``.
+    A raised patch of a world of stairs is the plane z = z_f (n = e_z, c = z_f).
     """
-    moment = torque + jnp.cross(point, force)
+    base = jnp.asarray(offset, force.dtype) * normal
+    moment = torque + jnp.cross(point - base, force)
     normal_force = force @ normal
     ok = normal_force > MIN_NORMAL_FORCE
-    z = jnp.cross(normal, moment) / jnp.where(ok, normal_force, 1.0)
+    z = base + jnp.cross(normal, moment) / jnp.where(ok, normal_force, 1.0)
     return jnp.where(ok, z, 0.0)
 
 
-def ideal_zmp(m: mjx.Model, data: mjx.Data, qpos: Array, qvel: Array, qacc: Array, normal: Array) -> Array:
-    """Multibody ZMP (3,) [m] of the motion (qpos, qvel, qacc) on the floor plane with unit normal ``normal`` (3,)."""
+def ideal_zmp(m: mjx.Model, data: mjx.Data, qpos: Array, qvel: Array, qacc: Array, normal: Array,
+              offset: Array = 0.0) -> Array:
+    """Multibody ZMP (3,) [m] of the motion (qpos, qvel, qacc) on the plane n·x = ``offset`` [m] with unit normal
+    ``normal`` (3,): the floor (offset 0), or the stance sole's patch on a world of stairs."""
     force, torque = free_joint_wrench(m, data, qpos, qvel, qacc)
-    return plane_zmp(force, torque, qpos[0:3], normal)
+    return plane_zmp(force, torque, qpos[0:3], normal, offset)

@@ -23,11 +23,13 @@ a test checks they are current. Nothing is written at import.
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
 from ismpc_jax.config import preset
 
-__all__ = ["LEG_LINKS", "LEG_JOINTS", "ARM_LINKS", "ARM_JOINTS", "JOINT_AXES", "SIDES", "BipedSpec", "SPECS", "spec", "mjcf", "asset_path", "write_assets"]
+__all__ = ["LEG_LINKS", "LEG_JOINTS", "ARM_LINKS", "ARM_JOINTS", "JOINT_AXES", "SIDES", "BipedSpec", "SPECS", "spec", "mjcf", "terrain_boxes",
+           "asset_path", "write_assets"]
 
 SIDES = ("left", "right")
 # bodies of one leg, root to tip, and the joint that moves each (same order: joint i moves link i)
@@ -259,9 +261,41 @@ def _chain(side: str, links, joints, body: dict) -> list[str]:
     return lines
 
 
-def mjcf(name: str) -> str:
-    """MJCF text of the robot ``name`` ("nao" or "hrp4"); sizes from the preset of the same name."""
+def terrain_boxes(boxes) -> list[tuple[float, float, float, float, float]]:
+    """Rows [x_min, y_min, x_max, y_max, top] [m] of a ``[terrain]`` box list, checked for the MJX scene: finite,
+    of positive size and with top > 0 (each box stands on the floor plane z = 0; a ditch cannot be built on it)."""
+    rows = []
+    for i, row in enumerate(boxes):
+        row = tuple(float(v) for v in row)
+        if len(row) != 5 or not all(math.isfinite(v) for v in row):
+            raise ValueError(f"terrain.boxes[{i}] = {list(row)}: must be 5 finite numbers [x_min, y_min, x_max, y_max, top]")
+        if row[2] <= row[0] or row[3] <= row[1]:
+            raise ValueError(f"terrain.boxes[{i}] = {list(row)}: must have x_max > x_min and y_max > y_min")
+        if row[4] <= 0:
+            raise ValueError(f"terrain.boxes[{i}] = {list(row)}: top = {row[4]:g} must be > 0 in the MJX scene "
+                             "(its boxes stand on the floor plane z = 0)")
+        rows.append(row)
+    return rows
+
+
+def _box_geoms(boxes) -> list[str]:
+    """Static box geoms terrain_<i>, from the floor plane z = 0 up to each row's top."""
+    out = []
+    for i, (x0, y0, x1, y1, top) in enumerate(boxes):
+        centre, half = ((x0 + x1) / 2, (y0 + y1) / 2, top / 2), ((x1 - x0) / 2, (y1 - y0) / 2, top / 2)
+        out.append(f'    <geom name="terrain_{i}" type="box" pos="{_vec(centre)}" size="{_vec(half)}" rgba="0.6 0.6 0.65 1"/>')
+    return out
+
+
+def mjcf(name: str, boxes=None) -> str:
+    """MJCF text of the robot ``name`` ("nao" or "hrp4"); sizes from the preset of the same name.
+
+    ``boxes``: rows [x_min, y_min, x_max, y_max, top] [m] of a world of stairs (``[terrain] boxes``, the planner's
+    map, Sect. 8.1) built as static box geoms on the floor, each sole colliding with them as with the floor, and
+    the sole contact sensors matching any geom the sole touches. None (default): the flat floor of the shipped files.
+    """
     s = spec(name)
+    boxes = None if boxes is None else terrain_boxes(boxes)
     robot, gait = preset(name).robot, preset(name).gait
     mass, foot_length, foot_width = float(robot.mass), float(robot.foot_length), float(robot.foot_width)
     hip_y = float(gait.coronal_distance) / 2
@@ -300,6 +334,7 @@ def mjcf(name: str) -> str:
         "  </default>",
         "  <worldbody>",
         '    <geom name="floor" type="plane" size="0 0 0.05" rgba="0.85 0.85 0.85 1"/>',
+        *(_box_geoms(boxes) if boxes else []),
         '    <light pos="0 0 3" dir="0 0 -1" directional="true"/>',
         f'    <body name="pelvis" pos="0 0 {standing:.6g}">',
         '      <freejoint name="root"/>',
@@ -312,9 +347,11 @@ def mjcf(name: str) -> str:
     for side, sign in zip(SIDES, (1.0, -1.0)):
         out += _arm(s, side, sign)
     out += ["    </body>", "  </worldbody>", "  <contact>"]
+    grounds = ["floor"] + [f"terrain_{i}" for i in range(len(boxes or []))]
     for side in SIDES:
-        out.append(f'    <pair geom1="{side}_foot" geom2="floor" condim="3" friction="{s.friction:.6g} {s.friction:.6g} 0.005 0.0001 0.0001" '
-                   f'solref="{s.contact_timeconst:.6g} 1"/>')
+        for ground in grounds:
+            out.append(f'    <pair geom1="{side}_foot" geom2="{ground}" condim="3" friction="{s.friction:.6g} {s.friction:.6g} 0.005 0.0001 0.0001" '
+                       f'solref="{s.contact_timeconst:.6g} 1"/>')
     out += ["  </contact>", "  <actuator>"]
     for side in SIDES:
         for joint in LEG_JOINTS:
@@ -327,7 +364,9 @@ def mjcf(name: str) -> str:
     out += ["  </actuator>", "  <sensor>", '    <subtreecom name="com" body="pelvis"/>']
     for side in SIDES:
         # up to 4 sole corners; "found" masks empty slots, force[0] is the normal force, pos is world
-        out.append(f'    <contact name="{side}_sole_contact" geom1="{side}_foot" geom2="floor" data="found force pos" reduce="mindist" num="4"/>')
+        # on stairs: any geom the sole touches (the floor or a box), so the CoP is measured on every patch
+        other = "" if boxes else ' geom2="floor"'
+        out.append(f'    <contact name="{side}_sole_contact" geom1="{side}_foot"{other} data="found force pos" reduce="mindist" num="4"/>')
     out += ["  </sensor>", "  <custom>", f'    <numeric name="arm_posture" data="{_vec(arm_posture(name))}"/>', "  </custom>",
             "</mujoco>", ""]
     return "\n".join(out)

@@ -149,8 +149,10 @@ def validate(cfg: Config, opts: Mjx) -> None:
                           f"(substeps = period / timestep); e.g. {', '.join(f'{v:.6g}' for v in fits)}")
     if cfg.robot.name not in model.ROBOTS:
         raise ConfigError(f"robot.name = {cfg.robot.name!r}: no MJX model; valid: {', '.join(model.ROBOTS)}")
-    if cfg.terrain.enabled:
-        raise ConfigError("terrain.enabled = true: the MJX rollout has a planar floor only")
+    if cfg.terrain.enabled and np.any(np.asarray(opts.slope) != 0):
+        # a world of stairs (rollout.scene_robot: the [terrain] boxes on the floor) stands on a level floor
+        raise ConfigError(f"mjx.slope = {np.asarray(opts.slope).tolist()}: with terrain.enabled = true the boxes "
+                          "stand on a level floor; use slope = 0")
     if cfg.two_mass.enabled:
         raise ConfigError("two_mass.enabled = true: not supported by the MJX rollout")
 

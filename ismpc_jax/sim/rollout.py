@@ -43,8 +43,8 @@ from ismpc_jax.sim import controller, dynamics, feedforward, measure, model, var
 from ismpc_jax.sim.model import LegGeometry, SensorLayout
 from ismpc_jax.sim.options import Mjx, substeps, validate
 
-__all__ = ["FELL", "MPC_FAILED", "IK_UNREACHABLE", "TORQUE_SATURATED", "STATUS_BITS", "Robot", "robot", "from_mj_model", "instance_model", "disturbance_force", "Stats", "Summary", "Record",
-           "Rollout", "rollout", "simulate", "step_schedule", "push_time", "to_numpy"]
+__all__ = ["FELL", "MPC_FAILED", "IK_UNREACHABLE", "TORQUE_SATURATED", "STATUS_BITS", "Robot", "robot", "scene_robot", "from_mj_model", "instance_model", "disturbance_force", "Stats", "Summary", "Record",
+           "Rollout", "rollout", "simulate", "step_schedule", "push_time", "to_numpy", "terrain_reference"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,6 +91,22 @@ def robot(name: str) -> Robot:
     if name not in model.ROBOTS:
         raise ValueError(f"unknown robot {name!r}; valid: {', '.join(model.ROBOTS)}")
     return _load(name, bool(jax.config.jax_enable_x64))
+
+
+@functools.lru_cache(maxsize=8)
+def _load_scene(name: str, boxes: tuple, x64: bool) -> Robot:
+    from ismpc_jax.sim import mjcf
+
+    return from_mj_model(mujoco.MjModel.from_xml_string(mjcf.mjcf(name, boxes)), name)
+
+
+def scene_robot(name: str, boxes) -> Robot:
+    """Robot ``name`` in a world of stairs: ``boxes`` (k, 5) rows [x_min, y_min, x_max, y_max, top] [m] (the
+    ``[terrain]`` boxes, the planner's map) as box geoms on the floor (``mjcf.mjcf(name, boxes)``); cached."""
+    if name not in model.ROBOTS:
+        raise ValueError(f"unknown robot {name!r}; valid: {', '.join(model.ROBOTS)}")
+    rows = tuple(tuple(float(v) for v in row) for row in np.asarray(boxes, float).reshape(-1, 5))
+    return _load_scene(name, rows, bool(jax.config.jax_enable_x64))
 
 
 def instance_model(rb: Robot, opts: Mjx) -> mjx.Model:
@@ -263,6 +279,29 @@ INITIAL_DEPTH = 1e-4  # [m], below the static contact penetration of both robots
 _FEEDBACK_COLUMNS = {"none": (0.0, 0.0, 0.0), "com": (1.0, 1.0, 0.0), "com_zmp": (1.0, 1.0, 1.0)}
 
 
+def terrain_reference(cfg: Config, gait: footsteps.GaitState, com_offset) -> controller.TerrainTick:
+    """The controller's heights on a world of stairs at a gait state: the given footsteps' z_f and apexes (Ch. 8)."""
+    from ismpc_jax.schemes import vertical
+
+    z_origin, z_target, apex, moving = vertical.swing_ends(cfg, gait)
+    dtype = z_origin.dtype
+    z_support = vertical.support_heights(cfg, gait, 2)
+    # while p_0 is the initial midpoint, the first support foot (p_1) is the sole that supports
+    support = jnp.where(gait.support_side == 0, z_support[1], z_support[0])
+    # the final stance: the last two given footsteps (entry j is the first support foot's side for odd j)
+    seq = footsteps.given_sequence(cfg).astype(dtype)  # (N, 3) x, y, θ
+    heights = vertical.footstep_heights(cfg)
+    n = seq.shape[0]
+    z = jnp.zeros(n, dtype) if heights is None else heights.astype(dtype)
+    last = jnp.concatenate([seq[n - 1, :2], z[n - 1:n], seq[n - 1, 2:]])
+    before = jnp.concatenate([seq[n - 2, :2], z[n - 2:n - 1], seq[n - 2, 2:]])
+    last_side = gait.first_side * (1.0 if (n - 1) % 2 == 1 else -1.0)
+    stance = jnp.where(last_side > 0, jnp.stack([last, before]), jnp.stack([before, last]))
+    standing = (gait.support_side != 0) & (gait.step_count >= n - 1)
+    return controller.TerrainTick(jnp.asarray(cfg.robot.gravity, dtype), jnp.asarray(com_offset, dtype), support,
+                                  z_origin, z_target, apex, moving, standing, stance, last_side.astype(dtype))
+
+
 def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Rollout:
     """One coupled IS-MPC + IK + MJX rollout (traceable: jit it, vmap it over ``opts`` and/or ``cfg``).
 
@@ -300,9 +339,14 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
     # standing on both initial feet, CoM at its initial position: the IK's cold start
     state0 = ismpc.initial_state(cfg)
     gait0 = state0.gait
-    tick0 = controller.Tick(jnp.zeros((), dtype), state0.lip, jnp.zeros(2, dtype), jnp.asarray(False), gait0,
+    terrain_on = cfg.terrain.enabled  # the 3-D IS-MPC on a world of stairs: heights from the given footsteps
+
+    def terrain_tick(gait):
+        return terrain_reference(cfg, gait, opts.com_height_error) if terrain_on else None
+
+    tick0 = controller.Tick(jnp.zeros((), dtype), state0.lip, jnp.zeros(state0.lip.shape[0], dtype), jnp.asarray(False), gait0,
                             gait0.first_foot, jnp.asarray(jnp.inf, dtype), jnp.asarray(jnp.inf, dtype), eta, height,
-                            cfg.gait.step_height)
+                            cfg.gait.step_height, terrain_tick(gait0))
     ref0 = controller.references(tick0, jnp.zeros((), dtype), floor)
     # soles a little into the floor, so that every corner contact is active from the first step; at exactly
     # zero depth the contact's activation is decided by rounding, and batched and single runs part ways
@@ -322,8 +366,10 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
     def period_step(c: _Carry, k: Array):
         t_k = k.astype(dtype) * period
         # at t_0 nothing has been measured yet (the robot stands at the MPC's initial state)
-        measured = jnp.where(k == 0, c.mpc.lip, _measured_lip(rb, m, c.data, c.mpc.lip))
-        state = replace(c.mpc, lip=c.mpc.lip + columns * (measured - c.mpc.lip))
+        planar = c.mpc.lip[:2]  # x, y: what is measured (a 3-D LIP's z row is not)
+        measured = jnp.where(k == 0, planar, _measured_lip(rb, m, c.data, planar))
+        # x and y rows (a 3-D LIP's z row has no measurement: it runs on its own model)
+        state = replace(c.mpc, lip=c.mpc.lip.at[:2].add(columns * (measured - c.mpc.lip[:2])))
         # "known": the true w of the force and the gravity slope; "observer": mpc_step's observer supplies ŵ
         w_known = known_disturbance(t_k) if compensation == "known" else None
         # a fallen instance skips its QP (the batch does not wait on it) and keeps its MPC state
@@ -333,7 +379,7 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
         nxt = replace(nxt, lip=jnp.where(nxt.failed, nxt.lip, out.prediction),
                       failed=jnp.where(c.fallen, state.failed, nxt.failed),
                       failed_step=jnp.where(c.fallen, state.failed_step, nxt.failed_step))
-        tk = controller.tick(state, out, plan, eta, height, cfg.gait.step_height)
+        tk = controller.tick(state, out, plan, eta, height, cfg.gait.step_height, terrain_tick(state.gait))
 
         def substep(s, i):
             data, pelvis, fallen, fall_time, stats = s
@@ -351,7 +397,7 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
                                                    ref.support_side, ref.double_support, ref.transfer)
                 ctrl = feedforward.servo_targets(motion[0][7:], motion[1][6:], tau, kp, kv)
             if opts.ideal_zmp:
-                ideal = dynamics.ideal_zmp(m, data, *motion, floor.rotation[:, 2])
+                ideal = dynamics.ideal_zmp(m, data, *motion, floor.rotation[:, 2], ref.plane)
             force = disturbance_force(opts, t)
             xfrc = jnp.zeros_like(data.xfrc_applied).at[ids.pelvis, :3].set(force)
             data = mjx.step(m, data.replace(ctrl=ctrl.astype(dtype), xfrc_applied=xfrc))
@@ -465,7 +511,12 @@ def simulate(cfg: Config, opts: Mjx, steps: int | None = None) -> Rollout:
     """Validate, compile and run one instance (eager entry point)."""
     ismpc.validate(cfg)
     validate(cfg, opts)
-    rb = robot(cfg.robot.name)
+    if cfg.terrain.enabled:  # the 3-D IS-MPC on its world of stairs: the [terrain] boxes in the scene
+        from ismpc_jax.terrain_walk import world_from_config
+
+        rb = scene_robot(cfg.robot.name, world_from_config(cfg).boxes)
+    else:
+        rb = robot(cfg.robot.name)
     return _jitted(steps)(rb, cfg, opts)
 
 
