@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ismpc_jax.planner.checker import terrain_height
-from ismpc_jax.planner.plots import FOOT_COLOURS, sole_corners
+from ismpc_jax.planner.plots import top_view
 
 __all__ = ["walk_record", "walk_top_view", "walk_side_view"]
 
@@ -25,24 +25,10 @@ def walk_record(records, com_height: float) -> dict:
 
 def walk_top_view(ax, plan: dict, walk: dict, settings, title: str):
     """Map heights, the footsteps, the CoM and ZMP (x, y) traces and the goal disc, seen from above."""
-    from matplotlib.patches import Circle, Polygon
-
-    lo, hi = plan["origin"], plan["origin"] + plan["size"]
-    image = ax.imshow(plan["heights"].T, origin="lower", extent=(lo[0], hi[0], lo[1], hi[1]), cmap="Greys",
-                      vmin=min(-0.3, plan["heights"].min()), vmax=max(0.4, plan["heights"].max()))
-    for pose, left in zip(plan["footsteps"], plan["is_left"]):
-        ax.add_patch(Polygon(sole_corners(pose, settings.foot_length, settings.foot_width), closed=True, fill=False,
-                             edgecolor=FOOT_COLOURS[bool(left)], lw=0.8))
+    image = top_view(ax, plan, settings, title, tree=False)
     ax.plot(walk["zmp"][:, 0], walk["zmp"][:, 1], color="tab:red", lw=0.8, label="ZMP")
     ax.plot(walk["com"][:, 0], walk["com"][:, 1], color="tab:blue", lw=1.2, label="CoM")
-    ax.add_patch(Circle(plan["goal"], settings.goal_radius, fill=False, edgecolor="green", lw=1.5))
-    ax.set_aspect("equal")
-    ax.set_xlim(lo[0], hi[0])
-    ax.set_ylim(lo[1], hi[1])
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
     ax.legend(loc="upper left", fontsize=7)
-    ax.set_title(title)
     return image
 
 

@@ -35,15 +35,15 @@ def sole_corners(pose, length, width):
     return pose[:2] + local @ np.array([[c, s], [-s, c]])
 
 
-def top_view(ax, data, settings, title):
-    """Map heights, tree (midpoints and edges), footsteps and goal disc, seen from above."""
+def top_view(ax, data, settings, title, tree: bool = True):
+    """Map heights, tree (midpoints and edges; ``tree`` False: none), footsteps and goal disc, seen from above."""
     from matplotlib.patches import Circle, Polygon
 
     lo, hi = data["origin"], data["origin"] + data["size"]
     image = ax.imshow(data["heights"].T, origin="lower", extent=(lo[0], hi[0], lo[1], hi[1]), cmap="Greys",
                       vmin=min(-0.3, data["heights"].min()), vmax=max(0.4, data["heights"].max()))
     mid = 0.5 * (data["tree_support"][:, :2] + data["tree_swing"][:, :2])
-    for v, p in enumerate(data["tree_parent"]):
+    for v, p in enumerate(data["tree_parent"] if tree else ()):
         if p >= 0:
             ax.plot(*np.stack([mid[p], mid[v]]).T, color="tab:orange", lw=0.3, alpha=0.5)
     for pose, left in zip(data["footsteps"], data["is_left"]):
