@@ -37,7 +37,8 @@ def walk_side_view(ax, plan: dict, walk: dict, title: str) -> None:
     swing sole."""
     t = walk["time"]
     under = terrain_height(plan["boxes"], walk["com"][:, :2])
-    ax.fill_between(t, np.minimum(under, 0.0), under, color="0.85", step="mid", label="terrain under the CoM")
+    bottom = min(0.0, float(under.min())) - 0.02  # fill from below the lowest patch walked over (a ditch is < 0)
+    ax.fill_between(t, bottom, under, color="0.85", step="mid", label="terrain under the CoM")
     ax.plot(t, walk["height_center"], color="k", lw=1.0, label="z_f (centre of (8.1))")
     ax.plot(t, walk["zmp"][:, 2], color="tab:red", lw=1.0, label="z_z")
     ax.plot(t, walk["com"][:, 2] - walk["com_height"], color="tab:blue", lw=1.2, label="z_c − z̄_c")
