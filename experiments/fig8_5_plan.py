@@ -3,8 +3,8 @@
 It draws what the planner hands the controller: the footstep heights and each swing's polynomial with its
 chosen apex, over the boxes projected on x–z. Config: the hrp4 preset for planning; 16 seeds per world in one
 vmapped call, the lowest solved seed drawn. The closed loop walks that plan with configs/hrp4_stairs.toml's gait
-and MPC (η 3.6, T_s 0.8 s, d̃ 0.08 m, d_zz 0.03 m, δ 0.1 s) on the LIP (no humanoid model; the figure's CoM and ZMP
-traces are not drawn).
+and MPC (η 3.6, T_s 0.8 s, d̃ 0.08 m, d_zz 0.03 m, δ 0.1 s) on the LIP (no humanoid model; its CoM and ZMP
+traces are drawn by fig8_5_walk.py).
 
 Checks (exit 1 otherwise): each world has a plan meeting R1–R3 by the independent checker; stairs: the swing
 over the bar has an apex above the bar (> 0.03 m above the ground); each plan's closed loop is feasible
