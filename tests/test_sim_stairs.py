@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from ismpc_jax import config
+from ismpc_jax.planner.checker import check_plan
 from ismpc_jax.qp.problem import Status
 from ismpc_jax.sim import dynamics, mjcf, options, rollout
 from ismpc_jax.terrain_walk import walk_config
@@ -20,7 +21,16 @@ BOX = [0.4, -0.75, 1.5, 0.75, RISE]  # a low box ahead of the feet, its edge 0.2
 FOOTSTEPS = np.array([[0.0, -0.09, 0.0, 0.0], [0.0, 0.09, 0.0, 0.0], [0.15, -0.09, 0.0, 0.0], [0.28, 0.09, 0.0, 0.0],
                       [0.55, -0.09, RISE, 0.0], [0.55, 0.09, RISE, 0.0]])
 IS_LEFT = np.array([False, True, False, True, False, True])
-APEX = np.array([0.0, 0.0, 0.04, 0.04, 0.04, 0.04])
+# swing apexes: R3 needs 0.08 m for the left foot's step onto the box (its toe passes the edge early in the swing,
+# checked below); 0.10 m leaves 2 cm for the inner loop's tracking
+APEX = np.array([0.0, 0.0, 0.10, 0.10, 0.10, 0.10])
+
+
+def test_the_footsteps_meet_r1_r3():
+    foot = config.preset("hrp4").robot
+    args = (6, float(foot.foot_length), float(foot.foot_width), 0.08, np.array([-0.5, -0.75]), np.array([3.0, 1.5]))
+    assert check_plan(np.array([BOX]), FOOTSTEPS, APEX, *args) == []
+    assert check_plan(np.array([BOX]), FOOTSTEPS, np.minimum(APEX, 0.06), *args) != []  # a lower swing hits the edge
 
 
 def test_scene_boxes_collide_with_the_soles_and_bad_boxes_are_refused():
