@@ -208,3 +208,16 @@ def test_ditch_scenario_by_construction_and_a_plan():
         last_low = len(z) - 1 - np.argmax(np.isclose(z[::-1], -0.12))
         left = steps[last_low:][np.isclose(z[last_low:], -0.06)]
         assert len(left) and np.all(left[:, 1] < 0)  # out through the right step
+
+
+def test_a_tree_that_fills_at_i_max_is_max_iter_not_tree_full():
+    wall = np.array([[1.0, -0.8, 1.4, 0.8, 0.5]])  # the goal is unreachable: the tree only grows
+    emap = ElevationMap.from_boxes(wall, ORIGIN, SIZE, 0.02)
+    s = PlannerSettings(max_iterations=14, capacity=12, goal_radius=0.4)
+    r = jax.jit(jax.vmap(lambda k: plan(emap, START, GOAL, s, k)))(jax.random.split(jax.random.key(5), 16))
+    iterations, size, status = (np.asarray(a) for a in (r.iterations, r.tree.size, r.status))
+    early = (size == 12) & (iterations < 14)  # the capacity filled before i_max
+    at_limit = (size == 12) & (iterations == 14)  # it filled at the i_max-th iteration: i_max stopped it as well
+    assert early.any() and at_limit.any() and (size < 12).any()  # all three cases among these keys
+    assert np.all(status[early] == PlannerStatus.TREE_FULL)
+    assert np.all(status[~early] == PlannerStatus.MAX_ITER)
