@@ -557,7 +557,7 @@ class Terrain(_Section):
 
 @pytree_dataclass
 class TwoMass(_Section):
-    """Two-mass model (Ch. 9): IS-MPC on a primary mass at robot.com_height and the swing leg, plan's footsteps."""
+    """Two-mass model (Ch. 9): IS-MPC on a primary mass at robot.com_height and the swing leg (fixed or placed footsteps)."""
 
     section = "two_mass"
     enabled: bool = _static(False, boolean, "use the two-mass model")
@@ -663,13 +663,11 @@ class Config:
         return max(0.0, t_bar * (alpha + v_bar) / shortest_allowed - alpha)
 
     def _check_two_mass(self) -> None:
-        """The two-mass scheme runs with the plan's footsteps and IS-MPC's cost; its parabola must keep z̈_m + g > 0."""
+        """The two-mass scheme is planar IS-MPC (fixed or placed footsteps); its parabola must keep z̈_m + g > 0."""
         tm = self.two_mass
         if not tm.enabled:
             return
         for name, value, bad, why in (
-                ("footstep_placement.automatic", self.footstep_placement.automatic, True,
-                 "automatic footstep placement is not implemented for the two-mass scheme"),
                 ("terrain.enabled", self.terrain.enabled, True, "the two-mass scheme is planar"),
                 ("mpc.scheme", self.mpc.scheme, "standard", "the two-mass scheme is IS-MPC (mpc.scheme = 'ismpc')")):
             if value == bad:

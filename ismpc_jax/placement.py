@@ -67,7 +67,8 @@ def fixed_slots(plan: Plan, virtual: Array, t: Array, M: int, tolerance: float =
 
 def build(cfg: Config, plan: Plan, tl: Timeline, zmp: Array, weights: Array, stability_rhs: Array, rho: Array,
           t: Array, previous: Array, goal_heading: Array | None = None, shrink: Array | None = None,
-          offset: Array | None = None, tolerance: float = 1e-9) -> PlacementQP:
+          offset: Array | None = None, tolerance: float = 1e-9, centre_weights: Array | None = None,
+          half_scale: Array | None = None) -> PlacementQP:
     """Assemble the automatic-placement QP at t_k.
 
     Args:
@@ -79,6 +80,11 @@ def build(cfg: Config, plan: Plan, tl: Timeline, zmp: Array, weights: Array, sta
         shrink: (C, 2) ZMP restriction (Ch. 7), or None.
         offset: (C, 2) world-frame offset of the box centres (``zmp_geometry.ZmpBox.offset``), or None.
         tolerance: [s] of the touchdown test (``timeline.switch_tolerance`` in the closed loop).
+        centre_weights: (C, M) weights of slots 1…M in the centres of the constrained boxes, where the
+            centre is another affine function of the footsteps than (5.12)'s (the two-mass scheme of
+            Ch. 9: ``schemes.two_mass_placement``); then ``tl.center[1:C+1]`` + ``offset`` must be its
+            value at the candidates. None: ``footstep_weights``.
+        half_scale: (C,) factor on the box half sizes before ``shrink`` is subtracted, or None (1).
     """
     fp, g, mpc = cfg.footstep_placement, cfg.gait, cfg.mpc
     C, delta, M = mpc.control_samples, mpc.sampling_time, fp.max_moving
@@ -98,9 +104,13 @@ def build(cfg: Config, plan: Plan, tl: Timeline, zmp: Array, weights: Array, sta
         angles = jnp.full((C,), theta0, dtype)
     else:
         angles = tl.angle[1:C + 1]
+    if half_scale is not None:
+        half = half * half_scale[:, None]
     if shrink is not None:
         half = jnp.maximum(half - shrink, 0.0)
     W, w0 = footstep_weights(tl, C, M)
+    if centre_weights is not None:
+        W = centre_weights.astype(W.dtype)
     fixed = fixed_slots(plan, virtual, t, M, tolerance)
     # a fixed slot keeps the foot where it stands: the candidate (the first support foot) while p_0 is the
     # initial midpoint, else the landing spot chosen at the previous step. Fixed slots are eliminated:

@@ -1,7 +1,8 @@
 """IS-MPC QP with a few extra decision variables (automatic footstep placement, Ch. 6).
 
 Variables x = (u, v): u the ZMP velocities handled by a ``ZmpOperator`` (shared eigenbasis
-factor), v a handful of footstep variables (positions, optionally orientations). Rows:
+factor; or a ``DenseCostZmpOperator``, whose dense cost block the two-mass scheme of Ch. 9 needs),
+v a handful of footstep variables (positions, optionally orientations). Rows:
 
   * ZMP rows: those of the base operator minus the footstep part, R_iᵀ(L_i U − W_i V_f) in scaled
     units, where W (C, M) holds the weights of the footsteps in the box centre of sample i
@@ -24,7 +25,7 @@ from jax import Array
 
 from ismpc_jax._pytree import pytree_dataclass, replace, static_field
 from ismpc_jax.qp.problem import full_precision
-from ismpc_jax.qp.structured import ZmpOperator, _cumsum, _rcumsum
+from ismpc_jax.qp.structured import DenseCostZmpOperator, ZmpOperator, _cumsum, _rcumsum
 
 __all__ = ["BorderedZmpOperator", "bordered_operator"]
 
@@ -33,7 +34,7 @@ __all__ = ["BorderedZmpOperator", "bordered_operator"]
 class BorderedZmpOperator:
     """Scaled operator for x = (u (kC,), v (n_v,)); see the module docstring."""
 
-    base: ZmpOperator
+    base: ZmpOperator  # or a DenseCostZmpOperator (a dense cost block: the two-mass scheme with placement, Ch. 9)
     W: Array  # (C, M) scaled footstep weights in the ZMP box centres
     extra: Array  # (m_e, n_v) scaled rows on v
     cost_v: Array  # (n_v,) diagonal of the scaled cost on v
@@ -150,20 +151,26 @@ def _factor(op: BorderedZmpOperator) -> BorderedZmpOperator:
     """Z = K_uu⁻¹ K_uv and the Schur complement's inverse, for the current ρ.
 
     K_uu is the same for x and y and K_uv = −ρ Lᵀ W on each axis, so one (C, M) block Z serves
-    both; it is applied in the base operator's eigenbasis, K_uu⁻¹ = V diag(d) Vᵀ minus the
-    stability row's rank-one term.
+    both; for a ``ZmpOperator`` base it is applied in the base operator's eigenbasis, K_uu⁻¹ =
+    V diag(d) Vᵀ minus the stability row's rank-one term; any other base (``DenseCostZmpOperator``)
+    solves its M columns with its own ``kkt_solve``.
     """
     base, M = op.base, op.M
     rho = base.step
     K_uv1 = -rho * _rcumsum(op.W.T).T  # (C, M): −ρ Lᵀ W
-    d = base._diag()[0]  # (C,) identical rows for x and y
-    T = d[:, None] * (base.V.T @ K_uv1)
-    if base.stability:
-        rho_eq = rho * base.rho_eq_scale
-        dv = d * base.weights_v[0]
-        gamma = rho_eq / (1.0 + rho_eq * jnp.sum(dv * base.weights_v[0]))
-        T = T - gamma * dv[:, None] * (dv @ (base.V.T @ K_uv1))[None, :]
-    Z = base.V @ T  # (C, M)
+    if isinstance(base, ZmpOperator):
+        d = base._diag()[0]  # (C,) identical rows for x and y
+        T = d[:, None] * (base.V.T @ K_uv1)
+        if base.stability:
+            rho_eq = rho * base.rho_eq_scale
+            dv = d * base.weights_v[0]
+            gamma = rho_eq / (1.0 + rho_eq * jnp.sum(dv * base.weights_v[0]))
+            T = T - gamma * dv[:, None] * (dv @ (base.V.T @ K_uv1))[None, :]
+        Z = base.V @ T  # (C, M)
+    else:
+        # any other base (a dense cost block, the two-mass scheme of Ch. 9): M solves with its K_uu on the x axis
+        pad = jnp.zeros(((base.k - 1) * base.C,), K_uv1.dtype)
+        Z = jax.vmap(lambda col: base.kkt_solve(jnp.concatenate([col, pad]))[: base.C], in_axes=1, out_axes=1)(K_uv1)
     K_vv = jnp.diag(op.cost_v + op.sigma) + rho * (op.extra.T * op.rho_extra[None, :]) @ op.extra
     block = rho * (op.W.T @ op.W) - K_uv1.T @ Z  # the footstep block of K_vv − K_vu Z, per axis
     S = K_vv.at[:M, :M].add(block).at[M:2 * M, M:2 * M].add(block)
@@ -172,7 +179,7 @@ def _factor(op: BorderedZmpOperator) -> BorderedZmpOperator:
 
 
 @full_precision
-def bordered_operator(base: ZmpOperator, W: Array, extra: Array, cost_v: Array, M: int, D_v: Array, E_extra: Array,
+def bordered_operator(base: ZmpOperator | DenseCostZmpOperator, W: Array, extra: Array, cost_v: Array, M: int, D_v: Array, E_extra: Array,
                       rho_extra: Array) -> BorderedZmpOperator:
     """Assemble and factor (all arguments in scaled units; see the module docstring)."""
     n_v = extra.shape[1]

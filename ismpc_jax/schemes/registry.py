@@ -35,7 +35,8 @@ def get(name: str):
 
 def scheme_name(cfg: Config, override: str | None = None) -> str:
     """The scheme a config runs: ``override`` if given; "ismpc3d" on uneven ground (``terrain.enabled``);
-    "two_mass" with two_mass.enabled; "placement" with automatic footstep placement; else mpc.scheme."""
+    "two_mass" with two_mass.enabled ("two_mass_placement" with automatic footstep placement too); "placement"
+    with automatic footstep placement; else mpc.scheme."""
     if override is not None:
         return override
     if cfg.terrain.enabled:
@@ -48,5 +49,5 @@ def scheme_name(cfg: Config, override: str | None = None) -> str:
                               "(the 3-D scheme of Sect. 8.2 is IS-MPC)")
         return "ismpc3d"
     if cfg.two_mass.enabled:
-        return "two_mass"
+        return "two_mass_placement" if cfg.footstep_placement.automatic else "two_mass"
     return "placement" if cfg.footstep_placement.automatic else cfg.mpc.scheme

@@ -34,7 +34,8 @@ from ismpc_jax.schemes.registry import register
 from ismpc_jax.schemes.standard import velocity_map, velocity_response
 from ismpc_jax.timeline import Timeline, switch_tolerance
 
-__all__ = ["TwoMassData", "Secondary", "TwoMass", "secondary_trajectory", "velocity_input_map", "primary_box"]
+__all__ = ["TwoMassData", "Secondary", "TwoMass", "secondary_trajectory", "secondary_zmp_map", "velocity_input_map",
+           "primary_box"]
 
 
 @pytree_dataclass
@@ -99,6 +100,42 @@ def secondary_trajectory(cfg: Config, gait: footsteps.GaitState, plan: footsteps
     g = cfg.robot.gravity
     mu = two_mass.mass_ratio(cfg.two_mass.secondary_mass_fraction)
     return Secondary(pos, vel, acc, two_mass.secondary_zmp(pos, acc, g), two_mass.zmp_weight(mu, acc[:, 2], g))
+
+
+def secondary_zmp_map(cfg: Config, gait: footsteps.GaitState, plan: footsteps.Plan, tl: Timeline) -> tuple[Array, Array]:
+    """x_{z,m} = S p + k at the timeline's samples, affine in the plan's footstep positions p = plan.pose[:, :2] (F, 2).
+
+    Returns S (N, F) and k (N, 2) [m]. In single support (9.1) and (3.25) give x_{z,m} = o(1 − a) + x a with
+    a = p(τ) − z_m p̈(τ)/((g + z̈_m) t_ss²), o the swing origin and x its target (the weights of (9.1), not of
+    (9.3) as printed: docs/errata.md#eq-9-3): the height z_m(t) is the known parabola (9.2), so a depends on
+    the timing only. In double support x_m slides with the box's fraction s and ẍ_m = 0 (as
+    ``secondary_trajectory``); an origin that is the gait's swing origin (not a plan slot) goes into k.
+    """
+    F = plan.pose.shape[0]
+    j = tl.index
+    nxt, prev = jnp.clip(j + 1, 0, F - 1), jnp.clip(j - 1, 0, F - 1)
+    virtual = gait.support_side == 0
+    from_gait = (j == 0) | ((j == 1) & virtual)
+    start = jnp.where(j == 0, gait.step_start, plan.ds_end[prev])
+    single = plan.ds_start[j] - start
+    lands = jnp.isfinite(single)
+    # a from the unit step origin 0 → target 1: x_{z,m} − o = (x − o) a on each axis
+    dtype = plan.pose.dtype
+    unit_origin, unit_target = jnp.zeros((j.shape[0], 2), dtype), jnp.ones((j.shape[0], 2), dtype)
+    pos, _, acc = jax.vmap(two_mass.swing_position, in_axes=(0, 0, None, 0, 0))(
+        unit_origin, unit_target, cfg.two_mass.swing_apex, jnp.where(lands, single, 1.0),
+        jnp.where(lands, tl.time - start, -1.0))
+    a = two_mass.secondary_zmp(pos, acc, cfg.robot.gravity)[:, 0]
+    slot = jnp.arange(F)
+    onehot = lambda k: (k[:, None] == slot[None, :]).astype(dtype)  # noqa: E731
+    S = a[:, None] * onehot(nxt) + ((1 - a) * ~from_gait)[:, None] * onehot(prev)
+    known = ((1 - a) * from_gait)[:, None] * gait.swing_origin[:2]
+    s = tl.fraction
+    ds = tl.double_support[:, None]
+    S = jnp.where(ds, (1 - s)[:, None] * onehot(nxt) + s[:, None] * onehot(j), S)
+    known = jnp.where(ds, 0.0, known)
+    rest = (virtual & (j == 0))[:, None]  # nothing swings while p_0 is the initial midpoint
+    return jnp.where(rest, 0.0, S), jnp.where(rest, gait.swing_origin[:2], known)
 
 
 def primary_box(box: zmp_geometry.ZmpBox, centre: Array, secondary: Secondary) -> zmp_geometry.ZmpBox:
