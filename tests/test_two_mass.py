@@ -83,10 +83,12 @@ def test_swing_polynomial_boundary_conditions_apex_and_analytic_derivatives():
 
 
 def test_config_selects_the_scheme_and_refuses_what_it_does_not_implement():
+    """Fixed footsteps: two_mass; with automatic placement: two_mass_placement (tests/test_two_mass_placement.py)."""
     cfg = _cfg()
     assert schemes.scheme_name(cfg) == "two_mass"
-    with pytest.raises(ConfigError, match="automatic footstep placement is not implemented"):
-        config.override(cfg, {"footstep_placement.automatic": True})
+    assert schemes.scheme_name(config.override(cfg, {"footstep_placement.automatic": True})) == "two_mass_placement"
+    with pytest.raises(ConfigError, match="terrain.enabled"):
+        config.override(cfg, {"terrain.enabled": True})
     with pytest.raises(ConfigError, match="mpc.scheme"):
         config.override(cfg, {"mpc.scheme": "standard"})
     with pytest.raises(ConfigError, match=r"two_mass.secondary_mass_fraction = 1.0: must be in \[0, 1\)"):

@@ -11,9 +11,9 @@ anticipative tail anticipates the primary ZMP, the box centres moved by that off
 Σ (ẋ_{z,M})² + k_v (ẋ_M − v)² per axis (Sect. 9.2), halved: ½ Uᵀ(I + k_v GᵀG)U + k_v (Φ s − v)ᵀ G U.
 
 Where the secondary mass is outside single support (the thesis is silent; docs/deviations.md):
-during double support from p_j to p_{j+1} it slides on the ground from the landed foot p_{j+1}
-to the foot p_j that lifts next, with the box's fraction s of (5.12), so that x_m, and the
-whole-body CoM (3.28), stay continuous; while p_0 is the initial midpoint it rests on the foot
+during double support from p_j to p_{j+1} it moves on the ground from the landed foot p_{j+1}
+to the foot p_j that lifts next by the quintic of (9.1) over the double support, so that x_m, and
+the whole-body CoM (3.28), stay twice differentiable (a kinematic controller can realize them); while p_0 is the initial midpoint it rests on the foot
 that swings first. The step outputs report the whole-body CoM (3.28), its velocity and the total
 ZMP (3.32); the primary mass is ``MpcState.lip``.
 """
@@ -34,8 +34,8 @@ from ismpc_jax.schemes.registry import register
 from ismpc_jax.schemes.standard import velocity_map, velocity_response
 from ismpc_jax.timeline import Timeline, switch_tolerance
 
-__all__ = ["TwoMassData", "Secondary", "TwoMass", "secondary_trajectory", "secondary_zmp_map", "velocity_input_map",
-           "primary_box"]
+__all__ = ["TwoMassData", "Secondary", "TwoMass", "BodyTick", "secondary_trajectory", "secondary_zmp_map",
+           "velocity_input_map", "primary_box", "body_tick", "secondary_at", "body_references"]
 
 
 @pytree_dataclass
@@ -82,19 +82,20 @@ def secondary_trajectory(cfg: Config, gait: footsteps.GaitState, plan: footsteps
     pos, vel, acc = jax.vmap(two_mass.swing_position, in_axes=(0, 0, None, 0, 0))(
         origin, plan.pose[nxt, :2], cfg.two_mass.swing_apex, jnp.where(lands, single, 1.0),
         jnp.where(lands, tl.time - start, -1.0))
-    # double support from p_j to p_{j+1}: slide from the landed foot to the one that lifts next, as the box (5.12)
-    s = tl.fraction[:, None]
-    span = jnp.where(tl.double_support, plan.ds_end[j] - plan.ds_start[j], 1.0)  # finite where it is used
-    slide = (1 - s) * plan.pose[nxt, :2] + s * plan.pose[j, :2]
-    slide_velocity = (plan.pose[j, :2] - plan.pose[nxt, :2]) / (span + cfg.mpc.sampling_time)[:, None]
-    zero = jnp.zeros_like(tl.time)[:, None]
+    # double support from p_j to p_{j+1}: from the landed foot to the one that lifts next by the quintic of (9.1)
+    # over the double support (on the ground), so that x_m, and the whole-body CoM (3.28), stay twice differentiable
     ds = tl.double_support[:, None]
-    pos = jnp.where(ds, jnp.concatenate([slide, zero], -1), pos)
-    vel = jnp.where(ds, jnp.concatenate([slide_velocity, zero], -1), vel)
-    acc = jnp.where(ds, 0.0, acc)
+    span = jnp.where(tl.double_support, plan.ds_end[j] - plan.ds_start[j], 1.0)  # finite where it is used
+    elapsed = jnp.where(tl.double_support, tl.time - plan.ds_start[j], -1.0)
+    slide, slide_velocity, slide_acceleration = jax.vmap(two_mass.swing_position, in_axes=(0, 0, None, 0, 0))(
+        plan.pose[nxt, :2], plan.pose[j, :2], 0.0, span, elapsed)
+    pos = jnp.where(ds, slide, pos)
+    vel = jnp.where(ds, slide_velocity, vel)
+    acc = jnp.where(ds, slide_acceleration, acc)
+    zero = jnp.zeros_like(tl.time)[:, None]
     # nothing swings while p_0 is the initial midpoint: the foot that swings first rests
     rest = (virtual & (j == 0))[:, None]
-    pos = jnp.where(rest, jnp.concatenate([jnp.broadcast_to(gait.swing_origin[:2], slide.shape), zero], -1), pos)
+    pos = jnp.where(rest, jnp.concatenate([jnp.broadcast_to(gait.swing_origin[:2], pos[:, :2].shape), zero], -1), pos)
     vel = jnp.where(rest, 0.0, vel)
     acc = jnp.where(rest, 0.0, acc)
     g = cfg.robot.gravity
@@ -108,8 +109,8 @@ def secondary_zmp_map(cfg: Config, gait: footsteps.GaitState, plan: footsteps.Pl
     Returns S (N, F) and k (N, 2) [m]. In single support (9.1) and (3.25) give x_{z,m} = o(1 − a) + x a with
     a = p(τ) − z_m p̈(τ)/((g + z̈_m) t_ss²), o the swing origin and x its target (the weights of (9.1), not of
     (9.3) as printed: docs/errata.md#eq-9-3): the height z_m(t) is the known parabola (9.2), so a depends on
-    the timing only. In double support x_m slides with the box's fraction s and ẍ_m = 0 (as
-    ``secondary_trajectory``); an origin that is the gait's swing origin (not a plan slot) goes into k.
+    the timing only. In double support x_{z,m} = x_m, the quintic from the landed foot to the one that lifts
+    next (as ``secondary_trajectory``); an origin that is the gait's swing origin (not a plan slot) goes into k.
     """
     F = plan.pose.shape[0]
     j = tl.index
@@ -130,9 +131,12 @@ def secondary_zmp_map(cfg: Config, gait: footsteps.GaitState, plan: footsteps.Pl
     onehot = lambda k: (k[:, None] == slot[None, :]).astype(dtype)  # noqa: E731
     S = a[:, None] * onehot(nxt) + ((1 - a) * ~from_gait)[:, None] * onehot(prev)
     known = ((1 - a) * from_gait)[:, None] * gait.swing_origin[:2]
-    s = tl.fraction
+    # double support: x_{z,m} = x_m (on the ground), the quintic from the landed foot p_{j+1} to p_j
+    span = jnp.where(tl.double_support, plan.ds_end[j] - plan.ds_start[j], 1.0)
+    elapsed = jnp.where(tl.double_support, tl.time - plan.ds_start[j], -1.0)
+    b = jax.vmap(two_mass.swing_position, in_axes=(0, 0, None, 0, 0))(unit_origin, unit_target, 0.0, span, elapsed)[0][:, 0]
     ds = tl.double_support[:, None]
-    S = jnp.where(ds, (1 - s)[:, None] * onehot(nxt) + s[:, None] * onehot(j), S)
+    S = jnp.where(ds, (1 - b)[:, None] * onehot(nxt) + b[:, None] * onehot(j), S)
     known = jnp.where(ds, 0.0, known)
     rest = (virtual & (j == 0))[:, None]  # nothing swings while p_0 is the initial midpoint
     return jnp.where(rest, 0.0, S), jnp.where(rest, gait.swing_origin[:2], known)
@@ -143,6 +147,62 @@ def primary_box(box: zmp_geometry.ZmpBox, centre: Array, secondary: Secondary) -
     r = secondary.weight[:, None]
     return zmp_geometry.ZmpBox((1 + r) * box.half_size, box.offset + r * (centre - secondary.zmp),
                                (1 + r) * box.restriction)
+
+
+@pytree_dataclass
+class BodyTick:
+    """The secondary mass over one MPC period from t_k (the current support p_0): what a kinematic controller needs
+    to place the whole-body CoM (3.28) and to report the total ZMP (3.32) at any t in it (``body_references``)."""
+
+    mass_ratio: Array  # () m/M
+    apex: Array  # () z_m^max [m]
+    gravity: Array  # () [m/s²]
+    origin: Array  # (2,) the swing foot's origin (the gait's swing origin)
+    target: Array  # (2,) where it lands (p_1)
+    support: Array  # (2,) p_0, the foot that lifts next
+    step_start: Array  # () start of single support [s]
+    ds_start: Array  # () start of double support [s] (+inf: not in this plan)
+    ds_end: Array  # () its end [s]
+    resting: Array  # () bool: p_0 is the initial midpoint (nothing swings)
+
+
+def body_tick(cfg: Config, gait: footsteps.GaitState, target: Array, ds_start: Array, ds_end: Array) -> BodyTick:
+    """The :class:`BodyTick` of an MPC step at t_k: the gait state, the landing point p_1 (2+,) and the double support."""
+    dtype = gait.swing_origin.dtype
+    cast = lambda v: jnp.asarray(v, dtype)  # noqa: E731
+    return BodyTick(two_mass.mass_ratio(cast(cfg.two_mass.secondary_mass_fraction)), cast(cfg.two_mass.swing_apex),
+                    cast(cfg.robot.gravity), gait.swing_origin[:2], cast(target)[:2],
+                    gait.support[:2], cast(gait.step_start), cast(ds_start), cast(ds_end), gait.support_side == 0)
+
+
+def secondary_at(b: BodyTick, t: Array) -> tuple[Array, Array, Array]:
+    """The secondary mass (3,) [m], its velocity and acceleration at t ∈ [t_k, t_k + period], as
+    ``secondary_trajectory`` at sample 0 (single support (9.1)/(9.2), the double support's quintic, at rest)."""
+    single = b.ds_start - b.step_start
+    lands = jnp.isfinite(single)
+    pos, vel, acc = two_mass.swing_position(b.origin, b.target, b.apex, jnp.where(lands, single, 1.0),
+                                            jnp.where(lands, t - b.step_start, -1.0))
+    span = jnp.where(jnp.isfinite(b.ds_end - b.ds_start), b.ds_end - b.ds_start, 1.0)
+    in_ds = lands & (t >= b.ds_start)
+    slide = two_mass.swing_position(b.target, b.support, 0.0, span, jnp.where(in_ds, t - b.ds_start, -1.0))
+    pos, vel, acc = (jnp.where(in_ds, d, s) for d, s in zip(slide, (pos, vel, acc)))
+    zero = jnp.zeros((1,), pos.dtype)
+    rest = jnp.concatenate([b.origin, zero])
+    return jnp.where(b.resting, rest, pos), jnp.where(b.resting, 0.0, vel), jnp.where(b.resting, 0.0, acc)
+
+
+def body_references(b: BodyTick, primary_com: Array, primary_zmp: Array, t: Array) -> tuple[Array, Array]:
+    """(whole-body CoM (3,) [m], total ZMP (2,) [m]) at t from the primary mass's CoM (3,) and ZMP (2,) there.
+
+    Horizontally (3.28) and (3.32). Vertically the primary's height: the point masses' (3.28) height,
+    (1 − f) z_M + f z_m, puts the swing leg's mass on the foot's path, and its parabola (9.2) leaves the ground
+    with a velocity, which no robot's CoM follows (docs/mjx_models.md#two-mass).
+    """
+    pos, _, acc = secondary_at(b, t)
+    xy = two_mass.whole_body_com(primary_com[:2], pos[:2], b.mass_ratio)
+    com = jnp.concatenate([xy, primary_com[2:3]])
+    zmp = two_mass.total_zmp(primary_zmp, two_mass.secondary_zmp(pos, acc, b.gravity), b.mass_ratio, acc[2], b.gravity)
+    return com, zmp
 
 
 class TwoMass(Scheme):

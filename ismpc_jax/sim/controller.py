@@ -24,6 +24,7 @@ from ismpc_jax import lip
 from ismpc_jax._pytree import pytree_dataclass
 from ismpc_jax.footsteps import GaitState, Plan
 from ismpc_jax.ismpc import MpcState, StepOutput
+from ismpc_jax.schemes import two_mass as two_mass_scheme
 from ismpc_jax.sim import ik
 from ismpc_jax.sim.model import LegGeometry
 from ismpc_jax.swing import swing_pose
@@ -71,6 +72,9 @@ class Tick:
     eta: Array  # () η [1/s]
     com_height: Array  # () the height the IK tracks [m] (z̄_c plus any CoM-height model error)
     step_height: Array  # () swing apex [m]
+    # the two-mass scheme's secondary mass (schemes.two_mass.BodyTick): the CoM reference is then the whole-body
+    # CoM (3.28) and the nominal ZMP the total ZMP (3.32); None: the LIP's
+    body: object = None
 
 
 def tick(state: MpcState, out: StepOutput, plan: Plan, eta: Array, com_height: Array, step_height: Array) -> Tick:
@@ -119,12 +123,15 @@ def references(k: Tick, t: Array, floor: Floor) -> References:
     feet, lifts, resting = _feet(k.gait, k.next_footstep, k.ds_start, t, k.step_height)
     soles = jnp.concatenate([feet[:, :2], (floor.height(feet[:, :2]) + lifts)[:, None]], axis=1)
     com = jnp.concatenate([state[:, 0], (k.com_height + floor.height(state[:, 0]))[None]])
+    zmp = state[:, 2]
+    if k.body is not None:
+        com, zmp = two_mass_scheme.body_references(k.body, com, zmp, t)
     yaws = feet[:, 2]
     torso = yaws[0] + 0.5 * wrap_angle(yaws[1] - yaws[0])
     double = resting | (t >= k.ds_start)
     side = jnp.where(resting, 0.0, k.gait.support_side)
     transfer = jnp.clip((t - k.ds_start) / jnp.maximum(k.ds_end - k.ds_start, 1e-9), 0.0, 1.0)
-    return References(com, state[:, 2], soles, yaws, torso, side, double, transfer)
+    return References(com, zmp, soles, yaws, torso, side, double, transfer)
 
 
 def joint_targets(geometry: LegGeometry, ref: References, floor: Floor, pelvis: Array | None, iterations: int) -> ik.Posture:

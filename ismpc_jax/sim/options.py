@@ -151,8 +151,11 @@ def validate(cfg: Config, opts: Mjx) -> None:
         raise ConfigError(f"robot.name = {cfg.robot.name!r}: no MJX model; valid: {', '.join(model.ROBOTS)}")
     if cfg.terrain.enabled:
         raise ConfigError("terrain.enabled = true: the MJX rollout has a planar floor only")
-    if cfg.two_mass.enabled:
-        raise ConfigError("two_mass.enabled = true: not supported by the MJX rollout")
+    if cfg.two_mass.enabled and (opts.feedback != "none" or cfg.robust.compensation == "observer"):
+        # the measured CoM and CoP are the whole body's, not the primary mass's state that the two-mass MPC runs on
+        raise ConfigError(f"two_mass.enabled = true with mjx.feedback = {opts.feedback!r}, robust.compensation = "
+                          f"{cfg.robust.compensation!r}: the MJX rollout runs the two-mass scheme open loop only "
+                          "(feedback = 'none', no observer)")
 
 
 # --------------------------------------------------------------------------------------

@@ -39,6 +39,7 @@ from mujoco import mjx
 from ismpc_jax import config, footsteps, ismpc, lip
 from ismpc_jax._pytree import pytree_dataclass, replace, static_field
 from ismpc_jax.config import Config
+from ismpc_jax.schemes import two_mass as two_mass_scheme
 from ismpc_jax.sim import controller, dynamics, feedforward, measure, model, variations, zmp
 from ismpc_jax.sim.model import LegGeometry, SensorLayout
 from ismpc_jax.sim.options import Mjx, substeps, validate
@@ -303,6 +304,9 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
     tick0 = controller.Tick(jnp.zeros((), dtype), state0.lip, jnp.zeros(2, dtype), jnp.asarray(False), gait0,
                             gait0.first_foot, jnp.asarray(jnp.inf, dtype), jnp.asarray(jnp.inf, dtype), eta, height,
                             cfg.gait.step_height)
+    if cfg.two_mass.enabled:  # the whole-body CoM (3.28) from the start (docs/mjx_models.md#two-mass)
+        inf = jnp.asarray(jnp.inf, dtype)
+        tick0 = replace(tick0, body=two_mass_scheme.body_tick(cfg, gait0, gait0.first_foot, inf, inf))
     ref0 = controller.references(tick0, jnp.zeros((), dtype), floor)
     # soles a little into the floor, so that every corner contact is active from the first step; at exactly
     # zero depth the contact's activation is decided by rounding, and batched and single runs part ways
@@ -334,6 +338,9 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
                       failed=jnp.where(c.fallen, state.failed, nxt.failed),
                       failed_step=jnp.where(c.fallen, state.failed_step, nxt.failed_step))
         tk = controller.tick(state, out, plan, eta, height, cfg.gait.step_height)
+        if cfg.two_mass.enabled:
+            tk = replace(tk, body=two_mass_scheme.body_tick(cfg, state.gait, out.next_footstep, plan.ds_start[0],
+                                                            plan.ds_end[0]))
 
         def substep(s, i):
             data, pelvis, fallen, fall_time, stats = s
