@@ -222,13 +222,16 @@ def _ffwd(op, q, l, u, settings, warm):
 @full_precision
 def _fbwd(res, g: Solution):
     op, l, u, settings, warm, sol = res
-    P, A = op.dense()
+    (P, A), dense_vjp = jax.vjp(lambda o: o.dense(), op)
     dtype = sol.x.dtype
     lc, uc = _clean_bounds(jnp.asarray(l, dtype), jnp.asarray(u, dtype))
-    _, dq, _, dl, du = diff.kkt_vjp(P, A, lc, uc, sol.x, sol.y, sol.z, sol.status, g.x, g.y, g.z,
-                                    settings.diff_regularization)
-    zeros = jax.tree.map(jnp.zeros_like, (op, settings, warm))
-    return (zeros[0], dq, dl, du, zeros[1], zeros[2])
+    dP, dq, dA, dl, du = diff.kkt_vjp(P, A, lc, uc, sol.x, sol.y, sol.z, sol.status, g.x, g.y, g.z,
+                                      settings.diff_regularization)
+    # the operator's cotangent through its dense (P, A): what enters the rows or the cost (e.g. the two-mass
+    # scheme's footstep columns, which depend on the mass fraction) is differentiated too, not only q, l, u
+    (d_op,) = dense_vjp((dP.astype(P.dtype), dA.astype(A.dtype)))
+    zeros = jax.tree.map(jnp.zeros_like, (settings, warm))
+    return (d_op, dq, dl, du, zeros[0], zeros[1])
 
 
 _solve_factored_diff.defvjp(_ffwd, _fbwd)
@@ -236,7 +239,8 @@ _solve_factored_diff.defvjp(_ffwd, _fbwd)
 
 def solve_factored(op: Operator, q: Array, l: Array, u: Array, settings: Settings | None = None,
                    warm_start: WarmStart | tuple | None = None) -> Solution:
-    """Solve with a factor from ``factor`` (or any ``Operator``); differentiable in q, l, u.
+    """Solve with a factor from ``factor`` (or any ``Operator``); differentiable in q, l, u and in the operator's
+    data that its dense (P, A) depends on.
 
     The settings' ρ, σ and scaling must be those the factor was built with; ``factor`` stores them.
     """
