@@ -76,6 +76,24 @@ def verdict(lip: dict, two: dict) -> tuple[bool, str]:
     return ok, why
 
 
+def first_single_support_errors(arrays: dict, run: str) -> tuple[float, float]:
+    """rms (measured CoP − predicted, ideal − predicted) [m] over the first single support, per MPC step (the record).
+
+    The first single support follows the initial double support, where the secondary mass rests: no transfer of
+    the secondary mass between the legs (docs/deviations.md#two-mass-secondary-outside-single-support) has happened.
+    """
+    import numpy as np
+
+    ds = arrays[f"{run}__record_double_support"].astype(bool)
+    single = ~ds & (arrays[f"{run}__record_support_side"] != 0)
+    start = int(np.argmax(single))
+    stop = start + int(np.argmax(~single[start:])) if not single[start:].all() else single.size
+    pred = arrays[f"{run}__record_zmp_reference"][start:stop]
+    rms = lambda e: float(np.sqrt(np.mean(np.sum(e**2, axis=-1))))  # noqa: E731
+    return (rms(arrays[f"{run}__record_zmp"][start:stop, :2] - pred),
+            rms(arrays[f"{run}__record_ideal_zmp"][start:stop, :2] - pred))
+
+
 def figure(arrays: dict, path: Path, title: str) -> None:
     """y component of the measured and predicted ZMP (and the ideal multibody ZMP) over time, one panel per scheme."""
     import matplotlib
@@ -157,11 +175,19 @@ def main(argv=None) -> int:
         l, t = summaries["lip"], summaries["two_mass"]
         print(f"| {label} | {1e3 * l[key + '_ss_rms']:.2f} | {1e3 * t[key + '_ss_rms']:.2f} | "
               f"{1e3 * l[key + '_ds_rms']:.2f} | {1e3 * t[key + '_ds_rms']:.2f} |")
+    first = {run: first_single_support_errors(arrays, run) for run in ("lip", "two_mass")}
+    print(f"| first single support only (per MPC step) | (a) {1e3 * first['lip'][0]:.2f}, (b) {1e3 * first['lip'][1]:.2f} "
+          f"| (a) {1e3 * first['two_mass'][0]:.2f}, (b) {1e3 * first['two_mass'][1]:.2f} | – | – |")
+    for name in summaries:
+        summaries[name]["first_single_support_rms"] = list(first[name])
     if failed:
         print("FAILED (the scheme itself):", "; ".join(failed))
         (out / "summary.json").write_text(json.dumps({"runs": summaries, "failed": failed}, indent=2) + "\n")
         return 1
     ok, why = verdict(summaries["lip"], summaries["two_mass"])
+    drop = 1 - first["two_mass"][0] / first["lip"][0]
+    why += (f"; over the first single support alone (before any transfer of the secondary mass between the legs) "
+            f"{1e3 * first['lip'][0]:.2f} -> {1e3 * first['two_mass'][0]:.2f} mm, a {100 * drop:.1f} % reduction")
     print(("CONFIRMED: " if ok else "NOT CONFIRMED: ") + why)
     (out / "summary.json").write_text(json.dumps({"runs": summaries, "verdict": "CONFIRMED" if ok else "NOT CONFIRMED",
                                                   "reason": why}, indent=2) + "\n")
