@@ -6,6 +6,8 @@ One compile per dtype (the step-by-step loop of a batch, under jit(vmap)), plus 
 gradient's in float64.
 """
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -92,14 +94,16 @@ def test_total_zmp_in_the_box_along_a_closed_loop_under_vmap_and_the_secondary_z
     assert np.max(np.abs(out.next_footstep[:, 0] - out.next_footstep[:, 1])) > 1e-3
 
 
+@functools.partial(jax.jit, static_argnames="name")
 def _qp(cfg, state, name):
-    """The QP of scheme ``name`` at ``state`` with the automatic-placement slots at the plan's footsteps."""
+    """The QP of scheme ``name`` at ``state`` with the automatic-placement slots at the plan's footsteps, dense (P, A)."""
     tol = switch_tolerance(cfg.mpc.sampling_time, cfg.mpc.period)
     plan = footsteps.plan(cfg, state.gait, state.time, tolerance=tol)
     tl = timeline(plan, state.time, cfg.mpc.sampling_time, cfg.mpc.preview_samples, tol)
     M = cfg.footstep_placement.max_moving
     state = replace(state, footsteps=plan.pose[1:M + 1])  # a landed slot stands on the plan's footstep
-    return schemes.get(name).build(cfg, ismpc.prepare(cfg), state, plan, tl, None, tol), plan
+    parts = schemes.get(name).build(cfg, ismpc.prepare(cfg), state, plan, tl, None, tol)
+    return parts, parts.op.dense(), plan
 
 
 def test_pinned_footsteps_give_the_fixed_footstep_qp(loop):
@@ -113,10 +117,8 @@ def test_pinned_footsteps_give_the_fixed_footstep_qp(loop):
     n, m = 2 * C, 2 * C + 2
     for k, states in saved.items():
         state = jax.tree.map(lambda x: x[0], states)
-        afp, plan = _qp(c, state, "two_mass_placement")
-        ref, _ = _qp(fixed, state, "two_mass")
-        P, A = afp.op.dense()
-        P0, A0 = ref.op.dense()
+        afp, (P, A), plan = _qp(c, state, "two_mass_placement")
+        ref, (P0, A0), _ = _qp(fixed, state, "two_mass")
         shift = A[:m, n:] @ placement.variables(c, plan.pose[1:M + 1])  # the footstep columns at the pinned footsteps
         assert np.allclose(P[:n, :n], P0, rtol=1e-12, atol=1e-12), k
         assert np.allclose(A[:m, :n], A0, rtol=1e-12, atol=1e-12), k
