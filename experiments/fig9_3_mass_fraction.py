@@ -164,18 +164,25 @@ def main(argv=None) -> int:
     summary = {"fractions": fractions, **table, "swing_leg_fraction": leg, "foot_equivalent_fraction": foot_equivalent,
                "wall_time_s": wall,
                "fallen": np.asarray(arrays["fallen"]).tolist(), "mpc_failed": np.asarray(arrays["mpc_failed"]).tolist()}
-    if failed:
-        print("FAILED (the scheme itself) at fractions", failed)
+    # the verdict over the instances that walked; a fall or an MPC failure still makes the exit status 1
+    alive = [i for i, f in enumerate(fractions) if f not in failed]
+    if not alive:
+        print("FAILED (the scheme itself) at every fraction")
         (out / "summary.json").write_text(json.dumps({**summary, "failed": failed}, indent=2) + "\n")
         return 1
-    ok, why, best = verdict(fractions, np.asarray(table["zmp_error_ss_rms"]), leg)
-    best_model = float(fractions[int(np.argmin(table["model_error_ss_rms"]))])
-    why += f"; least model error (ideal - total ZMP, single support) at {100 * best_model:.0f} %"
+    kept = [fractions[i] for i in alive]
+    ok, why, best = verdict(kept, np.asarray(table["zmp_error_ss_rms"])[alive], leg)
+    best_model = float(kept[int(np.argmin(np.asarray(table["model_error_ss_rms"])[alive]))])
+    why += (f"; least model error (ideal - total ZMP, single support) at {100 * best_model:.0f} % (the leg's "
+            f"foot-equivalent fraction {100 * foot_equivalent:.1f} %)")
     print(("CONFIRMED: " if ok else "NOT CONFIRMED: ") + why)
     (out / "summary.json").write_text(json.dumps({**summary, "best_fraction": best, "best_model_fraction": best_model,
-                                                  "verdict": "CONFIRMED" if ok else "NOT CONFIRMED", "reason": why},
-                                                 indent=2) + "\n")
+                                                  "failed": failed, "verdict": "CONFIRMED" if ok else "NOT CONFIRMED",
+                                                  "reason": why}, indent=2) + "\n")
     print(f"wrote {out}/")
+    if failed:
+        print("FAILED (the scheme itself) at fractions", failed)
+        return 1
     return 0
 
 
