@@ -27,6 +27,7 @@ from ismpc_jax import lip
 from ismpc_jax._pytree import pytree_dataclass
 from ismpc_jax.footsteps import GaitState, Plan
 from ismpc_jax.ismpc import MpcState, StepOutput
+from ismpc_jax.schemes import two_mass as two_mass_scheme
 from ismpc_jax.sim import ik
 from ismpc_jax.sim.model import LegGeometry
 from ismpc_jax.swing import swing_pose, terrain_swing_pose
@@ -91,6 +92,9 @@ class Tick:
     com_height: Array  # () the height the IK tracks [m] (z̄_c plus any CoM-height model error)
     step_height: Array  # () swing apex [m]
     terrain: TerrainTick | None = None  # on a world of stairs (the 3-D IS-MPC); None: the floor
+    # the two-mass scheme's secondary mass (schemes.two_mass.BodyTick): the CoM reference is then the whole-body
+    # CoM (3.28) and the nominal ZMP the total ZMP (3.32); None: the LIP's
+    body: object = None
 
 
 def tick(state: MpcState, out: StepOutput, plan: Plan, eta: Array, com_height: Array, step_height: Array,
@@ -181,6 +185,9 @@ def references(k: Tick, t: Array, floor: Floor) -> References:
         start = jnp.where(resting, (th.origin + th.support) / 2, th.support)
         end = jnp.where(resting | ~th.moving, th.support, th.target)
         plane = start + (end - start) * jnp.where(double_after, transfer, 0.0)
+    zmp = state[:, 2]
+    if k.body is not None:  # the two-mass scheme: whole-body CoM (3.28), total ZMP (3.32)
+        com, zmp = two_mass_scheme.body_references(k.body, com, zmp, t)
     torso = yaws[0] + 0.5 * wrap_angle(yaws[1] - yaws[0])
     double = resting | double_after
     side = jnp.where(resting, 0.0, k.gait.support_side)
@@ -190,7 +197,7 @@ def references(k: Tick, t: Array, floor: Floor) -> References:
         side = jnp.where(th.standing, th.stance_side, side)
         transfer = jnp.where(th.standing, 0.0, transfer)
         plane = jnp.where(th.standing, jnp.where(th.stance_side > 0, th.stance[0, 2], th.stance[1, 2]), plane)
-    return References(com, state[:, 2], soles, yaws, torso, side, double, transfer, plane)
+    return References(com, zmp, soles, yaws, torso, side, double, transfer, plane)
 
 
 def joint_targets(geometry: LegGeometry, ref: References, floor: Floor, pelvis: Array | None, iterations: int) -> ik.Posture:

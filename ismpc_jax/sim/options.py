@@ -153,8 +153,11 @@ def validate(cfg: Config, opts: Mjx) -> None:
         # a world of stairs (rollout.scene_robot: the [terrain] boxes on the floor) stands on a level floor
         raise ConfigError(f"mjx.slope = {np.asarray(opts.slope).tolist()}: with terrain.enabled = true the boxes "
                           "stand on a level floor; use slope = 0")
-    if cfg.two_mass.enabled:
-        raise ConfigError("two_mass.enabled = true: not supported by the MJX rollout")
+    if cfg.two_mass.enabled and (opts.feedback != "none" or cfg.robust.compensation == "observer"):
+        # the measured CoM and CoP are the whole body's, not the primary mass's state that the two-mass MPC runs on
+        raise ConfigError(f"two_mass.enabled = true with mjx.feedback = {opts.feedback!r}, robust.compensation = "
+                          f"{cfg.robust.compensation!r}: the MJX rollout runs the two-mass scheme open loop only "
+                          "(feedback = 'none', no observer)")
 
 
 # --------------------------------------------------------------------------------------
