@@ -28,6 +28,7 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
+from ismpc_jax.qp import compaction
 from ismpc_jax.qp.settings import Settings
 from ismpc_jax.qp.operators import RHO_MAX, RHO_MIN, Operator
 from ismpc_jax.qp.problem import INFINITY, Status
@@ -129,20 +130,13 @@ def _finite(*arrays) -> Array:
     return jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in arrays]))
 
 
-def run(op: Operator, q: Array, l: Array, u: Array, settings: Settings, x0: Array, z0: Array, y0: Array,
-        status0: Array | None = None) -> tuple[Iterate, Operator]:
-    """Iterate from scaled (x0, z0, y0) until a status is reached; returns the final iterate and operator."""
-    dtype = q.dtype
-    s = settings.resolve(dtype)  # "auto" tolerances for this dtype
+def _loop(op: Operator, q: Array, l: Array, u: Array, s: Settings, it: Iterate, limit) -> tuple[Iterate, Operator]:
+    """Iterate from ``it`` while undecided and below ``limit`` iterations (a traced scalar allowed); ``s`` resolved."""
     k = max(1, min(s.check_every, s.max_iter))
-    zero = jnp.asarray(0.0, dtype)
-    start = jnp.asarray(Status.UNSOLVED, jnp.int32) if status0 is None else status0
-    init = Iterate(x0, jnp.clip(z0, l, u), y0, start, jnp.asarray(0, jnp.int32),
-                   zero, zero, jnp.asarray(1.0, dtype), jnp.asarray(Status.MAX_ITER, jnp.int32))  # residuals: 0 until checked
 
     def cond(carry):
         it, _ = carry
-        return (it.status == Status.UNSOLVED) & (it.iterations < s.max_iter)
+        return (it.status == Status.UNSOLVED) & (it.iterations < limit)
 
     def body(carry):
         it, op_c = carry
@@ -190,7 +184,26 @@ def run(op: Operator, q: Array, l: Array, u: Array, settings: Settings, x0: Arra
             op_c = _adapt_rho(op_c, new, ratio, s, (new.iterations % interval) == 0)
         return new, op_c
 
-    final, op_final = jax.lax.while_loop(cond, body, (init, op))
+    return jax.lax.while_loop(cond, body, (it, op))
+
+
+def run(op: Operator, q: Array, l: Array, u: Array, settings: Settings, x0: Array, z0: Array, y0: Array,
+        status0: Array | None = None) -> tuple[Iterate, Operator]:
+    """Iterate from scaled (x0, z0, y0) until a status is reached; returns the final iterate and operator.
+
+    With ``settings.compaction_after`` > 0 a vmapped call compacts its stragglers (``compaction``); the
+    iterates, statuses and iteration counts are those of the plain loop.
+    """
+    dtype = q.dtype
+    s = settings.resolve(dtype)  # "auto" tolerances for this dtype
+    zero = jnp.asarray(0.0, dtype)
+    start = jnp.asarray(Status.UNSOLVED, jnp.int32) if status0 is None else status0
+    init = Iterate(x0, jnp.clip(z0, l, u), y0, start, jnp.asarray(0, jnp.int32),
+                   zero, zero, jnp.asarray(1.0, dtype), jnp.asarray(Status.MAX_ITER, jnp.int32))  # residuals: 0 until checked
+    if compaction.first_block(s) is None:
+        final, op_final = _loop(op, q, l, u, s, init, s.max_iter)
+    else:
+        final, op_final = compaction.solve(_loop, op, q, l, u, s, init)
     status = jnp.where(final.status == Status.UNSOLVED, final.at_cap, final.status).astype(jnp.int32)
     return final._replace(status=status), op_final
 

@@ -85,6 +85,7 @@ _positive_or_auto = _number(lambda v: v > 0, "> 0", 0.0, auto=True)
 _nonnegative = _number(lambda v: v >= 0, ">= 0", -1.0)
 _at_least_one = _number(lambda v: v >= 1, ">= 1", 0.5)
 _alpha_range = _number(lambda v: 0 < v < 2, "in (0, 2)", 2.0)
+_share = _number(lambda v: 0 < v <= 1, "in (0, 1]", 0.0)
 _boolean_rule = _rule(_boolean, "yes")
 
 
@@ -106,6 +107,13 @@ class Settings:
                                      "from this many iterations on, stop as SOLVED_INACCURATE once both residuals are within "
                                      "10× the tolerances (as at the cap); 0: off. Batches: a vmapped solve runs until its "
                                      "slowest instance stops, so this trims the stragglers (experiments/benchmarks/stragglers.py)")
+    compaction_after: int = _setting(25, _integer(0),
+                                     "straggler compaction of a vmapped solve: after a first block of this many iterations "
+                                     "(rounded up to a multiple of check_every) the undecided instances are gathered into a "
+                                     "sub-batch of compaction_fraction of the batch, finished there and scattered back; same "
+                                     "statuses, iterations and solutions as without; 0: off (qp/compaction.py)")
+    compaction_fraction: float = _setting(0.125, _share, "size of the straggler sub-batch as a share of the batch, in (0, 1] "
+                                          "(rounded up; 1 runs the plain batched loop)")
     check_every: int = _setting(5, _integer(1), "termination checked every k iterations")
     eps_abs: float = _setting(1e-4, _positive, "absolute tolerance (∞-norm)")
     eps_rel: float = _setting(1e-4, _nonnegative, "relative tolerance (∞-norm)")

@@ -1,0 +1,117 @@
+"""Straggler compaction (qp.compaction): a vmapped solve that compacts its stragglers returns the plain loop's results."""
+
+import jax
+import jax.extend
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from ismpc_jax import qp
+from ismpc_jax.errors import ConfigError
+from ismpc_jax.qp import compaction, families, structured
+from ismpc_jax.qp.problem import Status
+from qp_helpers import infeasible_dense, stack_problems
+
+C = 40
+# a first block of 10 iterations and a sub-batch of ⌈24/8⌉ = 3: most instances are still undecided after the first
+# block, so the rounds refill the sub-batch several times before the last one finishes the hard instances
+COMPACT = dict(compaction_after=10, compaction_fraction=0.125)
+
+
+def _structured_batch(dtype):
+    """24 cold IS-MPC QPs (C = 40): 19 feasible ones, 2 with tight boxes (slow), 3 infeasible (certified late)."""
+    rng = np.random.default_rng(7)
+    probs = [families.ismpc_shaped(rng, C, turn=0.4) for _ in range(19)]
+    probs += [families.ismpc_shaped(rng, C, box=0.004) for _ in range(2)]
+    probs += [families.ismpc_infeasible(rng, C) for _ in range(3)]
+    order = rng.permutation(len(probs))  # the hard ones spread over the batch
+    probs = [probs[i] for i in order]
+    arrays = [np.stack([p["structure"][k] for p in probs]) for k in ("angles", "weights")]
+    arrays += [np.stack([p[k] for p in probs]) for k in "qlu"]
+    return [jnp.asarray(a, dtype) for a in arrays]
+
+
+def _solve_structured(settings):
+    def one(angles, weights, q, l, u):
+        op = structured.zmp_operator(angles, 0.01, weights, settings)
+        sol, op_final = qp.solve_operator(op, q, l, u, settings, return_operator=True)
+        return sol, op_final.step
+
+    return jax.jit(jax.vmap(one))
+
+
+def _assert_same(a, b):
+    np.testing.assert_array_equal(np.asarray(a.status), np.asarray(b.status))
+    np.testing.assert_array_equal(np.asarray(a.iterations), np.asarray(b.iterations))
+    for name in ("x", "y", "z", "primal_residual", "dual_residual"):
+        np.testing.assert_array_equal(np.asarray(getattr(a, name)), np.asarray(getattr(b, name)), err_msg=name)
+
+
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
+def test_compacted_structured_batch_equals_the_plain_loop(dtype):
+    data = _structured_batch(dtype)
+    plain, rho_plain = _solve_structured(qp.Settings(compaction_after=0))(*data)
+    compact, rho_compact = _solve_structured(qp.Settings(**COMPACT))(*data)
+    status = np.asarray(plain.status)
+    iterations = np.asarray(plain.iterations)
+    assert np.sum(status == Status.PRIMAL_INFEASIBLE) == 3 and np.sum(status == Status.SOLVED) == 21, status
+    assert np.sum(iterations > 10) > 3 * compaction.sub_batch(24, qp.Settings(**COMPACT))  # several rounds
+    assert iterations.max() > 1.5 * np.median(iterations)  # stragglers
+    _assert_same(compact, plain)
+    np.testing.assert_array_equal(np.asarray(rho_compact), np.asarray(rho_plain))  # the adapted ρ a loop carries on
+
+
+def test_compacted_dense_batch_with_an_infeasible_instance_equals_the_plain_loop(dtype=jnp.float32):
+    rng = np.random.default_rng(11)
+    probs = [families.dense(rng, 6, 9) for _ in range(16)]
+    probs[5] = infeasible_dense(rng, 6, 9)
+    batch = {k: jnp.asarray(v, dtype) for k, v in stack_problems(probs).items()}
+    run = lambda s: jax.jit(jax.vmap(lambda P, q, A, l, u: qp.solve(P, q, A, l, u, s)))(*(batch[k] for k in "PqAlu"))  # noqa: E731
+    plain, compact = run(qp.Settings(compaction_after=0)), run(qp.Settings(**COMPACT))
+    assert int(plain.status[5]) == Status.PRIMAL_INFEASIBLE
+    _assert_same(compact, plain)
+
+
+def test_the_vmapped_solve_iterates_a_sub_batch():
+    data = _structured_batch(jnp.float64)
+    settings = qp.Settings(**COMPACT)
+    S = compaction.sub_batch(24, settings)
+
+    def loop_batches(fn, *args):
+        """Leading sizes of the x carried by the while loops of fn's jaxpr (nested ones included)."""
+        sizes = []
+
+        def walk(jaxpr):
+            for eqn in jaxpr.eqns:
+                if eqn.primitive.name == "while":
+                    sizes.extend(v.aval.shape[0] for v in eqn.invars if v.aval.shape[-1:] == (2 * C,) and v.aval.ndim == 2)
+                for sub in jax.extend.core.jaxprs_in_params(eqn.params):
+                    walk(sub)
+
+        walk(jax.make_jaxpr(fn)(*args).jaxpr)
+        return set(sizes)
+
+    assert loop_batches(_solve_structured(settings), *data) >= {24, S}
+    assert S not in loop_batches(_solve_structured(qp.Settings(compaction_after=0)), *data)
+
+
+def test_nested_vmap_compacts_per_outer_instance_with_the_same_results():
+    data = [v.reshape(3, 8, *v.shape[1:]) for v in _structured_batch(jnp.float64)]
+    settings = qp.Settings(compaction_after=10, compaction_fraction=0.25)
+
+    def one(s):
+        def f(angles, weights, q, l, u):
+            return qp.solve_operator(structured.zmp_operator(angles, 0.01, weights, s), q, l, u, s)
+        return jax.jit(jax.vmap(jax.vmap(f)))
+
+    _assert_same(one(settings)(*data), one(qp.Settings(compaction_after=0))(*data))
+
+
+@pytest.mark.parametrize("field,value,match", [
+    ("compaction_after", -1, r"solver.compaction_after = -1: must be an integer >= 0"),
+    ("compaction_fraction", 0.0, r"solver.compaction_fraction = 0.0: must be in \(0, 1\]"),
+    ("compaction_fraction", 1.5, r"solver.compaction_fraction = 1.5: must be in \(0, 1\]"),
+])
+def test_bad_compaction_settings_are_rejected(field, value, match):
+    with pytest.raises(ConfigError, match=match):
+        qp.Settings(**{field: value})
