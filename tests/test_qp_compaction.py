@@ -13,9 +13,9 @@ from ismpc_jax.qp.problem import Status
 from qp_helpers import infeasible_dense, stack_problems
 
 C = 40
-# a first block of 10 iterations and a sub-batch of ⌈24/8⌉ = 3: most instances are still undecided after the first
-# block, so the rounds refill the sub-batch several times before the last one finishes the hard instances
-COMPACT = dict(compaction_after=10, compaction_fraction=0.125)
+# levels of 24, 6 and 2 instances (the batches below have 24): the hard instances end in the last one
+COMPACT = dict(compaction_levels=2, compaction_fraction=0.25)
+PLAIN = qp.Settings(compaction_levels=0)
 
 
 def _structured_batch(dtype):
@@ -50,12 +50,12 @@ def _assert_same(a, b):
 @pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
 def test_compacted_structured_batch_equals_the_plain_loop(dtype):
     data = _structured_batch(dtype)
-    plain, rho_plain = _solve_structured(qp.Settings(compaction_after=0))(*data)
+    plain, rho_plain = _solve_structured(PLAIN)(*data)
     compact, rho_compact = _solve_structured(qp.Settings(**COMPACT))(*data)
     status = np.asarray(plain.status)
     iterations = np.asarray(plain.iterations)
     assert np.sum(status == Status.PRIMAL_INFEASIBLE) == 3 and np.sum(status == Status.SOLVED) == 21, status
-    assert np.sum(iterations > 10) > 3 * compaction.sub_batch(24, qp.Settings(**COMPACT))  # several rounds
+    assert np.sum(iterations > np.median(iterations)) > 6  # level 0 compacts before half are decided
     assert iterations.max() > 1.5 * np.median(iterations)  # stragglers
     _assert_same(compact, plain)
     np.testing.assert_array_equal(np.asarray(rho_compact), np.asarray(rho_plain))  # the adapted ρ a loop carries on
@@ -67,7 +67,7 @@ def test_compacted_dense_batch_with_an_infeasible_instance_equals_the_plain_loop
     probs[5] = infeasible_dense(rng, 6, 9)
     batch = {k: jnp.asarray(v, dtype) for k, v in stack_problems(probs).items()}
     run = lambda s: jax.jit(jax.vmap(lambda P, q, A, l, u: qp.solve(P, q, A, l, u, s)))(*(batch[k] for k in "PqAlu"))  # noqa: E731
-    plain, compact = run(qp.Settings(compaction_after=0)), run(qp.Settings(**COMPACT))
+    plain, compact = run(PLAIN), run(qp.Settings(**COMPACT))
     assert int(plain.status[5]) == Status.PRIMAL_INFEASIBLE
     _assert_same(compact, plain)
 
@@ -75,7 +75,8 @@ def test_compacted_dense_batch_with_an_infeasible_instance_equals_the_plain_loop
 def test_the_vmapped_solve_iterates_a_sub_batch():
     data = _structured_batch(jnp.float64)
     settings = qp.Settings(**COMPACT)
-    S = compaction.sub_batch(24, settings)
+    levels = compaction.sizes(24, settings)
+    assert levels == [24, 6, 2]
 
     def loop_batches(fn, *args):
         """Leading sizes of the x carried by the while loops of fn's jaxpr (nested ones included)."""
@@ -91,24 +92,24 @@ def test_the_vmapped_solve_iterates_a_sub_batch():
         walk(jax.make_jaxpr(fn)(*args).jaxpr)
         return set(sizes)
 
-    assert loop_batches(_solve_structured(settings), *data) >= {24, S}
-    assert S not in loop_batches(_solve_structured(qp.Settings(compaction_after=0)), *data)
+    assert loop_batches(_solve_structured(settings), *data) == set(levels)
+    assert loop_batches(_solve_structured(PLAIN), *data) == {24}
 
 
 def test_nested_vmap_compacts_per_outer_instance_with_the_same_results():
     data = [v.reshape(3, 8, *v.shape[1:]) for v in _structured_batch(jnp.float64)]
-    settings = qp.Settings(compaction_after=10, compaction_fraction=0.25)
+    settings = qp.Settings(compaction_levels=1, compaction_fraction=0.25)
 
     def one(s):
         def f(angles, weights, q, l, u):
             return qp.solve_operator(structured.zmp_operator(angles, 0.01, weights, s), q, l, u, s)
         return jax.jit(jax.vmap(jax.vmap(f)))
 
-    _assert_same(one(settings)(*data), one(qp.Settings(compaction_after=0))(*data))
+    _assert_same(one(settings)(*data), one(PLAIN)(*data))
 
 
 @pytest.mark.parametrize("field,value,match", [
-    ("compaction_after", -1, r"solver.compaction_after = -1: must be an integer >= 0"),
+    ("compaction_levels", -1, r"solver.compaction_levels = -1: must be an integer >= 0"),
     ("compaction_fraction", 0.0, r"solver.compaction_fraction = 0.0: must be in \(0, 1\]"),
     ("compaction_fraction", 1.5, r"solver.compaction_fraction = 1.5: must be in \(0, 1\]"),
 ])

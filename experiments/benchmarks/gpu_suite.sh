@@ -4,13 +4,15 @@
 #   bash experiments/benchmarks/gpu_suite.sh a   # prop7_sweep --gpu, qp_solvers --gpu, closed_loop --gpu
 #   bash experiments/benchmarks/gpu_suite.sh b   # sweep --gpu, mjx_coupled --gpu
 #   bash experiments/benchmarks/gpu_suite.sh c   # stragglers --gpu (solver.inaccurate_after at B = 16384)
+#   bash experiments/benchmarks/gpu_suite.sh perf  # issue 16: main (.base/, a git archive of main) against this
+#        tree, same call: branch_compare.py (closed loop nao basic/AFP at B = 1024, 16384; cold QP C = 100, B = 32768)
 #
 # Run from the repository root (of this checkout) on the device machine. Outputs go under $OUT/<phase>/ and are
 # packed into $OUT/<phase>.tar.gz at the end (the device tool returns at most 8 files); logs stay readable as
 # $OUT/<phase>.log. WHEELS (default .whl) holds wheels for osqp, mujoco, mjx, …, installed into /tmp/site.
 # BUDGET (seconds, default 540) caps the whole phase: each step gets min(its cap, what is left - 15 s).
 set -u
-phase=${1:?phase a, b or c}
+phase=${1:?phase a, b, c or perf}
 OUT=${OUT:-results/gpu}
 WHEELS=${WHEELS:-.whl}
 BUDGET=${BUDGET:-540}
@@ -62,6 +64,24 @@ b)
 c)
   step stragglers 240 python3 experiments/benchmarks/stragglers.py --gpu --B 16384 --duration 2 --repeats 1 \
     --variants default "inaccurate after 50" "inaccurate after 25" --out "$dir/stragglers.md"
+  ;;
+perf)
+  [ -d .base/ismpc_jax ] || echo "no .base/ (main's tree): the main rows are missing" | tee -a "$log"
+  step main 210 env PYTHONPATH=/tmp/site:$PWD/.base python3 experiments/benchmarks/branch_compare.py measure --gpu \
+    --repeats 3 --budget 15 --out "$dir/main.json"
+  step branch 210 env PYTHONPATH=/tmp/site:$PWD python3 experiments/benchmarks/branch_compare.py measure --gpu \
+    --repeats 3 --budget 15 --out "$dir/branch.json"
+  # float64 references of instance 0 on the CPU, both trees at once, after the timed runs (no CPU contention there)
+  cap=$((BUDGET - ($(date +%s) - start) - 20)); ((cap > 150)) && cap=150
+  echo "== float64 references (cap ${cap}s)" | tee -a "$log"
+  PYTHONPATH=/tmp/site:$PWD/.base timeout "$cap" python3 experiments/benchmarks/branch_compare.py reference \
+    --out "$dir/main_f64.json" >"$dir/main_f64.out" 2>&1 &
+  PYTHONPATH=/tmp/site:$PWD timeout "$cap" python3 experiments/benchmarks/branch_compare.py reference \
+    --out "$dir/branch_f64.json" >"$dir/branch_f64.out" 2>&1 &
+  wait
+  tail -n 3 "$dir"/*_f64.out >>"$log"
+  python3 experiments/benchmarks/branch_compare.py report "$dir/main.json" "$dir/branch.json" --out "$dir/perf.md" \
+    >>"$log" 2>&1
   ;;
 *) echo "unknown phase $phase" >&2; exit 2 ;;
 esac

@@ -130,13 +130,14 @@ def _finite(*arrays) -> Array:
     return jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in arrays]))
 
 
-def _loop(op: Operator, q: Array, l: Array, u: Array, s: Settings, it: Iterate, limit) -> tuple[Iterate, Operator]:
-    """Iterate from ``it`` while undecided and below ``limit`` iterations (a traced scalar allowed); ``s`` resolved."""
-    k = max(1, min(s.check_every, s.max_iter))
+def undecided(it: Iterate, s: Settings) -> Array:
+    """Whether the loop goes on with this iterate: no status yet and below the cap."""
+    return (it.status == Status.UNSOLVED) & (it.iterations < s.max_iter)
 
-    def cond(carry):
-        it, _ = carry
-        return (it.status == Status.UNSOLVED) & (it.iterations < limit)
+
+def _body(q: Array, l: Array, u: Array, s: Settings):
+    """One pass of the loop on the carry (iterate, operator): check_every iterations, the checks and the ρ update."""
+    k = max(1, min(s.check_every, s.max_iter))
 
     def body(carry):
         it, op_c = carry
@@ -184,14 +185,19 @@ def _loop(op: Operator, q: Array, l: Array, u: Array, s: Settings, it: Iterate, 
             op_c = _adapt_rho(op_c, new, ratio, s, (new.iterations % interval) == 0)
         return new, op_c
 
-    return jax.lax.while_loop(cond, body, (it, op))
+    return body
+
+
+def _loop(op: Operator, q: Array, l: Array, u: Array, s: Settings, it: Iterate) -> tuple[Iterate, Operator]:
+    """Iterate from ``it`` until it is decided or at the cap; ``s`` resolved."""
+    return jax.lax.while_loop(lambda carry: undecided(carry[0], s), _body(q, l, u, s), (it, op))
 
 
 def run(op: Operator, q: Array, l: Array, u: Array, settings: Settings, x0: Array, z0: Array, y0: Array,
         status0: Array | None = None) -> tuple[Iterate, Operator]:
     """Iterate from scaled (x0, z0, y0) until a status is reached; returns the final iterate and operator.
 
-    With ``settings.compaction_after`` > 0 a vmapped call compacts its stragglers (``compaction``); the
+    With ``settings.compaction_levels`` > 0 a vmapped call compacts its stragglers (``compaction``); the
     iterates, statuses and iteration counts are those of the plain loop.
     """
     dtype = q.dtype
@@ -200,10 +206,10 @@ def run(op: Operator, q: Array, l: Array, u: Array, settings: Settings, x0: Arra
     start = jnp.asarray(Status.UNSOLVED, jnp.int32) if status0 is None else status0
     init = Iterate(x0, jnp.clip(z0, l, u), y0, start, jnp.asarray(0, jnp.int32),
                    zero, zero, jnp.asarray(1.0, dtype), jnp.asarray(Status.MAX_ITER, jnp.int32))  # residuals: 0 until checked
-    if compaction.first_block(s) is None:
-        final, op_final = _loop(op, q, l, u, s, init, s.max_iter)
+    if s.compaction_levels == 0:
+        final, op_final = _loop(op, q, l, u, s, init)
     else:
-        final, op_final = compaction.solve(_loop, op, q, l, u, s, init)
+        final, op_final = compaction.solve(_body, undecided, op, q, l, u, s, init)
     status = jnp.where(final.status == Status.UNSOLVED, final.at_cap, final.status).astype(jnp.int32)
     return final._replace(status=status), op_final
 

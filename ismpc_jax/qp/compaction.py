@@ -2,23 +2,22 @@
 
 A vmapped ``lax.while_loop`` runs every instance until the slowest one stops (JAX's batched
 while-loop keeps a finished instance's carry unchanged but still computes it). With compaction
-on (``Settings.compaction_after`` > 0) the solve carries a ``jax.custom_batching.custom_vmap``
+on (``Settings.compaction_levels`` > 0) the solve carries a ``jax.custom_batching.custom_vmap``
 rule, so any ``vmap`` over it, however deep (``vmap(simulate)`` over a ``lax.scan`` of
-``mpc_step``), sees the batch explicitly:
+``mpc_step``), sees the batch explicitly. With sizes S_0 = B and S_{j+1} = ⌈S_j · f⌉
+(f = ``compaction_fraction``), level j iterates its S_j instances while more than S_{j+1} of
+them are undecided, then gathers the undecided ones (at most S_{j+1}, padded) into level j + 1;
+the last level iterates until all its instances are decided. Each level scatters its results
+back into the one above.
 
-1. the whole batch B runs a first block of ``compaction_after`` iterations;
-2. while instances are undecided, a round gathers up to S = ⌈B · ``compaction_fraction``⌉ of
-   them (the first S by index) into a fixed-size sub-batch, iterates it and scatters it back:
-   to the end when at most S are left, else for one more block (finished slots are taken
-   by the next undecided instances in the next round).
-
-Each instance runs the same iteration from the same carry (iterates, status, iteration count,
-ρ) as in the plain loop, checks at the same iteration counts and adapts ρ at the same ones, so
-statuses, iteration counts and solutions are those of the plain loop (bitwise up to how XLA
-compiles the same arithmetic for another batch size). Called without ``vmap`` the solve is the
-plain loop. The operator is rebuilt in the sub-batch from its ρ (``Operator.with_rho``), which
-carries the adapted ρ exactly (a structured operator's O(C) update; a dense one refactors).
-Measured: experiments/benchmarks/stragglers.py.
+Every level runs the plain loop's pass (``check_every`` iterations, the checks, the ρ update)
+on the instances still undecided, exactly as JAX's batched while-loop does, from the same carry
+(iterates, status, iteration count, operator with its adapted ρ). So each instance runs the
+same arithmetic as without compaction; statuses, iteration counts and solutions agree bitwise
+where XLA compiles that arithmetic alike for the batch sizes involved (tests: float32 and float64
+batches), else to rounding (seen in float32 on the CPU: the same instance a few checks later or
+earlier). Called without ``vmap`` the solve is the plain loop.
+Measured: experiments/benchmarks/branch_compare.py.
 """
 
 from __future__ import annotations
@@ -33,21 +32,18 @@ from jax import Array
 from ismpc_jax.qp.problem import Status
 from ismpc_jax.qp.settings import Settings
 
-__all__ = ["first_block", "sub_batch", "solve"]
+__all__ = ["sizes", "solve"]
 
 
-def first_block(s: Settings) -> int | None:
-    """Iterations of the first block (``compaction_after`` rounded up to a multiple of the check interval), or None: off."""
-    if not s.compaction_after:
-        return None
-    k = max(1, min(s.check_every, s.max_iter))
-    block = k * -(-s.compaction_after // k)
-    return block if block < s.max_iter else None
-
-
-def sub_batch(batch: int, s: Settings) -> int:
-    """Fixed size S of the straggler sub-batch for a batch of ``batch`` instances."""
-    return max(1, min(batch, math.ceil(batch * s.compaction_fraction)))
+def sizes(batch: int, s: Settings) -> list[int]:
+    """Batch sizes of the levels: S_0 = batch, S_{j+1} = ⌈S_j · compaction_fraction⌉, at most compaction_levels more."""
+    out = [batch]
+    for _ in range(s.compaction_levels):
+        nxt = max(1, math.ceil(out[-1] * s.compaction_fraction))
+        if nxt >= out[-1]:
+            break
+        out.append(nxt)
+    return out
 
 
 def _rho_leaves(op, flags) -> list[bool]:
@@ -63,54 +59,65 @@ def _rho_leaves(op, flags) -> list[bool]:
     return found
 
 
-def solve(loop: Callable, op, q: Array, l: Array, u: Array, s: Settings, init) -> tuple[object, object]:
-    """``loop(op, q, l, u, s, iterate, limit) -> (iterate, operator)`` to the cap, compacted under vmap."""
-    block = first_block(s)
+def _axes(flags):
+    return jax.tree.map(lambda b: 0 if b else None, flags)
+
+
+def solve(body: Callable, undecided: Callable, op, q: Array, l: Array, u: Array, s: Settings, init) -> tuple[object, object]:
+    """The ADMM loop of ``body(q, l, u, s)`` (one pass on (iterate, operator)) while ``undecided(iterate, s)``, compacted under vmap."""
+
+    def plain(op, q, l, u, it):
+        return jax.lax.while_loop(lambda c: undecided(c[0], s), body(q, l, u, s), (it, op))
 
     @jax.custom_batching.custom_vmap
     def admm(op, q, l, u, it):
-        return loop(op, q, l, u, s, it, s.max_iter)
+        return plain(op, q, l, u, it)
 
     @admm.def_vmap
     def rule(B, in_batched, op, q, l, u, it):
-        axes = [jax.tree.map(lambda b: 0 if b else None, flags) for flags in in_batched]
-        # the carried operator: batched where its input is, and (adaptive ρ) where a ρ update writes
+        # the carried operator is batched where its input is and, with adaptive ρ, where a ρ update writes
         op_flags = in_batched[0]
         if s.adaptive_rho:
-            touched = _rho_leaves(op, axes[0])
+            touched = _rho_leaves(op, _axes(op_flags))
             op_flags = jax.tree.unflatten(jax.tree.structure(op_flags),
                                           [b or t for b, t in zip(jax.tree.leaves(op_flags), touched)])
-        op_axes = jax.tree.map(lambda b: 0 if b else None, op_flags)
+        data_flags = list(in_batched[1:4])
         it_flags = jax.tree.map(lambda _: True, it)
-        S = sub_batch(B, s)
-        run = lambda limit: jax.vmap(lambda *a: loop(*a[:4], s, a[4], limit), in_axes=tuple(axes),  # noqa: E731
-                                     out_axes=(0, op_axes))
-        if S >= B:
-            return run(s.max_iter)(op, q, l, u, it), (it_flags, op_flags)
-        it, op_c = run(block)(op, q, l, u, it)
+        flags = (it_flags, op_flags)
+        levels = sizes(B, s)
 
-        def undecided(it):
-            return (it.status == Status.UNSOLVED) & (it.iterations < s.max_iter)
+        def step(carry, q, l, u):
+            """One pass on the undecided instances of a level; the decided ones keep their carry (as a batched while)."""
+            def one(carry, q, l, u):
+                go = undecided(carry[0], s)
+                new = body(q, l, u, s)(carry)
+                return jax.tree.map(lambda n, o, b: jnp.where(go, n, o) if b else o, new, carry, flags)
+            return jax.vmap(one, in_axes=(_axes(flags), *map(_axes, data_flags)), out_axes=_axes(flags))(carry, q, l, u)
 
-        def round_(carry):
-            it, op_c = carry
-            todo = undecided(it)
-            index = jnp.nonzero(todo, size=S, fill_value=B)[0]
-            valid = index < B
-            safe = jnp.minimum(index, B - 1)
-            gather = lambda tree, flags: jax.tree.map(lambda v, b: v[safe] if b else v, tree, flags)  # noqa: E731
-            part = gather(it, it_flags)
-            # padding slots (fewer than S undecided) never iterate and are dropped on the way back
-            part = part._replace(status=jnp.where(valid, part.status, Status.SKIPPED).astype(jnp.int32))
-            last = jnp.sum(todo) <= S  # all that is left fits: finish it
-            limit = jnp.where(last, s.max_iter, jnp.minimum(part.iterations + block, s.max_iter))
-            done, op_done = jax.vmap(lambda o, q, l, u, i, lim: loop(o, q, l, u, s, i, lim),
-                                     in_axes=(op_axes, *axes[1:4], 0, 0), out_axes=(0, op_axes))(
-                gather(op_c, op_flags), *(gather(v, f) for v, f in zip((q, l, u), in_batched[1:4])), part, limit)
+        def level(j, carry, q, l, u):
+            """Iterate level j (size levels[j]) to the end, compacting into level j + 1 when its turn comes."""
+            size = levels[j]
+            if j == len(levels) - 1:
+                return jax.lax.while_loop(lambda c: jnp.any(undecided(c[0], s)), lambda c: step(c, q, l, u), carry)
+            nxt = levels[j + 1]
+            carry = jax.lax.while_loop(lambda c: jnp.sum(undecided(c[0], s)) > nxt, lambda c: step(c, q, l, u), carry)
+            index = jnp.nonzero(undecided(carry[0], s), size=nxt, fill_value=size)[0]
+            safe = jnp.minimum(index, size - 1)
+            gather = lambda tree, f: jax.tree.map(lambda v, b: v[safe] if b else v, tree, f)  # noqa: E731
+            part_it, part_op = gather(carry, flags)
+            # padding slots (fewer than nxt undecided) are marked decided: they never iterate and are dropped below
+            part_it = part_it._replace(status=jnp.where(index < size, part_it.status, Status.SKIPPED).astype(jnp.int32))
+            done = level(j + 1, (part_it, part_op), *(gather(v, f) for v, f in zip((q, l, u), data_flags)))
             put = lambda full, new, b: full.at[index].set(new, mode="drop") if b else full  # noqa: E731
-            return jax.tree.map(put, it, done, it_flags), jax.tree.map(put, op_c, op_done, op_flags)
+            return jax.tree.map(put, carry, done, flags)
 
-        out = jax.lax.while_loop(lambda c: jnp.any(undecided(c[0])), round_, (it, op_c))
-        return out, (it_flags, op_flags)
+        if len(levels) == 1:
+            out = jax.vmap(plain, in_axes=tuple(map(_axes, in_batched)), out_axes=_axes(flags))(op, q, l, u, it)
+            return out, flags
+        # the carry batched as the loop carries it: the iterate in full, the operator where flagged
+        it = jax.tree.map(lambda v, b: v if b else jnp.broadcast_to(v, (B, *jnp.shape(v))), it, in_batched[4])
+        op = jax.tree.map(lambda v, b, b0: jnp.broadcast_to(v, (B, *jnp.shape(v))) if b and not b0 else v,
+                          op, op_flags, in_batched[0])
+        return level(0, (it, op), q, l, u), flags
 
     return admm(op, q, l, u, init)

@@ -107,13 +107,14 @@ class Settings:
                                      "from this many iterations on, stop as SOLVED_INACCURATE once both residuals are within "
                                      "10× the tolerances (as at the cap); 0: off. Batches: a vmapped solve runs until its "
                                      "slowest instance stops, so this trims the stragglers (experiments/benchmarks/stragglers.py)")
-    compaction_after: int = _setting(25, _integer(0),
-                                     "straggler compaction of a vmapped solve: after a first block of this many iterations "
-                                     "(rounded up to a multiple of check_every) the undecided instances are gathered into a "
-                                     "sub-batch of compaction_fraction of the batch, finished there and scattered back; same "
-                                     "statuses, iterations and solutions as without; 0: off (qp/compaction.py)")
-    compaction_fraction: float = _setting(0.125, _share, "size of the straggler sub-batch as a share of the batch, in (0, 1] "
-                                          "(rounded up; 1 runs the plain batched loop)")
+    compaction_levels: int = _setting(1, _integer(0),
+                                      "straggler compaction of a vmapped solve (qp/compaction.py): a batch of B iterates "
+                                      "while more than ⌈B·compaction_fraction⌉ instances are undecided, then those are "
+                                      "gathered into a sub-batch of that size, and so on for this many levels, the last one "
+                                      "finishing; results scattered back. Same statuses, iterations and solutions as the "
+                                      "plain loop; 0: off")
+    compaction_fraction: float = _setting(0.125, _share, "sub-batch size of each compaction level as a share of the level "
+                                          "above, in (0, 1] (rounded up)")
     check_every: int = _setting(5, _integer(1), "termination checked every k iterations")
     eps_abs: float = _setting(1e-4, _positive, "absolute tolerance (∞-norm)")
     eps_rel: float = _setting(1e-4, _nonnegative, "relative tolerance (∞-norm)")
