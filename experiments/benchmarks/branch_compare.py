@@ -30,6 +30,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -70,14 +71,17 @@ def measure(args) -> dict:
     import jax
     import jax.numpy as jnp
     from experiments.benchmarks import closed_loop, common, qp_solvers
-    from ismpc_jax import ismpc
+    from ismpc_jax import config, ismpc
     from ismpc_jax.qp.problem import Status
     device = common.bench_device(args.gpu)
     info = common.machine_info(device, jnp.float32)
     info["tree"] = _tree()
     rows = []
+    overrides = dict(item.split("=", 1) for item in args.solver)
+    info["solver overrides"] = ", ".join(args.solver) or "none"
     for scheme, duration in _cases(args):
         cfg = closed_loop.scheme_config("nao", scheme, duration)
+        cfg = config.override(cfg, {f"solver.{k}": _value(v) for k, v in overrides.items()})
         K = ismpc.steps_in(cfg)
         for B in args.batch_sizes:
             arg = jax.device_put(closed_loop.batch_config(cfg, B, 0), device)
@@ -96,6 +100,7 @@ def measure(args) -> dict:
     if args.qp_batch:
         qargs = qp_solvers.parse_args(["--gpu", "--C", str(args.C)])
         v = qp_solvers.our_variants(qargs)[0]
+        v = dataclasses.replace(v, settings=dataclasses.replace(v.settings, **{k: _value(x) for k, x in overrides.items()}))
         fn = qp_solvers.batched_function(v)
         arrays = qp_solvers.batch_arrays(args.C, args.qp_batch, 0, args.workers)
         batch = tuple(jax.device_put(jnp.asarray(arrays[k], jnp.float32), device) for k in ("angles", "weights", "q", "l", "u"))
@@ -111,6 +116,16 @@ def measure(args) -> dict:
     return dict(info=info, rows=rows)
 
 
+def _value(text: str):
+    """A solver override's value: int, float, bool or string."""
+    for cast in (int, float):
+        try:
+            return cast(text)
+        except ValueError:
+            pass
+    return {"true": True, "false": False}.get(text.lower(), text)
+
+
 def _fmt_rate(v: float) -> str:
     return f"{v:.3g}" if v < 1e4 else f"{v:.2e}"
 
@@ -120,13 +135,15 @@ def report(args) -> str:
     runs = [json.loads(Path(p).read_text()) for p in args.runs]
     refs = {}
     for p in args.runs:
-        ref = Path(p).with_name(Path(p).stem + "_f64.json")
+        # a variant NAME_x.json of a tree shares that tree's NAME_f64.json
+        ref = Path(p).with_name(Path(p).stem.split("_")[0] + "_f64.json")
         refs[p] = json.loads(ref.read_text())["com"] if ref.exists() else {}
     labels = [Path(p).stem for p in args.runs]
     lines = ["# Branch against main, same device call (issue 16)", ""]
     for label, run in zip(labels, runs):
         info = run["info"]
-        lines.append(f"- **{label}**: tree `{info['tree']}`, {info['device']}, jax {info['jax']}, {info['date']}")
+        lines.append(f"- **{label}**: tree `{info['tree']}`, {info['device']}, jax {info['jax']}, {info['date']}, solver "
+                     f"overrides: {info.get('solver overrides', 'none')}")
     lines += ["", "| case | B | tree | compile | time/call | throughput (inst-steps/s or QP/s) | vs first | iters mean / "
               "batch max per step / max | solved | instance-0 max ‖ΔCoM‖ vs float64 [m] |", "|" + "---|" * 10]
     base = {(r["case"], r["B"]): r for r in runs[0]["rows"]}
@@ -139,7 +156,7 @@ def report(args) -> str:
             err = "–"
             if "com0" in r and scheme in refs[path]:
                 a, b = np.asarray(r["com0"]), np.asarray(refs[path][scheme])
-                err = f"{np.max(np.abs(a - b)):.1e}"
+                err = f"{np.max(np.abs(a - b)):.1e}" if a.shape == b.shape else "– (other walk)"
             ratio = r["throughput"] / base[key]["throughput"]
             lines.append(f"| {r['case']} | {r['B']} | {label} | {r['compile']:.1f} s | {r['seconds'] * 1e3:.1f} ms | "
                          f"{_fmt_rate(r['throughput'])} | {ratio:.2f}× | {r['iters_mean']:.1f} / {r['iters_batch_max']:.1f}"
@@ -161,6 +178,8 @@ def main(argv=None) -> int:
         s.add_argument("--repeats", type=int, default=3)
         s.add_argument("--budget", type=float, default=20.0, help="seconds of timed calls per point")
         s.add_argument("--workers", type=int, default=8)
+        s.add_argument("--solver", nargs="*", default=[], metavar="KEY=VALUE",
+                       help="solver settings overrides (names of this tree's [solver] section)")
         s.add_argument("--out", type=Path, required=True)
     r = sub.add_parser("report")
     r.add_argument("runs", nargs="+", help="measure JSONs; NAME_f64.json beside NAME.json is its float64 reference")

@@ -71,6 +71,9 @@ perf)
     --repeats 3 --budget 15 --out "$dir/main.json"
   step branch 210 env PYTHONPATH=/tmp/site:$PWD python3 experiments/benchmarks/branch_compare.py measure --gpu \
     --repeats 3 --budget 15 --out "$dir/branch.json"
+  # a variant of this tree's compaction (two levels) on the largest batches
+  step branch_levels2 100 env PYTHONPATH=/tmp/site:$PWD python3 experiments/benchmarks/branch_compare.py measure --gpu \
+    --schemes basic --batch-sizes 16384 --repeats 3 --budget 10 --solver compaction_levels=2 --out "$dir/branch_levels2.json"
   # float64 references of instance 0 on the CPU, both trees at once, after the timed runs (no CPU contention there)
   cap=$((BUDGET - ($(date +%s) - start) - 20)); ((cap > 150)) && cap=150
   echo "== float64 references (cap ${cap}s)" | tee -a "$log"
@@ -80,7 +83,8 @@ perf)
     --out "$dir/branch_f64.json" >"$dir/branch_f64.out" 2>&1 &
   wait
   tail -n 3 "$dir"/*_f64.out >>"$log"
-  python3 experiments/benchmarks/branch_compare.py report "$dir/main.json" "$dir/branch.json" --out "$dir/perf.md" \
+  python3 experiments/benchmarks/branch_compare.py report "$dir/main.json" "$dir/branch.json" "$dir/branch_levels2.json" \
+    --out "$dir/perf.md" \
     >>"$log" 2>&1
   ;;
 *) echo "unknown phase $phase" >&2; exit 2 ;;
