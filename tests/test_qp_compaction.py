@@ -31,13 +31,13 @@ def _structured_batch(dtype):
     return [jnp.asarray(a, dtype) for a in arrays]
 
 
-def _solve_structured(settings):
+def _solve_structured(settings, jit=True):
     def one(angles, weights, q, l, u):
         op = structured.zmp_operator(angles, 0.01, weights, settings)
         sol, op_final = qp.solve_operator(op, q, l, u, settings, return_operator=True)
         return sol, op_final.step
 
-    return jax.jit(jax.vmap(one))
+    return jax.jit(jax.vmap(one)) if jit else jax.vmap(one)
 
 
 def _assert_same(a, b):
@@ -59,6 +59,14 @@ def test_compacted_structured_batch_equals_the_plain_loop(dtype):
     assert iterations.max() > 1.5 * np.median(iterations)  # stragglers
     _assert_same(compact, plain)
     np.testing.assert_array_equal(np.asarray(rho_compact), np.asarray(rho_plain))  # the adapted ρ a loop carries on
+    if dtype == jnp.float64:
+        # nested vmap (3 × 8): each outer instance compacts its own batch; the same statuses and iterations
+        nested, _ = jax.jit(jax.vmap(_solve_structured(qp.Settings(compaction_levels=1, compaction_fraction=0.25), jit=False)))(
+            *(v.reshape(3, 8, *v.shape[1:]) for v in data))
+        flat = jax.tree.map(lambda v: v.reshape(24, *v.shape[2:]), nested)
+        np.testing.assert_array_equal(np.asarray(flat.status), status)
+        np.testing.assert_array_equal(np.asarray(flat.iterations), iterations)
+        np.testing.assert_allclose(np.asarray(flat.x), np.asarray(plain.x), rtol=0, atol=1e-12)
 
 
 def test_compacted_dense_batch_with_an_infeasible_instance_equals_the_plain_loop(dtype=jnp.float32):
@@ -67,7 +75,7 @@ def test_compacted_dense_batch_with_an_infeasible_instance_equals_the_plain_loop
     probs[5] = infeasible_dense(rng, 6, 9)
     batch = {k: jnp.asarray(v, dtype) for k, v in stack_problems(probs).items()}
     run = lambda s: jax.jit(jax.vmap(lambda P, q, A, l, u: qp.solve(P, q, A, l, u, s)))(*(batch[k] for k in "PqAlu"))  # noqa: E731
-    plain, compact = run(PLAIN), run(qp.Settings(**COMPACT))
+    plain, compact = run(PLAIN), run(qp.Settings(compaction_levels=1, compaction_fraction=0.25))
     assert int(plain.status[5]) == Status.PRIMAL_INFEASIBLE
     _assert_same(compact, plain)
 
@@ -94,18 +102,6 @@ def test_the_vmapped_solve_iterates_a_sub_batch():
 
     assert loop_batches(_solve_structured(settings), *data) == set(levels)
     assert loop_batches(_solve_structured(PLAIN), *data) == {24}
-
-
-def test_nested_vmap_compacts_per_outer_instance_with_the_same_results():
-    data = [v.reshape(3, 8, *v.shape[1:]) for v in _structured_batch(jnp.float64)]
-    settings = qp.Settings(compaction_levels=1, compaction_fraction=0.25)
-
-    def one(s):
-        def f(angles, weights, q, l, u):
-            return qp.solve_operator(structured.zmp_operator(angles, 0.01, weights, s), q, l, u, s)
-        return jax.jit(jax.vmap(jax.vmap(f)))
-
-    _assert_same(one(settings)(*data), one(PLAIN)(*data))
 
 
 @pytest.mark.parametrize("field,value,match", [
