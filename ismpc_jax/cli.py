@@ -255,6 +255,9 @@ def _common_options(p: argparse.ArgumentParser, default_out: str) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="ismpc", description="Intrinsically Stable MPC gait generation in JAX",
                                      epilog=EPILOG, formatter_class=HelpFormatter)
+    parser.add_argument("--compilation-cache", type=Path, default=None, metavar="DIR",
+                        help="keep compiled programs in DIR and reuse them in later runs (default: the environment "
+                             "variable ISMPC_COMPILATION_CACHE, else off)")
     sub = parser.add_subparsers(dest="command", required=True)
     walk_p = subcommand(sub, "walk", help="run the closed loop of a config file and write trajectories, config and plots")
     walk_p.add_argument("--config", required=True, metavar="FILE|PRESET",
@@ -301,7 +304,18 @@ def main(argv: list[str] | None = None) -> int:
     """Parse ``argv`` and run the sub-command; returns its exit status (``exit_codes.ExitCode``)."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    return run_command(lambda: args.func(args))
+    return run_command(lambda: _with_cache(args))
+
+
+def _with_cache(args: argparse.Namespace) -> int | None:
+    """The sub-command, with the persistent compilation cache of --compilation-cache or ISMPC_COMPILATION_CACHE."""
+    from ismpc_jax import compilation_cache
+
+    if args.compilation_cache is not None:
+        compilation_cache.enable(args.compilation_cache)
+    else:
+        compilation_cache.from_environment()
+    return args.func(args)
 
 
 if __name__ == "__main__":
