@@ -11,7 +11,8 @@ What runs (issues 3 and 4):
   ``qp.full_precision`` (TF32 products break ADMM), so ``--matmul-precision`` only changes the code around
   it; the default runs JAX's default once. Instance-steps/s = B·K / median wall time of one call. A vmapped while-loop runs until its
   slowest instance converges, so the iterations are reported as the mean, the mean over steps of the
-  batch's largest (what the batch actually runs) and the largest.
+  batch's largest (what a plain batched loop runs; straggler compaction, ``solver.compaction_levels``, runs
+  only a sub-batch that long) and the largest.
 * OSQP drives the same closed loop in a Python loop, one MPC step at a time: a jit-compiled JAX function
   builds the step's QP exactly as ``mpc_step`` does (plan → timeline → ``build_qp`` or
   ``build_placement_qp`` → ``op.dense()``, unscaled P, q, A, l, u) and the shifted warm start
@@ -646,8 +647,8 @@ def settings_lines(args) -> list[str]:
         "(AOT lower + compile) apart. OSQP: means over all steps but the first.",
         f"- Batches: instance 0 the preset, others v_x × U(0.8, 1.2), CoM height × U(0.95, 1.05), initial CoM ± 2 mm; "
         f"AFP batches up to B = {args.afp_batch_max}. OSQP's loop over the first {args.osqp_instances} instance(s) at "
-        "the batch walk (sequential: its rate does not depend on B). 'batch max per step': the mean over steps of the batch's largest iteration count, which a vmapped "
-        "while-loop runs.",
+        "the batch walk (sequential: its rate does not depend on B). 'batch max per step': the mean over steps of the batch's largest iteration count, which a plain vmapped "
+        "while-loop runs with the whole batch (with straggler compaction, the default, only a sub-batch of B/8 runs it).",
     ]
 
 

@@ -1,5 +1,8 @@
 """Straggler cost of batched closed loops: mean against per-step batch-max ADMM iterations, per solver setting.
 
+The default compacts the stragglers (``solver.compaction_levels``, qp/compaction.py): its iteration counts are
+the plain loop's ("no compaction"), its time is not.
+
 A vmapped ``lax.while_loop`` runs until the slowest instance of the batch stops, so a batched MPC step costs
 the batch's largest iteration count, not the mean. This runs the closed-loop benchmark's batch (nao, basic
 scheme, instances differing in v_x, CoM height and initial CoM: ``closed_loop.batch_config``) under solver
@@ -38,6 +41,8 @@ from ismpc_jax import config, ismpc  # noqa: E402
 
 VARIANTS = {  # name: solver overrides
     "default": {},
+    "no compaction": {"solver.compaction_levels": 0},
+    "compaction 2 levels": {"solver.compaction_levels": 2},
     "rho interval 25": {"solver.adaptive_rho_interval": 25},
     "rho interval 10": {"solver.adaptive_rho_interval": 10},
     "inaccurate after 50": {"solver.inaccurate_after": 50},
