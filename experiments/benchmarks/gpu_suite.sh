@@ -66,20 +66,23 @@ c)
     --variants default "inaccurate after 50" "inaccurate after 25" --out "$dir/stragglers.md"
   ;;
 perf)
+  # PERF_ARGS replaces the device and sizes (a CPU dry run: PERF_ARGS="--batch-sizes 8 --duration 0.1 --qp-batch 16 --C 20")
+  read -r -a perf_args <<<"${PERF_ARGS:---gpu}"
   [ -d .base/ismpc_jax ] || echo "no .base/ (main's tree): the main rows are missing" | tee -a "$log"
-  step main 210 env PYTHONPATH=/tmp/site:$PWD/.base python3 experiments/benchmarks/branch_compare.py measure --gpu \
-    --repeats 3 --budget 15 --out "$dir/main.json"
-  step branch 210 env PYTHONPATH=/tmp/site:$PWD python3 experiments/benchmarks/branch_compare.py measure --gpu \
-    --repeats 3 --budget 15 --out "$dir/branch.json"
+  step main 210 env PYTHONPATH=/tmp/site:$PWD/.base python3 experiments/benchmarks/branch_compare.py measure \
+    --repeats 3 --budget 15 "${perf_args[@]}" --out "$dir/main.json"
+  step branch 210 env PYTHONPATH=/tmp/site:$PWD python3 experiments/benchmarks/branch_compare.py measure \
+    --repeats 3 --budget 15 "${perf_args[@]}" --out "$dir/branch.json"
   # a variant of this tree's compaction (two levels) on the largest batches
-  step branch_levels2 100 env PYTHONPATH=/tmp/site:$PWD python3 experiments/benchmarks/branch_compare.py measure --gpu \
-    --schemes basic --batch-sizes 16384 --repeats 3 --budget 10 --solver compaction_levels=2 --out "$dir/branch_levels2.json"
+  step branch_levels2 100 env PYTHONPATH=/tmp/site:$PWD python3 experiments/benchmarks/branch_compare.py measure \
+    --repeats 3 --budget 10 --batch-sizes 16384 "${perf_args[@]}" --schemes basic --qp-batch 0 --solver compaction_levels=2 \
+    --out "$dir/branch_levels2.json"
   # float64 references of instance 0 on the CPU, both trees at once, after the timed runs (no CPU contention there)
   cap=$((BUDGET - ($(date +%s) - start) - 20)); ((cap > 150)) && cap=150
   echo "== float64 references (cap ${cap}s)" | tee -a "$log"
-  PYTHONPATH=/tmp/site:$PWD/.base timeout "$cap" python3 experiments/benchmarks/branch_compare.py reference \
+  PYTHONPATH=/tmp/site:$PWD/.base timeout "$cap" python3 experiments/benchmarks/branch_compare.py reference "${perf_args[@]}" \
     --out "$dir/main_f64.json" >"$dir/main_f64.out" 2>&1 &
-  PYTHONPATH=/tmp/site:$PWD timeout "$cap" python3 experiments/benchmarks/branch_compare.py reference \
+  PYTHONPATH=/tmp/site:$PWD timeout "$cap" python3 experiments/benchmarks/branch_compare.py reference "${perf_args[@]}" \
     --out "$dir/branch_f64.json" >"$dir/branch_f64.out" 2>&1 &
   wait
   tail -n 3 "$dir"/*_f64.out >>"$log"
