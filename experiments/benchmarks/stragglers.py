@@ -25,6 +25,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
 import sys  # noqa: E402
+import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import jax  # noqa: E402
@@ -58,11 +59,17 @@ def run_all(B: int, duration: float, device, variants: list[str], repeats: int) 
         arg = jax.device_put(closed_loop.batch_config(cfg, B, 0), device)
         compiled, compile_s = common.compile_timed(lambda c: jax.vmap(closed_loop.summary)(c), arg)
         seconds, _, out = common.median_time(compiled, arg, repeats=repeats)
+        cpu = []  # process CPU time of a call: on a shared CPU it is what the call costs, whatever else runs
+        for _ in range(repeats if device.platform == "cpu" else 0):
+            start = time.process_time()
+            jax.block_until_ready(compiled(arg))
+            cpu.append(time.process_time() - start)
         out = jax.device_get(out)
         com = np.asarray(out["com"])  # (B, K, 2)
         if reference is None:
             reference = com
         row = dict(variant=name, B=B, K=ismpc.steps_in(cfg), compile=compile_s, seconds=seconds,
+                   cpu_seconds=float(np.median(cpu)) if cpu else None,
                    throughput=B * ismpc.steps_in(cfg) / seconds, com_diff=float(np.max(np.abs(com - reference))),
                    **closed_loop.iteration_stats(out["iterations"], out["status"], out["failed_step"]))
         rows.append(row)
@@ -81,15 +88,16 @@ def main(argv=None) -> int:
     p.add_argument("--out", type=Path, default=Path("results/benchmarks/stragglers.md"))
     args = p.parse_args(argv)
     device = jax.devices("gpu")[0] if args.gpu else jax.devices("cpu")[0]
-    rows = run_all(args.B, args.duration, device, args.variants, args.repeats)
     info = common.machine_info(device, jnp.float32)
+    rows = run_all(args.B, args.duration, device, args.variants, args.repeats)
+    info["load average at end (1, 5, 15 min)"] = ", ".join(f"{v:.2f}" for v in os.getloadavg())
     base = rows[0]
     body = [[r["variant"], r["B"], r["K"], f"{r['iters_mean']:.1f}", f"{r['iters_batch_max']:.1f}",
              f"{r['iters_batch_max'] / r['iters_mean']:.2f}", r["iters_max"], closed_loop._feasible(r),
-             common.format_time(r["seconds"]), f"{r['throughput']:,.0f}",
+             common.format_time(r["seconds"]), common.format_time(r["cpu_seconds"]), f"{r['throughput']:,.0f}",
              common.format_ratio(r["throughput"] / base["throughput"]), f"{r['com_diff']:.1e}"] for r in rows]
     table = common.markdown_table(["variant", "B", "K", "iters mean", "batch max per step", "max / mean", "max",
-                                   "solved", "time/call", "instance-steps/s", "vs default", "max ‖ΔCoM‖ vs default [m]"],
+                                   "solved", "time/call", "CPU time/call (process)", "instance-steps/s", "vs default", "max ‖ΔCoM‖ vs default [m]"],
                                   body)
     text = "\n".join(["# Straggler cost of batched closed loops (nao, basic)", "", *common.header_lines(info), "",
                       table, ""])
