@@ -8,7 +8,7 @@ the batch's largest iteration count, not the mean. This runs the closed-loop ben
 scheme, instances differing in v_x, CoM height and initial CoM: ``closed_loop.batch_config``) under solver
 variants and reports, per variant: mean iterations, the mean over steps of the batch's largest (what the
 batch runs), the largest, the share of SOLVED_INACCURATE steps, feasibility, the wall time of one call and
-max ‖ΔCoM‖ against the default settings (how much the trajectories move).
+max ‖ΔCoM‖ against the first variant (how much the trajectories move).
 
     PYTHONPATH=. python experiments/benchmarks/stragglers.py               # CPU, B = 64, 1 s walks
     PYTHONPATH=. python experiments/benchmarks/stragglers.py --gpu --B 16384 --duration 2
@@ -97,7 +97,7 @@ def main(argv=None) -> int:
              common.format_time(r["seconds"]), common.format_time(r["cpu_seconds"]), f"{r['throughput']:,.0f}",
              common.format_ratio(r["throughput"] / base["throughput"]), f"{r['com_diff']:.1e}"] for r in rows]
     table = common.markdown_table(["variant", "B", "K", "iters mean", "batch max per step", "max / mean", "max",
-                                   "solved", "time/call", "CPU time/call (process)", "instance-steps/s", "vs default", "max ‖ΔCoM‖ vs default [m]"],
+                                   "solved", "time/call", "CPU time/call (process)", "instance-steps/s", f"vs {base['variant']}", f"max ‖ΔCoM‖ vs {base['variant']} [m]"],
                                   body)
     text = "\n".join(["# Straggler cost of batched closed loops (nao, basic)", "", *common.header_lines(info), "",
                       table, ""])
