@@ -14,7 +14,7 @@ from qp_helpers import infeasible_dense, stack_problems
 
 C = 40
 # levels of 24, 6 and 2 instances (the batches below have 24): the hard instances end in the last one
-COMPACT = dict(compaction_levels=2, compaction_fraction=0.25)
+COMPACT = dict(compaction_levels=2, compaction_fraction=0.25, compaction_min_batch=1)
 PLAIN = qp.Settings(compaction_levels=0)
 
 
@@ -61,8 +61,8 @@ def test_compacted_structured_batch_equals_the_plain_loop(dtype):
     np.testing.assert_array_equal(np.asarray(rho_compact), np.asarray(rho_plain))  # the adapted ρ a loop carries on
     if dtype == jnp.float64:
         # nested vmap (3 × 8): each outer instance compacts its own batch; the same statuses and iterations
-        nested, _ = jax.jit(jax.vmap(_solve_structured(qp.Settings(compaction_levels=1, compaction_fraction=0.25), jit=False)))(
-            *(v.reshape(3, 8, *v.shape[1:]) for v in data))
+        inner = _solve_structured(qp.Settings(**{**COMPACT, "compaction_levels": 1}), jit=False)
+        nested, _ = jax.jit(jax.vmap(inner))(*(v.reshape(3, 8, *v.shape[1:]) for v in data))
         flat = jax.tree.map(lambda v: v.reshape(24, *v.shape[2:]), nested)
         np.testing.assert_array_equal(np.asarray(flat.status), status)
         np.testing.assert_array_equal(np.asarray(flat.iterations), iterations)
@@ -75,7 +75,7 @@ def test_compacted_dense_batch_with_an_infeasible_instance_equals_the_plain_loop
     probs[5] = infeasible_dense(rng, 6, 9)
     batch = {k: jnp.asarray(v, dtype) for k, v in stack_problems(probs).items()}
     run = lambda s: jax.jit(jax.vmap(lambda P, q, A, l, u: qp.solve(P, q, A, l, u, s)))(*(batch[k] for k in "PqAlu"))  # noqa: E731
-    plain, compact = run(PLAIN), run(qp.Settings(compaction_levels=1, compaction_fraction=0.25))
+    plain, compact = run(PLAIN), run(qp.Settings(**{**COMPACT, "compaction_levels": 1}))
     assert int(plain.status[5]) == Status.PRIMAL_INFEASIBLE
     _assert_same(compact, plain)
 
@@ -85,6 +85,8 @@ def test_the_vmapped_solve_iterates_a_sub_batch():
     settings = qp.Settings(**COMPACT)
     levels = compaction.sizes(24, settings)
     assert levels == [24, 6, 2]
+    assert compaction.sizes(24, qp.Settings()) == [24]  # below the default compaction_min_batch: the plain loop
+    assert compaction.sizes(64, qp.Settings()) == [64, 8]
 
     def loop_batches(fn, *args):
         """Leading sizes of the x carried by the while loops of fn's jaxpr (nested ones included)."""
@@ -108,6 +110,7 @@ def test_the_vmapped_solve_iterates_a_sub_batch():
     ("compaction_levels", -1, r"solver.compaction_levels = -1: must be an integer >= 0"),
     ("compaction_fraction", 0.0, r"solver.compaction_fraction = 0.0: must be in \(0, 1\]"),
     ("compaction_fraction", 1.5, r"solver.compaction_fraction = 1.5: must be in \(0, 1\]"),
+    ("compaction_min_batch", 0, r"solver.compaction_min_batch = 0: must be an integer >= 1"),
 ])
 def test_bad_compaction_settings_are_rejected(field, value, match):
     with pytest.raises(ConfigError, match=match):

@@ -36,8 +36,11 @@ __all__ = ["sizes", "solve"]
 
 
 def sizes(batch: int, s: Settings) -> list[int]:
-    """Batch sizes of the levels: S_0 = batch, S_{j+1} = ⌈S_j · compaction_fraction⌉, at most compaction_levels more."""
+    """Batch sizes of the levels: S_0 = batch, S_{j+1} = ⌈S_j · compaction_fraction⌉, at most compaction_levels more
+    (none below ``compaction_min_batch``)."""
     out = [batch]
+    if batch < s.compaction_min_batch:
+        return out
     for _ in range(s.compaction_levels):
         nxt = max(1, math.ceil(out[-1] * s.compaction_fraction))
         if nxt >= out[-1]:

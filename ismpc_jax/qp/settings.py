@@ -115,6 +115,9 @@ class Settings:
                                       "plain loop; 0: off")
     compaction_fraction: float = _setting(0.125, _share, "sub-batch size of each compaction level as a share of the level "
                                           "above, in (0, 1] (rounded up)")
+    compaction_min_batch: int = _setting(64, _integer(1), "compaction only for vmapped batches of at least this many "
+                                         "instances (each level compiles another copy of the loop: small batches, "
+                                         "tests among them, keep one)")
     check_every: int = _setting(5, _integer(1), "termination checked every k iterations")
     eps_abs: float = _setting(1e-4, _positive, "absolute tolerance (∞-norm)")
     eps_rel: float = _setting(1e-4, _nonnegative, "relative tolerance (∞-norm)")
