@@ -1,11 +1,14 @@
 """Straggler cost of batched closed loops: mean against per-step batch-max ADMM iterations, per solver setting.
 
+The default compacts the stragglers (``solver.compaction_levels``, qp/compaction.py): its iteration counts are
+the plain loop's ("no compaction"), its time is not.
+
 A vmapped ``lax.while_loop`` runs until the slowest instance of the batch stops, so a batched MPC step costs
 the batch's largest iteration count, not the mean. This runs the closed-loop benchmark's batch (nao, basic
 scheme, instances differing in v_x, CoM height and initial CoM: ``closed_loop.batch_config``) under solver
 variants and reports, per variant: mean iterations, the mean over steps of the batch's largest (what the
 batch runs), the largest, the share of SOLVED_INACCURATE steps, feasibility, the wall time of one call and
-max ‖ΔCoM‖ against the default settings (how much the trajectories move).
+max ‖ΔCoM‖ against the first variant (how much the trajectories move).
 
     PYTHONPATH=. python experiments/benchmarks/stragglers.py               # CPU, B = 64, 1 s walks
     PYTHONPATH=. python experiments/benchmarks/stragglers.py --gpu --B 16384 --duration 2
@@ -22,6 +25,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
 import sys  # noqa: E402
+import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import jax  # noqa: E402
@@ -38,6 +42,8 @@ from ismpc_jax import config, ismpc  # noqa: E402
 
 VARIANTS = {  # name: solver overrides
     "default": {},
+    "no compaction": {"solver.compaction_levels": 0},
+    "compaction 2 levels": {"solver.compaction_levels": 2},
     "rho interval 25": {"solver.adaptive_rho_interval": 25},
     "rho interval 10": {"solver.adaptive_rho_interval": 10},
     "inaccurate after 50": {"solver.inaccurate_after": 50},
@@ -53,11 +59,17 @@ def run_all(B: int, duration: float, device, variants: list[str], repeats: int) 
         arg = jax.device_put(closed_loop.batch_config(cfg, B, 0), device)
         compiled, compile_s = common.compile_timed(lambda c: jax.vmap(closed_loop.summary)(c), arg)
         seconds, _, out = common.median_time(compiled, arg, repeats=repeats)
+        cpu = []  # process CPU time of a call: on a shared CPU it is what the call costs, whatever else runs
+        for _ in range(repeats if device.platform == "cpu" else 0):
+            start = time.process_time()
+            jax.block_until_ready(compiled(arg))
+            cpu.append(time.process_time() - start)
         out = jax.device_get(out)
         com = np.asarray(out["com"])  # (B, K, 2)
         if reference is None:
             reference = com
         row = dict(variant=name, B=B, K=ismpc.steps_in(cfg), compile=compile_s, seconds=seconds,
+                   cpu_seconds=float(np.median(cpu)) if cpu else None,
                    throughput=B * ismpc.steps_in(cfg) / seconds, com_diff=float(np.max(np.abs(com - reference))),
                    **closed_loop.iteration_stats(out["iterations"], out["status"], out["failed_step"]))
         rows.append(row)
@@ -76,15 +88,16 @@ def main(argv=None) -> int:
     p.add_argument("--out", type=Path, default=Path("results/benchmarks/stragglers.md"))
     args = p.parse_args(argv)
     device = jax.devices("gpu")[0] if args.gpu else jax.devices("cpu")[0]
-    rows = run_all(args.B, args.duration, device, args.variants, args.repeats)
     info = common.machine_info(device, jnp.float32)
+    rows = run_all(args.B, args.duration, device, args.variants, args.repeats)
+    info["load average at end (1, 5, 15 min)"] = ", ".join(f"{v:.2f}" for v in os.getloadavg())
     base = rows[0]
     body = [[r["variant"], r["B"], r["K"], f"{r['iters_mean']:.1f}", f"{r['iters_batch_max']:.1f}",
              f"{r['iters_batch_max'] / r['iters_mean']:.2f}", r["iters_max"], closed_loop._feasible(r),
-             common.format_time(r["seconds"]), f"{r['throughput']:,.0f}",
+             common.format_time(r["seconds"]), common.format_time(r["cpu_seconds"]), f"{r['throughput']:,.0f}",
              common.format_ratio(r["throughput"] / base["throughput"]), f"{r['com_diff']:.1e}"] for r in rows]
     table = common.markdown_table(["variant", "B", "K", "iters mean", "batch max per step", "max / mean", "max",
-                                   "solved", "time/call", "instance-steps/s", "vs default", "max ‖ΔCoM‖ vs default [m]"],
+                                   "solved", "time/call", "CPU time/call (process)", "instance-steps/s", f"vs {base['variant']}", f"max ‖ΔCoM‖ vs {base['variant']} [m]"],
                                   body)
     text = "\n".join(["# Straggler cost of batched closed loops (nao, basic)", "", *common.header_lines(info), "",
                       table, ""])

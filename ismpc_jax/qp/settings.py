@@ -85,6 +85,7 @@ _positive_or_auto = _number(lambda v: v > 0, "> 0", 0.0, auto=True)
 _nonnegative = _number(lambda v: v >= 0, ">= 0", -1.0)
 _at_least_one = _number(lambda v: v >= 1, ">= 1", 0.5)
 _alpha_range = _number(lambda v: 0 < v < 2, "in (0, 2)", 2.0)
+_share = _number(lambda v: 0 < v <= 1, "in (0, 1]", 0.0)
 _boolean_rule = _rule(_boolean, "yes")
 
 
@@ -106,6 +107,17 @@ class Settings:
                                      "from this many iterations on, stop as SOLVED_INACCURATE once both residuals are within "
                                      "10× the tolerances (as at the cap); 0: off. Batches: a vmapped solve runs until its "
                                      "slowest instance stops, so this trims the stragglers (experiments/benchmarks/stragglers.py)")
+    compaction_levels: int = _setting(1, _integer(0),
+                                      "straggler compaction of a vmapped solve (qp/compaction.py): a batch of B iterates "
+                                      "while more than ⌈B·compaction_fraction⌉ instances are undecided, then those are "
+                                      "gathered into a sub-batch of that size, and so on for this many levels, the last one "
+                                      "finishing; results scattered back. Same statuses, iterations and solutions as the "
+                                      "plain loop; 0: off")
+    compaction_fraction: float = _setting(0.125, _share, "sub-batch size of each compaction level as a share of the level "
+                                          "above, in (0, 1] (rounded up)")
+    compaction_min_batch: int = _setting(64, _integer(1), "compaction only for vmapped batches of at least this many "
+                                         "instances (each level compiles another copy of the loop: small batches, "
+                                         "tests among them, keep one)")
     check_every: int = _setting(5, _integer(1), "termination checked every k iterations")
     eps_abs: float = _setting(1e-4, _positive, "absolute tolerance (∞-norm)")
     eps_rel: float = _setting(1e-4, _nonnegative, "relative tolerance (∞-norm)")
