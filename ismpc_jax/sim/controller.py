@@ -141,16 +141,28 @@ def commanded_motion(geometry: LegGeometry, k: Tick, t: Array, floor: Floor, pel
     """(qpos (25,), qvel (24,), qacc (24,)) of the commanded whole-body motion at t, MuJoCo's coordinates.
 
     The IK of :func:`references` as a function of time, differentiated twice by forward-mode AD. ``pelvis``
-    (3,) is the IK's pelvis at t (the controller's posture there); the fixed point starts from it moved with
-    the CoM reference, so that its tangents start close to the converged ones. The pelvis is upright with
-    the torso yaw ψ: its angular velocity and acceleration are (0, 0, ψ̇) and (0, 0, ψ̈), in the world and
-    in its own frame alike. The arms are held still at ``geometry.arm_posture``.
+    (3,) is the IK's pelvis at t (the controller's posture there); ``iterations`` chord-Newton steps on the CoM
+    start from it, so that the tangents (the commanded velocity and acceleration) are those of the converged
+    IK. The pelvis is upright with the torso yaw ψ: its angular velocity and acceleration are (0, 0, ψ̇) and
+    (0, 0, ψ̈), in the world and in its own frame alike. The arms are held still at ``geometry.arm_posture``.
     """
-    com_t = references(k, t, floor).com
+    def com_of(p, ref):
+        """CoM (3,) of the IK posture with the pelvis at p (3,) for the references ``ref``."""
+        return joint_targets(geometry, ref, floor, p, 0).com
+
+    # The IK's CoM fixed point p <- p + (c* - CoM(p)) converges 3.5-5x per iteration, and so do its tangents:
+    # started from the pelvis moved with the CoM, two iterations left the commanded CoM velocity 1.3 % short of
+    # p_c*'s, a drag that the servos' kv (q̇* - q̇) term applied every period (docs/mjx_models.md#commanded-motion).
+    # Chord-Newton steps p <- p + J⁻¹ (c* - CoM(p)), J = ∂CoM/∂p at t, converge to the same point with their
+    # tangents exact to first order after one step and to second order after two.
+    inverse = jnp.linalg.inv(jax.jacfwd(lambda p: com_of(p, references(k, t, floor)))(pelvis))
 
     def coordinates(s):
         ref = references(k, t + s, floor)
-        posture = joint_targets(geometry, ref, floor, pelvis + (ref.com - com_t), iterations)
+        p = pelvis
+        for _ in range(iterations):
+            p = p + inverse @ (ref.com - com_of(p, ref))
+        posture = joint_targets(geometry, ref, floor, p, 0)
         return jnp.concatenate([posture.pelvis_position, ref.torso_yaw[None], posture.joints])
 
     zero, one = jnp.zeros_like(t), jnp.ones_like(t)

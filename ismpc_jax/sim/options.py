@@ -45,10 +45,11 @@ from ismpc_jax.config import (
     vector,
 )
 
-__all__ = ["Mjx", "FEEDBACK_MODES", "INNER_LOOPS", "INTEGRATORS", "SLOPE_MODES", "load", "loads", "from_dict", "to_toml", "override", "validate",
+__all__ = ["Mjx", "FEEDBACK_MODES", "OBSERVER_ZMP", "INNER_LOOPS", "INTEGRATORS", "SLOPE_MODES", "load", "loads", "from_dict", "to_toml", "override", "validate",
            "substeps", "stack"]
 
 FEEDBACK_MODES = ("none", "com", "com_zmp")
+OBSERVER_ZMP = ("measured", "commanded")
 INNER_LOOPS = ("kinematic", "feedforward")
 INTEGRATORS = ("euler", "implicitfast")
 SLOPE_MODES = ("gravity", "floor")
@@ -81,6 +82,10 @@ class Mjx(Section):
     feedback: str = static_param("none", choice(*FEEDBACK_MODES),
                             "MPC initial state: 'none' (open loop, the MPC's own LIP), 'com' (measured CoM position and "
                             "velocity, the model's ZMP), 'com_zmp' (measured CoM and ZMP); see the comment above")
+    observer_zmp: str = static_param("measured", choice(*OBSERVER_ZMP),
+                                     "the x_z the disturbance observer (robust.compensation = 'observer') corrects from: "
+                                     "'measured' (the CoP of the sole contacts, Sect. 7.5) or 'commanded' (the MPC's own x_z, "
+                                     "the integral of its input; docs/deviations.md#mjx-observer-commanded-zmp)")
     inner_loop: str = static_param("kinematic", choice(*INNER_LOOPS),
                                    "'kinematic': the IK's joint targets to the position servos (Fig. 5.1); 'feedforward': "
                                    "the same plus the inverse-dynamics torques of the commanded motion and kv q̇*, sent as a "
