@@ -8,8 +8,8 @@ import pytest
 from mujoco import mjx
 from sim_helpers import float64
 
-from ismpc_jax import config, ismpc
-from ismpc_jax.sim import controller, ik, measure, mjcf, model, options, rollout, variations
+from ismpc_jax import config, ismpc, lip
+from ismpc_jax.sim import controller, dynamics, ik, measure, mjcf, model, options, rollout, variations
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -187,3 +187,32 @@ def test_persistent_forces_fade_in_from_their_onset():
     step = options.Mjx(force_constant=[3.0, 0.0], force_onset=1.0)  # no ramp: a step at the onset
     np.testing.assert_allclose(np.asarray(rollout.disturbance_force(step, jnp.asarray(1.0))), [3.0, 0.0, 0.0])
     np.testing.assert_allclose(np.asarray(rollout.disturbance_force(step, jnp.asarray(0.99))), [0.0, 0.0, 0.0])
+
+
+def test_the_commanded_motion_moves_the_com_with_the_lip_reference():
+    # the feed-forward's q̇*, q̈* are the commanded CoM's velocity and acceleration only when the IK's tangents have
+    # converged: with the fixed point's own iterations two left the CoM velocity 1.3 % short, a drag through the
+    # servos' kv (q̇* − q̇) that the MPC started from the measured CoM saw as a steady drift of x_u
+    cfg, opts = options.load("configs/mjx_nao_walk.toml")
+    rb = rollout.robot("nao")
+    mj = model.load_mj_model("nao")
+    schedule = rollout.step_schedule(cfg, 3)
+    t = float(schedule["start"][2] + 0.5 * (schedule["ds_start"][2] - schedule["start"][2]))  # mid swing
+    k = _tick(cfg, t - 0.004)
+    floor = controller.flat_floor(jnp.float64)
+    ref = controller.references(k, jnp.asarray(t), floor)
+    pelvis = controller.joint_targets(rb.geometry, ref, floor, None, 8).pelvis_position
+    qpos, qvel, qacc = controller.commanded_motion(rb.geometry, k, jnp.asarray(t), floor, pelvis, opts.ik_iterations)
+    d = mujoco.MjData(mj)
+    d.qpos[:], d.qvel[:], d.qacc[:] = np.asarray(qpos), np.asarray(qvel), np.asarray(qacc)
+    mujoco.mj_forward(mj, d)
+    mujoco.mj_subtreeVel(mj, d)
+    state = jax.vmap(lambda s, u: lip.step(s, u, k.eta, jnp.asarray(t) - k.time))(k.lip, k.zmp_velocity)
+    velocity = np.asarray(state[:, 1])
+    assert np.abs(velocity).max() > 0.05  # a moving CoM
+    np.testing.assert_allclose(d.subtree_linvel[1], np.r_[velocity, 0.0], atol=1e-5 * np.abs(velocity).max())
+    # the CoM's acceleration from the free joint's wrench (contacts off): F = m (a − g)
+    force, _ = dynamics.free_joint_wrench(rb.model, mjx.make_data(rb.model), qpos, qvel, qacc)
+    acceleration = np.asarray(force) / mj.body_mass.sum() + mj.opt.gravity
+    expected = float(k.eta) ** 2 * np.asarray(state[:, 0] - state[:, 2])  # (4.5) of the LIP reference
+    np.testing.assert_allclose(acceleration, np.r_[expected, 0.0], atol=2e-3 * np.abs(expected).max())

@@ -1,10 +1,9 @@
 """The MJX humanoids realize the MPC's plan (issue 12), at reduced size: one vmapped rollout per robot.
 
 Each robot's walk config (inner loop "feedforward", feedback "com") runs four instances in one compiled batch:
-feedback gain 0 (open loop: the MPC propagates its own LIP), gain 1 (the MPC starts from the measured CoM: known
-to fail, marked xfail), and
-two commands the robot cannot follow (a CoM out of the legs' reach; a robot 4x heavier than its model), which
-must come back as status bits, not NaN.
+feedback gain 0 (open loop: the MPC propagates its own LIP), the config's gain (the MPC starts from the measured
+CoM and CoM velocity, filtered: docs/deviations.md#mjx-feedback-filter), and two commands the robot cannot follow
+(a CoM out of the legs' reach; a robot 4x heavier than its model), which must come back as status bits, not NaN.
 """
 
 import jax
@@ -32,7 +31,7 @@ def batch(request):
                                              "mjx.record": False})
     instances = [
         options.from_dict({"feedback_gain": 0.0}, base=opts),
-        options.from_dict({"feedback_gain": 1.0}, base=opts),
+        opts,  # the config's feedback gain
         options.from_dict({"feedback_gain": 0.0, "com_height_error": 0.2}, base=opts),  # beyond the stretched legs
         options.from_dict({"feedback_gain": 0.0, "mass_scale": 4.0}, base=opts),
     ]
@@ -51,8 +50,6 @@ def test_the_open_loop_walk_realizes_the_commanded_zmp(batch):
     assert s.model_error_ss_rms[0] > s.tracking_error_ss_rms[0]
 
 
-@pytest.mark.xfail(strict=True, reason="issue 12 item 4 open: the MPC started from the measured CoM loses its QP after "
-                   "about 1 s (experiments/results/mjx_realize.md)")
 def test_the_mpc_running_from_the_measured_com_survives(batch):
     robot, s = batch
     assert s.status[1] == 0 and s.survived[1]
