@@ -45,11 +45,10 @@ from ismpc_jax.config import (
     vector,
 )
 
-__all__ = ["Mjx", "FEEDBACK_MODES", "OBSERVER_ZMP", "INNER_LOOPS", "INTEGRATORS", "SLOPE_MODES", "load", "loads", "from_dict", "to_toml", "override", "validate",
+__all__ = ["Mjx", "FEEDBACK_MODES", "INNER_LOOPS", "INTEGRATORS", "SLOPE_MODES", "load", "loads", "from_dict", "to_toml", "override", "validate",
            "substeps", "stack"]
 
 FEEDBACK_MODES = ("none", "com", "com_zmp")
-OBSERVER_ZMP = ("measured", "commanded")
 INNER_LOOPS = ("kinematic", "feedforward")
 INTEGRATORS = ("euler", "implicitfast")
 SLOPE_MODES = ("gravity", "floor")
@@ -71,21 +70,15 @@ class Mjx(Section):
     # --- physics and controller (static)
     timestep: float = static_param(0.002, positive, "physics timestep [s]; must divide mpc period (substeps = period / timestep)")
     # feedback: what replaces the MPC's own model state (x_c, ẋ_c, x_z) at t_k, blended by feedback_gain g:
-    # x ← x_model + g (x_measured − x_model). x_c and ẋ_c are the whole-body CoM and its velocity at the current
+    # x ← x_model + g (x_measured − x_model), x_model the MPC's own prediction: a constant-gain state estimate
+    # (docs/deviations.md#mjx-feedback-filter). x_c and ẋ_c are the whole-body CoM and its velocity at the current
     # state (kinematics recomputed after the last physics step), x_z the CoP of the sole contacts; 'com' keeps x_z
-    # from the model (the MPC's input integral). Known limitation (experiments/results/mjx_feedback_diagnosis.md,
-    # experiments/results/mjx_realize.md): with the kinematic inner loop both modes make the QP infeasible within
-    # 0.1–1 s; with the feed-forward inner loop (the robot then tracks p_c* to 0.1 mm) 'com' on the NAO-like walk
-    # still loses the QP at about 1 s: x_u drifts from the open-loop one by ~0.1 mm per period (the measured
-    # ẋ_c differs from the model's by up to ±4 mm/s, the swing leg's and the soft contacts' dynamics), and the
-    # region of Prop. 4 leaves only a few mm of margin. Record.mpc_state and Record.measured_state hold both.
+    # from the model (the MPC's input integral). g = 1 (the raw measurement) loses the QP after about 1 s on the
+    # NAO-like walk, whose plan holds the ZMP on the box's edge in single support; the shipped walk configs use
+    # g = 0.1 (experiments/results/mjx_realize.md). Record.mpc_state and Record.measured_state hold both.
     feedback: str = static_param("none", choice(*FEEDBACK_MODES),
                             "MPC initial state: 'none' (open loop, the MPC's own LIP), 'com' (measured CoM position and "
                             "velocity, the model's ZMP), 'com_zmp' (measured CoM and ZMP); see the comment above")
-    observer_zmp: str = static_param("measured", choice(*OBSERVER_ZMP),
-                                     "the x_z the disturbance observer (robust.compensation = 'observer') corrects from: "
-                                     "'measured' (the CoP of the sole contacts, Sect. 7.5) or 'commanded' (the MPC's own x_z, "
-                                     "the integral of its input; docs/deviations.md#mjx-observer-commanded-zmp)")
     inner_loop: str = static_param("kinematic", choice(*INNER_LOOPS),
                                    "'kinematic': the IK's joint targets to the position servos (Fig. 5.1); 'feedforward': "
                                    "the same plus the inverse-dynamics torques of the commanded motion and kv q̇*, sent as a "

@@ -327,11 +327,8 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None) -> Roll
         # "known": the true w of the force and the gravity slope; "observer": mpc_step's observer supplies ŵ
         w_known = known_disturbance(t_k) if compensation == "known" else None
         # a fallen instance skips its QP (the batch does not wait on it) and keeps its MPC state
-        # the observer's x_z: the measured CoP, or the ZMP the MPC commands (its state's x_z); the CoP carries the
-        # multibody ZMP's difference from the LIP's (the swing leg), which the CoM the IK places does not feel
-        observed = measured if opts.observer_zmp == "measured" else measured.at[:, 2].set(state.lip[:, 2])
         nxt, out, plan, _ = ismpc.mpc_step(cfg, mpc_model, replace(state, failed=state.failed | c.fallen), None, w_known,
-                                           measured=observed)
+                                           measured=measured)
         # the plant is MJX: the MPC's model state moves on by its prediction (7.4) with the w it compensated
         nxt = replace(nxt, lip=jnp.where(nxt.failed, nxt.lip, out.prediction),
                       failed=jnp.where(c.fallen, state.failed, nxt.failed),
