@@ -144,12 +144,18 @@ def _tick(cfg, t):
     return run(cfg)
 
 
-def test_references_on_a_tilted_floor_and_their_ik():
-    cfg, _ = options.load("configs/mjx_nao_walk.toml")
-    rb = rollout.robot("nao")
+@pytest.fixture(scope="module")
+def mid_swing():
+    """(cfg, opts, t, tick): the NAO walk's controller tick 4 ms before t, the middle of step 2's swing."""
+    cfg, opts = options.load("configs/mjx_nao_walk.toml")
     schedule = rollout.step_schedule(cfg, 3)
-    t = float(schedule["start"][2] + 0.5 * (schedule["ds_start"][2] - schedule["start"][2]))  # mid swing
-    k = _tick(cfg, t - 0.004)
+    t = float(schedule["start"][2] + 0.5 * (schedule["ds_start"][2] - schedule["start"][2]))
+    return cfg, opts, t, _tick(cfg, t - 0.004)
+
+
+def test_references_on_a_tilted_floor_and_their_ik(mid_swing):
+    cfg, _, t, k = mid_swing
+    rb = rollout.robot("nao")
     floor = controller.tilted_floor(jnp.asarray(0.08), jnp.asarray(0.3))
     ref = controller.references(k, jnp.asarray(t), floor)
     assert not bool(ref.double_support) and float(ref.support_side) == 1.0  # left support at step 2
@@ -189,16 +195,13 @@ def test_persistent_forces_fade_in_from_their_onset():
     np.testing.assert_allclose(np.asarray(rollout.disturbance_force(step, jnp.asarray(0.99))), [0.0, 0.0, 0.0])
 
 
-def test_the_commanded_motion_moves_the_com_with_the_lip_reference():
+def test_the_commanded_motion_moves_the_com_with_the_lip_reference(mid_swing):
     # the feed-forward's q̇*, q̈* are the commanded CoM's velocity and acceleration only when the IK's tangents have
     # converged: with the fixed point's own iterations two left the CoM velocity 1.3 % short, a drag through the
     # servos' kv (q̇* − q̇) that the MPC started from the measured CoM saw as a steady drift of x_u
-    cfg, opts = options.load("configs/mjx_nao_walk.toml")
+    _, opts, t, k = mid_swing
     rb = rollout.robot("nao")
     mj = model.load_mj_model("nao")
-    schedule = rollout.step_schedule(cfg, 3)
-    t = float(schedule["start"][2] + 0.5 * (schedule["ds_start"][2] - schedule["start"][2]))  # mid swing
-    k = _tick(cfg, t - 0.004)
     floor = controller.flat_floor(jnp.float64)
     ref = controller.references(k, jnp.asarray(t), floor)
     pelvis = controller.joint_targets(rb.geometry, ref, floor, None, 8).pelvis_position
