@@ -205,7 +205,8 @@ def test_the_commanded_motion_moves_the_com_with_the_lip_reference(mid_swing):
     floor = controller.flat_floor(jnp.float64)
     ref = controller.references(k, jnp.asarray(t), floor)
     pelvis = controller.joint_targets(rb.geometry, ref, floor, None, 8).pelvis_position
-    qpos, qvel, qacc = controller.commanded_motion(rb.geometry, k, jnp.asarray(t), floor, pelvis, opts.ik_iterations)
+    motion = jax.jit(controller.commanded_motion, static_argnums=5)  # compiled: eager, its nested tangents dispatch slowly
+    qpos, qvel, qacc = motion(rb.geometry, k, jnp.asarray(t), floor, pelvis, opts.ik_iterations)
     d = mujoco.MjData(mj)
     d.qpos[:], d.qvel[:], d.qacc[:] = np.asarray(qpos), np.asarray(qvel), np.asarray(qacc)
     mujoco.mj_forward(mj, d)
@@ -215,7 +216,7 @@ def test_the_commanded_motion_moves_the_com_with_the_lip_reference(mid_swing):
     assert np.abs(velocity).max() > 0.05  # a moving CoM
     np.testing.assert_allclose(d.subtree_linvel[1], np.r_[velocity, 0.0], atol=1e-5 * np.abs(velocity).max())
     # the CoM's acceleration from the free joint's wrench (contacts off): F = m (a − g)
-    force, _ = dynamics.free_joint_wrench(rb.model, mjx.make_data(rb.model), qpos, qvel, qacc)
+    force, _ = jax.jit(dynamics.free_joint_wrench)(rb.model, mjx.make_data(rb.model), qpos, qvel, qacc)
     acceleration = np.asarray(force) / mj.body_mass.sum() + mj.opt.gravity
     expected = float(k.eta) ** 2 * np.asarray(state[:, 0] - state[:, 2])  # (4.5) of the LIP reference
     np.testing.assert_allclose(acceleration, np.r_[expected, 0.0], atol=2e-3 * np.abs(expected).max())
