@@ -1,13 +1,44 @@
-"""Test-wide settings: float64 on (accuracy tests compare against references in float64).
+"""Test-wide settings: float64 on (accuracy tests compare against references in float64), a compilation cache.
 
 Tests that exercise float32 pass float32 arrays explicitly; the solver and models follow
 the dtype of their inputs. Warnings are errors (pyproject.toml).
+
+The suite is compile-bound and several files (and the CLI subprocesses they start) compile the
+same programs, so the test session shares one persistent JAX compilation cache: a fresh temporary
+folder per run, made by the first pytest process (the xdist controller), inherited by its workers
+and subprocesses through the environment, removed at the end. It is a pure speed-up: it starts
+empty, a cached executable is the compilation of the same program, and nothing outside the test
+session sees it.
 """
 
 import os
+import shutil
+import tempfile
 
 os.environ.setdefault("XLA_FLAGS", "")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # see ismpc_jax/__init__.py
+
+CACHE_OWNER_ENV = "ISMPC_JAX_TEST_CACHE_OWNER"  # pid of the process that made this run's cache folder
+# workers and subprocesses inherit both variables
+_OWNS_CACHE = CACHE_OWNER_ENV not in os.environ or "JAX_COMPILATION_CACHE_DIR" not in os.environ
+if _OWNS_CACHE:
+    os.environ[CACHE_OWNER_ENV] = str(os.getpid())
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="ismpc-jax-test-cache-")
+    # programs that compile in under 0.2 s are not worth a cache write and read (thousands of small ones)
+    os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0.2"
+    os.environ["JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"] = "0"
+
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
+# read again here: jax may have been imported (by a plugin) before the variables were set
+jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+jax.config.update("jax_persistent_cache_min_compile_time_secs",
+                  float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]))
+jax.config.update("jax_persistent_cache_min_entry_size_bytes", int(os.environ["JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"]))
+
+
+def pytest_unconfigure(config):
+    """The process that made the cache folder removes it (after its xdist workers have stopped)."""
+    if _OWNS_CACHE and os.environ.get(CACHE_OWNER_ENV) == str(os.getpid()):
+        shutil.rmtree(os.environ["JAX_COMPILATION_CACHE_DIR"], ignore_errors=True)
