@@ -42,3 +42,23 @@ def pytest_unconfigure(config):
     """The process that made the cache folder removes it (after its xdist workers have stopped)."""
     if _OWNS_CACHE and os.environ.get(CACHE_OWNER_ENV) == str(os.getpid()):
         shutil.rmtree(os.environ["JAX_COMPILATION_CACHE_DIR"], ignore_errors=True)
+
+
+# The slowest files (measured on the full suite, most compile-bound), started first: xdist's loadfile hands
+# whole files to the workers in collection order (with --no-loadscope-reorder, pyproject.toml), so a long
+# file started late would run alone at the end while the other core idles. Files not named keep their
+# order after these. A stale list only costs balance, never correctness.
+SLOWEST_FIRST = (
+    "test_sim_realize.py",
+    "test_sim_robust.py",
+    "test_sim_walk.py",
+    "test_experiments.py",
+    "test_sweep_engine.py",
+    "test_packaging.py",
+)
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """Put the files of SLOWEST_FIRST first, in its order (a stable sort: tests inside a file keep theirs)."""
+    rank = {name: i for i, name in enumerate(SLOWEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
