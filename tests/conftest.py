@@ -48,13 +48,20 @@ def pytest_unconfigure(config):
 # whole files to the workers in collection order (with --no-loadscope-reorder, pyproject.toml), so a long
 # file started late would run alone at the end while the other core idles. Files not named keep their
 # order after these. A stale list only costs balance, never correctness.
-SLOWEST_FIRST = (
-    "test_sim_realize.py",
-    "test_sim_robust.py",
-    "test_sim_walk.py",
-    "test_experiments.py",
-    "test_sweep_engine.py",
-    "test_packaging.py",
+SLOWEST_FIRST = (  # full suite on 2 cores, 2026-12-16 (per-file seconds, machine loaded ~3x)
+    "test_ismpc.py",  # 991
+    "test_qp_admm.py",  # 849
+    "test_planner.py",  # 591
+    "test_robust.py",  # 558
+    "test_placement.py",  # 425
+    "test_tune.py",  # 381
+    "test_sim_walk.py",  # 326
+    "test_cli.py",  # 298
+    "test_vertical.py",  # 228
+    "test_feasibility.py",  # 225
+    "test_sim_realize.py",  # 165
+    "test_disturbances.py",  # 143
+    "test_sim_ik.py",  # 129
 )
 
 
