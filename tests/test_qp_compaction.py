@@ -80,6 +80,18 @@ def test_compacted_dense_batch_with_an_infeasible_instance_equals_the_plain_loop
     _assert_same(compact, plain)
 
 
+def test_a_batch_that_shares_its_operator_compacts_too():
+    """Only q, l, u batched (one structured operator for the whole batch, as in a closed loop over disturbances):
+    no leaf of the operator carries the batch axis, which the ρ-leaf probe once vmapped without an axis size."""
+    angles, weights, q, l, u = _structured_batch(jnp.float32)
+
+    def run(settings):
+        op = structured.zmp_operator(angles[0], 0.01, weights[0], settings)
+        return jax.jit(jax.vmap(lambda q, l, u: qp.solve_operator(op, q, l, u, settings)))(q, l, u)
+
+    _assert_same(run(qp.Settings(**COMPACT)), run(PLAIN))
+
+
 def test_the_vmapped_solve_iterates_a_sub_batch():
     data = _structured_batch(jnp.float64)
     settings = qp.Settings(**COMPACT)

@@ -49,7 +49,7 @@ def sizes(batch: int, s: Settings) -> list[int]:
     return out
 
 
-def _rho_leaves(op, flags) -> list[bool]:
+def _rho_leaves(op, flags, batch: int) -> list[bool]:
     """Which leaves of ``op`` a ρ update rewrites (``with_rho`` replaces them): found by tracing it once."""
     found: list[bool] = []
 
@@ -58,7 +58,8 @@ def _rho_leaves(op, flags) -> list[bool]:
         found.extend(a is not b for a, b in zip(jax.tree.leaves(o), jax.tree.leaves(new)))
         return 0
 
-    jax.eval_shape(jax.vmap(probe, in_axes=(flags,)), op)
+    # axis_size: the operator may be shared by the whole batch (no leaf batched), only q, l, u vary
+    jax.eval_shape(jax.vmap(probe, in_axes=(flags,), axis_size=batch), op)
     return found
 
 
@@ -81,7 +82,7 @@ def solve(body: Callable, undecided: Callable, op, q: Array, l: Array, u: Array,
         # the carried operator is batched where its input is and, with adaptive ρ, where a ρ update writes
         op_flags = in_batched[0]
         if s.adaptive_rho:
-            touched = _rho_leaves(op, _axes(op_flags))
+            touched = _rho_leaves(op, _axes(op_flags), B)
             op_flags = jax.tree.unflatten(jax.tree.structure(op_flags),
                                           [b or t for b, t in zip(jax.tree.leaves(op_flags), touched)])
         data_flags = list(in_batched[1:4])
