@@ -62,6 +62,13 @@ SLOWEST_FIRST = (  # full suite on 2 cores, 2026-12-16 (per-file seconds, machin
     "test_sim_realize.py",  # 165
     "test_disturbances.py",  # 143
     "test_sim_ik.py",  # 129
+    # files added later in the session, by their largest single items on 2 idle cores (s)
+    "test_two_mass_mjx.py",  # 90 (setup)
+    "test_sim_robust.py",  # 71 (setup)
+    "test_sim_stairs.py",  # 57 (setup)
+    "test_sim_render.py",  # 54
+    "test_two_mass_placement.py",  # 32 + 31
+    "test_sweep_multi_gpu.py",  # 31
 )
 
 

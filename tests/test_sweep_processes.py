@@ -88,7 +88,9 @@ def test_a_killed_process_resumed_by_another_count_loses_and_repeats_nothing(fol
     out, state = folders
     # the kill: process 0 finished its chunks and merged an incomplete manifest; process 1 left one chunk and its lock
     assert state["chunks"] == sorted([NAMES[0], NAMES[2], NAMES[4], NAMES[1]])
-    assert state["manifest"]["done"] == state["chunks"] and not state["manifest"]["complete"]
+    # process 0's merge records the chunks on disk when it merges: process 1's chunk may land after it (a race the
+    # protocol allows; the resume's scan finds it), never a chunk that is not on disk
+    assert set(state["manifest"]["done"]) <= set(state["chunks"]) and not state["manifest"]["complete"]
     assert state["locks"] == ["process-0001.json"]
     r = sweep.load(out["killed"])
     assert r.complete and r.manifest["complete"] and r.manifest["done"] == NAMES
