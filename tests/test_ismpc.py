@@ -1,6 +1,7 @@
 """The closed loop: the Ch. 5 outcomes as assertions, batching, freezing on failure, bad input."""
 
 import jax
+import jax.extend
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -254,3 +255,30 @@ def test_bad_instances_fail_at_step_0_with_finite_outputs_and_leave_their_batch_
     assert np.all(np.asarray(traj.steps.primal_residual)[1:, 1:] == ismpc.FILL["primal_residual"])
     for a, b in zip(jax.tree.leaves(jax.tree.map(lambda x: x[0], traj)), jax.tree.leaves(jax.tree.map(lambda x: x[0], ref))):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+@pytest.mark.parametrize("scheme_changes", [{}, {"footstep_placement.automatic": True}], ids=["ismpc", "placement"])
+def test_every_product_of_a_batched_closed_loop_runs_at_full_precision(scheme_changes):
+    """mpc_step runs its products at "highest" (on a GPU, float32 at default precision is TF32-class and ADMM
+    stalls: every QP of an MJX walk failed at its first step on an H200). Under vmap, parts of the step are traced
+    late (the scan body is batched after mpc_step returned); none of them may fall back to default precision."""
+    cfg = _short(**scheme_changes)
+    cfgs = jax.tree.map(lambda x: jnp.stack([jnp.asarray(x)] * 2), cfg)
+    precisions = []
+
+    def walk(jaxpr):
+        for eqn in jaxpr.eqns:
+            if eqn.primitive.name == "dot_general":
+                precisions.append(eqn.params["precision"])
+            for sub in jax.extend.core.jaxprs_in_params(eqn.params):
+                walk(sub)
+
+    with jax.default_matmul_precision("default"):
+        closed = jax.make_jaxpr(jax.vmap(lambda c: ismpc.rollout(c, steps=2).final.lip))(cfgs)
+    for eqn in closed.jaxpr.eqns:  # the loop only (prepare and the initial state run once, outside it)
+        if eqn.primitive.name == "scan":
+            for sub in jax.extend.core.jaxprs_in_params(eqn.params):
+                walk(sub)
+    highest = (jax.lax.Precision.HIGHEST, jax.lax.Precision.HIGHEST)
+    assert len(precisions) > 10
+    assert all(p == highest for p in precisions), sorted({str(p) for p in precisions})

@@ -127,3 +127,33 @@ def test_the_vmapped_solve_iterates_a_sub_batch():
 def test_bad_compaction_settings_are_rejected(field, value, match):
     with pytest.raises(ConfigError, match=match):
         qp.Settings(**{field: value})
+
+
+def test_the_compacted_loop_keeps_full_precision_products():
+    """The solver's products run at "highest" (qp.problem.full_precision: on a GPU a float32 product at default
+    precision is TF32-class, and ADMM stalls; every QP of the MJX walk failed at its first step on an H200).
+    The compaction rule is traced when the batch transform reaches it, e.g. when vmap batches a lax.scan body
+    traced earlier, after the caller's precision context has closed: it must set the precision itself."""
+    angles, weights, q, l, u = _structured_batch(jnp.float32)
+    settings = qp.Settings(**COMPACT)
+
+    def one(angles, weights, q, l, u):
+        def body(carry, _):
+            op = structured.zmp_operator(angles, 0.01, weights, settings)
+            return carry, qp.solve_operator(op, q, l, u, settings).x
+        return jax.lax.scan(body, 0, None, length=1)[1]
+
+    precisions = []
+
+    def walk(jaxpr):
+        for eqn in jaxpr.eqns:
+            if eqn.primitive.name == "dot_general":
+                precisions.append(eqn.params["precision"])
+            for sub in jax.extend.core.jaxprs_in_params(eqn.params):
+                walk(sub)
+
+    with jax.default_matmul_precision("default"):
+        walk(jax.make_jaxpr(jax.vmap(one))(angles, weights, q, l, u).jaxpr)
+    highest = (jax.lax.Precision.HIGHEST, jax.lax.Precision.HIGHEST)
+    assert len(precisions) > 10
+    assert all(p == highest for p in precisions), sorted({str(p) for p in precisions})

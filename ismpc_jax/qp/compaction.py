@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from ismpc_jax.qp.problem import Status
+from ismpc_jax.qp.problem import Status, full_precision
 from ismpc_jax.qp.settings import Settings
 
 __all__ = ["sizes", "solve"]
@@ -78,6 +78,7 @@ def solve(body: Callable, undecided: Callable, op, q: Array, l: Array, u: Array,
         return plain(op, q, l, u, it)
 
     @admm.def_vmap
+    @full_precision  # traced when the batch transform reaches it (e.g. a scan body batched later), outside the caller's context
     def rule(B, in_batched, op, q, l, u, it):
         # the carried operator is batched where its input is and, with adaptive ρ, where a ρ update writes
         op_flags = in_batched[0]
