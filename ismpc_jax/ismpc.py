@@ -318,18 +318,20 @@ def mpc_step(cfg: Config, model: Model, state: MpcState, true_disturbance: Array
         sol = _replace(sol, status=jnp.where(refused, bad, sol.status).astype(jnp.int32))
     ok = sol.solved  # SOLVED, or the cap within 10× the tolerances
     u0, chosen, plan = scheme.extract(cfg, state, plan, sol, ok)
+    # t_{k+1} from the step count: an accumulated t + period drifts in float32 and moves phase switches
+    t_next = (state.step + 1).astype(dtype) * jnp.asarray(period, dtype)
+    new_gait = footsteps.advance(state.gait, plan, t_next, tol)
     w = jnp.zeros(scheme.axes, dtype) if true_disturbance is None else jnp.asarray(true_disturbance, dtype)
     new_lip = scheme.integrate(cfg, model, state.lip, u0, w, period)  # the plant (3.13)
     if jump is not None:
         new_lip = new_lip + jnp.asarray(jump, new_lip.dtype)
     w_used = jnp.zeros(scheme.axes, dtype) if w_comp is None else w_comp
     prediction = scheme.integrate(cfg, model, state.lip, u0, w_used, period)  # the prediction model (7.4)
+    new_lip = scheme.relabel(cfg, new_lip, state.gait, new_gait, plan)
+    prediction = scheme.relabel(cfg, prediction, state.gait, new_gait, plan)
     new_observer = state.observer
     if estimate is not None:
         new_observer = jax.vmap(lambda e, v: disturbance_observer.predict(model.observer, e, v))(estimate, u0)
-    # t_{k+1} from the step count: an accumulated t + period drifts in float32 and moves phase switches
-    t_next = (state.step + 1).astype(dtype) * jnp.asarray(period, dtype)
-    new_gait = footsteps.advance(state.gait, plan, t_next, tol)
     switched = new_gait.step_count != state.gait.step_count
     # slots move down by one when the next support takes over
     M = cfg.footstep_placement.max_moving

@@ -1,19 +1,22 @@
 """The two-mass model (Sect. 3.5, 9.1) and IS-MPC on it (Sect. 9.2): helpers against first principles, the scheme
 against basic IS-MPC at m = 0, a batch over the mass fraction in float32 and float64, gradients in the fraction."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from ismpc_jax import config, ismpc, lip, schemes, two_mass
-from ismpc_jax._pytree import replace
 from ismpc_jax.config import ConfigError
 from ismpc_jax.schemes import standard
 from ismpc_jax.schemes import two_mass as scheme
+from two_mass_helpers import ACCURATE, check_fraction_gradient
 
 G = 9.81
 CONFIG = "configs/nao_two_mass.toml"
+FRACTIONS = (0.0, 0.15, 0.3, 0.45)
 SIM = jax.jit(ismpc.simulate, static_argnames=("steps", "differentiable"))
 
 
@@ -110,6 +113,7 @@ def test_the_scheme_reduces_to_basic_ismpc_at_zero_secondary_mass():
     assert np.array_equal(np.asarray(a.steps.iterations), np.asarray(b.steps.iterations))
 
 
+@functools.lru_cache(maxsize=2)  # one compile and run per dtype for the tests below
 def _batch_run(dtype, fractions):
     cfg = _cfg(**{"simulation.duration": 1.2})
     batch = config.stack([config.override(cfg, {"two_mass.secondary_mass_fraction": f}) for f in fractions])
@@ -119,7 +123,7 @@ def _batch_run(dtype, fractions):
 @pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
 def test_closed_loop_under_vmap_over_the_mass_fraction(dtype):
     """A batch over m/(m + M): every instance walks, its total ZMP (3.32) stays in the box (9.6), (3.28) holds."""
-    fractions = [0.0, 0.15, 0.3, 0.45]
+    fractions = FRACTIONS
     cfg, traj = _batch_run(dtype, fractions)
     s = traj.steps
     assert s.com.dtype == dtype
@@ -143,29 +147,41 @@ def test_closed_loop_under_vmap_over_the_mass_fraction(dtype):
     assert np.allclose(np.max(z[1:] - (1 - f[1:]) * cfg.robot.com_height, axis=1), f[1:, 0] * 0.02, atol=2e-4)
 
 
+def test_the_whole_body_com_is_smooth_across_double_support_and_lift_off():
+    """The legs are relabelled at lift-off (docs/deviations.md#two-mass-relabel): the whole-body CoM (3.28) moves
+    like a LIP's CoM through the double support and the switch, while the primary mass jumps by (m/M)(p_1 − p_0).
+
+    Measured (float64, 1.2 s): max |c̈| of the whole-body CoM 1.3 m/s² at 45 %; the secondary mass sliding from the
+    landed foot to the lifting one over the double support (the previous model) gave 4.6 m/s² at 30 % (a CoM that
+    reverses sideways in the double support), and a relabelling without the primary's shift a 37 mm jump at 30 %.
+    """
+    cfg, traj = _batch_run(jnp.float64, FRACTIONS)
+    s = traj.steps
+    delta = float(cfg.mpc.sampling_time)
+    com = np.asarray(s.com)[..., :2]  # (B, K, 2)
+    acc = np.diff(com, 2, axis=1) / delta**2
+    assert np.max(np.abs(acc)) < 2.0, np.max(np.abs(acc), axis=(1, 2))
+    # the relabelling: at the switch from p_0 to p_1 (not the initial midpoint's) x_M moves by (m/M)(p_1 − p_0) more
+    # than the LIP, the whole-body CoM by its velocity only
+    count = np.asarray(s.support_side)
+    switch = np.flatnonzero((count[0, 1:] != count[0, :-1]) & (count[0, :-1] != 0))
+    assert switch.size >= 1
+    k = int(switch[0])  # the step from t_k to t_{k+1} crosses the lift-off
+    primary = np.asarray(s.prediction)[..., 0]  # (B, K, 2) x_M at t_{k+1}
+    landed, support = np.asarray(s.next_footstep)[:, k, :2], np.asarray(s.support)[:, k, :2]
+    mu = np.asarray([float(two_mass.mass_ratio(f)) for f in FRACTIONS])[:, None]
+    lip_move = primary[:, k - 1] - primary[:, k - 2]  # x_M's step before the switch: ~ its step over the switch
+    assert np.allclose(primary[:, k] - primary[:, k - 1] - lip_move, mu * (landed - support), atol=5e-4)
+    assert np.max(np.abs(np.diff(com, axis=1)[:, k])) < 2e-3
+
+
 def test_gradient_in_the_mass_fraction_matches_central_differences():
     """d loss / d f through the loop (implicit differentiation of each QP in its bounds), float64.
 
     The active-set KKT systems of this QP are ill-conditioned (condition ~1e10 at t = 0): the default
     solver.diff_regularization = 1e-10 biases d/df by 2 %, 1e-15 by ~1e-5 (measured).
     """
-    cfg = config.cast(_cfg(**{"simulation.duration": 0.2, "solver.eps_abs": 1e-11, "solver.eps_rel": 1e-11,
-                              "solver.max_iter": 40000, "solver.diff_regularization": 1e-15}))
-
-    def loss(f):
-        c = replace(cfg, two_mass=replace(cfg.two_mass, secondary_mass_fraction=f))
-        traj = ismpc.simulate(c, differentiable=True)
-        value = jnp.sum(traj.steps.com[:, :2] ** 2) + jnp.sum(traj.steps.zmp ** 2) + jnp.sum(traj.final.lip[:, 1] ** 2)
-        return value, traj.steps.status
-
-    value_and_grad = jax.jit(jax.value_and_grad(loss, has_aux=True))  # one compile for the values and the gradient
-    f0, h = 0.3, 1e-5
-    (_, status), g = value_and_grad(f0)
-    assert np.all(np.asarray(status) == 1)
-    g = float(g)
-    fd = float((value_and_grad(f0 + h)[0][0] - value_and_grad(f0 - h)[0][0]) / (2 * h))
-    assert abs(g) > 1e-4
-    assert g == pytest.approx(fd, rel=1e-4)
+    check_fraction_gradient(config.cast(_cfg(**ACCURATE)))
 
 
 def test_velocity_maps_of_the_cost_match_the_primary_lip():

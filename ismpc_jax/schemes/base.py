@@ -6,7 +6,7 @@ first input and the footsteps back from the solution (``extract``). The rest of 
 plant, the observer, the gait, freezing a failed instance) is the loop's and is the same for
 every scheme. The defaults are those of the planar LIP with axes (x, y): a scheme with a third,
 vertical axis (Ch. 8) overrides ``axes``, ``initial_lip``, ``integrate``, ``com`` and ``swing_foot``; a scheme whose
-ZMP box moves with a second mass (Ch. 9) overrides ``zmp_box`` and ``body_outputs``.
+ZMP box moves with a second mass (Ch. 9) overrides ``zmp_box``, ``relabel`` and ``body_outputs``.
 """
 
 from __future__ import annotations
@@ -99,6 +99,14 @@ class Scheme:
         """The LIP state (axes, 3) after one period with input u (axes,) and disturbance w (axes,): (5.7)/(7.4)."""
         eta = model.eta
         return jax.vmap(lambda s, v, wi: lip.step(s, v, eta, period, wi))(state, u, w)
+
+    def relabel(self, cfg: Config, lip: Array, gait, new_gait, plan) -> Array:
+        """The LIP state (axes, 3) at t_{k+1} once the gait moves from ``gait`` to ``new_gait`` on ``plan``: unchanged.
+
+        A model whose masses change meaning at a support switch (Ch. 9's secondary mass, relabelled at lift-off)
+        moves its state here.
+        """
+        return lip
 
     def initial_lip(self, cfg: Config) -> Array:
         """The initial LIP state (axes, 3): rows (x_c, ẋ_c, x_z) from ``simulation``."""

@@ -10,12 +10,14 @@ half sizes. The stability constraint (9.7) is IS-MPC's on the primary mass, with
 anticipative tail anticipates the primary ZMP, the box centres moved by that offset). The cost is
 Σ (ẋ_{z,M})² + k_v (ẋ_M − v)² per axis (Sect. 9.2), halved: ½ Uᵀ(I + k_v GᵀG)U + k_v (Φ s − v)ᵀ G U.
 
-Where the secondary mass is outside single support (the thesis is silent; docs/deviations.md):
-during double support from p_j to p_{j+1} it moves on the ground from the landed foot p_{j+1}
-to the foot p_j that lifts next by the quintic of (9.1) over the double support, so that x_m, and
-the whole-body CoM (3.28), stay twice differentiable (a kinematic controller can realize them); while p_0 is the initial midpoint it rests on the foot
-that swings first. The step outputs report the whole-body CoM (3.28), its velocity and the total
-ZMP (3.32); the primary mass is ``MpcState.lip``.
+Where the secondary mass is outside single support (the thesis is silent; docs/deviations.md#two-mass-relabel):
+it rests where (9.1) leaves it, on the foot that has just landed, through the double support, and at lift-off the
+legs are relabelled: the secondary mass becomes the foot that lifts (x_m jumps by p_0 − p_1 at rest, on the
+ground) and the primary mass takes the landed leg, x_M and x_{z,M} shifted by (m/M)(p_1 − p_0), so that the
+whole-body CoM (3.28) and the total ZMP (3.32) are continuous (``TwoMass.relabel``; over the horizon the shift σ
+of ``relabel_map`` moves the box on x_{z,M}). While p_0 is the initial midpoint the secondary mass rests on the
+foot that swings first (no relabelling at that switch). The step outputs report the whole-body CoM (3.28), its
+velocity and the total ZMP (3.32); the primary mass is ``MpcState.lip``.
 """
 
 from __future__ import annotations
@@ -35,7 +37,8 @@ from ismpc_jax.schemes.standard import velocity_map, velocity_response
 from ismpc_jax.timeline import Timeline, switch_tolerance
 
 __all__ = ["TwoMassData", "Secondary", "TwoMass", "BodyTick", "secondary_trajectory", "secondary_zmp_map",
-           "velocity_input_map", "primary_box", "body_tick", "secondary_at", "body_references"]
+           "relabel_map", "velocity_input_map", "primary_box", "primary_centres", "body_tick", "secondary_at",
+           "body_references"]
 
 
 @pytree_dataclass
@@ -56,6 +59,7 @@ class Secondary:
     acceleration: Array  # (N, 3) [m/s²]
     zmp: Array  # (N, 2) x_{z,m} (3.25) [m]
     weight: Array  # (N,) r = (m/M)(z̈_m + g)/g of (3.32)
+    relabel: Array  # (N, 2) σ: the shift of the primary mass from t_k to the sample by the relabellings between [m]
 
 
 def velocity_input_map(eta: Array, delta: float, C: int) -> Array:
@@ -67,7 +71,7 @@ def velocity_input_map(eta: Array, delta: float, C: int) -> Array:
 
 
 def secondary_trajectory(cfg: Config, gait: footsteps.GaitState, plan: footsteps.Plan, tl: Timeline) -> Secondary:
-    """The secondary mass at the timeline's samples: (9.1)/(9.2) in single support, on the ground otherwise."""
+    """The secondary mass at the timeline's samples: (9.1)/(9.2) in single support, on the landed foot in double support."""
     F = plan.pose.shape[0]
     j = tl.index
     nxt = jnp.clip(j + 1, 0, F - 1)
@@ -82,16 +86,6 @@ def secondary_trajectory(cfg: Config, gait: footsteps.GaitState, plan: footsteps
     pos, vel, acc = jax.vmap(two_mass.swing_position, in_axes=(0, 0, None, 0, 0))(
         origin, plan.pose[nxt, :2], cfg.two_mass.swing_apex, jnp.where(lands, single, 1.0),
         jnp.where(lands, tl.time - start, -1.0))
-    # double support from p_j to p_{j+1}: from the landed foot to the one that lifts next by the quintic of (9.1)
-    # over the double support (on the ground), so that x_m, and the whole-body CoM (3.28), stay twice differentiable
-    ds = tl.double_support[:, None]
-    span = jnp.where(tl.double_support, plan.ds_end[j] - plan.ds_start[j], 1.0)  # finite where it is used
-    elapsed = jnp.where(tl.double_support, tl.time - plan.ds_start[j], -1.0)
-    slide, slide_velocity, slide_acceleration = jax.vmap(two_mass.swing_position, in_axes=(0, 0, None, 0, 0))(
-        plan.pose[nxt, :2], plan.pose[j, :2], 0.0, span, elapsed)
-    pos = jnp.where(ds, slide, pos)
-    vel = jnp.where(ds, slide_velocity, vel)
-    acc = jnp.where(ds, slide_acceleration, acc)
     zero = jnp.zeros_like(tl.time)[:, None]
     # nothing swings while p_0 is the initial midpoint: the foot that swings first rests
     rest = (virtual & (j == 0))[:, None]
@@ -100,7 +94,28 @@ def secondary_trajectory(cfg: Config, gait: footsteps.GaitState, plan: footsteps
     acc = jnp.where(rest, 0.0, acc)
     g = cfg.robot.gravity
     mu = two_mass.mass_ratio(cfg.two_mass.secondary_mass_fraction)
-    return Secondary(pos, vel, acc, two_mass.secondary_zmp(pos, acc, g), two_mass.zmp_weight(mu, acc[:, 2], g))
+    R, k = relabel_map(cfg, gait, plan, tl)
+    relabel = R @ plan.pose[:, :2] + k
+    return Secondary(pos, vel, acc, two_mass.secondary_zmp(pos, acc, g), two_mass.zmp_weight(mu, acc[:, 2], g), relabel)
+
+
+def relabel_map(cfg: Config, gait: footsteps.GaitState, plan: footsteps.Plan, tl: Timeline) -> tuple[Array, Array]:
+    """σ = R p + k (N, 2) [m]: the primary mass's shift from t_k to each sample, affine in the footsteps p (F, 2).
+
+    At each lift-off in between, from support p_j to p_{j+1}, the secondary mass jumps at rest from the landed
+    foot p_{j+1} to the lifting one p_j and the primary mass by (m/M)(p_{j+1} − p_j) (docs/deviations.md#two-mass-relabel);
+    the sum telescopes to σ = (m/M)(p_j − p_s) at a sample of support p_j, s the first relabelled support (1 while
+    p_0 is the initial midpoint, whose switch relabels nothing; 0 otherwise), 0 before it. R is (N, F), k zero.
+    """
+    F = plan.pose.shape[0]
+    j = tl.index
+    dtype = plan.pose.dtype
+    s = jnp.where(gait.support_side == 0, 1, 0)
+    slot = jnp.arange(F)
+    mu = two_mass.mass_ratio(jnp.asarray(cfg.two_mass.secondary_mass_fraction, dtype))
+    R = mu * ((j[:, None] == slot[None, :]).astype(dtype) - (slot == s).astype(dtype)[None, :])
+    R = jnp.where((j >= s)[:, None], R, 0.0)
+    return R, jnp.zeros((j.shape[0], 2), dtype)
 
 
 def secondary_zmp_map(cfg: Config, gait: footsteps.GaitState, plan: footsteps.Plan, tl: Timeline) -> tuple[Array, Array]:
@@ -109,8 +124,8 @@ def secondary_zmp_map(cfg: Config, gait: footsteps.GaitState, plan: footsteps.Pl
     Returns S (N, F) and k (N, 2) [m]. In single support (9.1) and (3.25) give x_{z,m} = o(1 − a) + x a with
     a = p(τ) − z_m p̈(τ)/((g + z̈_m) t_ss²), o the swing origin and x its target (the weights of (9.1), not of
     (9.3) as printed: docs/errata.md#eq-9-3): the height z_m(t) is the known parabola (9.2), so a depends on
-    the timing only. In double support x_{z,m} = x_m, the quintic from the landed foot to the one that lifts
-    next (as ``secondary_trajectory``); an origin that is the gait's swing origin (not a plan slot) goes into k.
+    the timing only. In double support x_{z,m} = x_m = p_{j+1}, the landed foot (a = 1, as
+    ``secondary_trajectory``); an origin that is the gait's swing origin (not a plan slot) goes into k.
     """
     F = plan.pose.shape[0]
     j = tl.index
@@ -131,22 +146,22 @@ def secondary_zmp_map(cfg: Config, gait: footsteps.GaitState, plan: footsteps.Pl
     onehot = lambda k: (k[:, None] == slot[None, :]).astype(dtype)  # noqa: E731
     S = a[:, None] * onehot(nxt) + ((1 - a) * ~from_gait)[:, None] * onehot(prev)
     known = ((1 - a) * from_gait)[:, None] * gait.swing_origin[:2]
-    # double support: x_{z,m} = x_m (on the ground), the quintic from the landed foot p_{j+1} to p_j
-    span = jnp.where(tl.double_support, plan.ds_end[j] - plan.ds_start[j], 1.0)
-    elapsed = jnp.where(tl.double_support, tl.time - plan.ds_start[j], -1.0)
-    b = jax.vmap(two_mass.swing_position, in_axes=(0, 0, None, 0, 0))(unit_origin, unit_target, 0.0, span, elapsed)[0][:, 0]
-    ds = tl.double_support[:, None]
-    S = jnp.where(ds, (1 - b)[:, None] * onehot(nxt) + b[:, None] * onehot(j), S)
-    known = jnp.where(ds, 0.0, known)
     rest = (virtual & (j == 0))[:, None]  # nothing swings while p_0 is the initial midpoint
     return jnp.where(rest, 0.0, S), jnp.where(rest, gait.swing_origin[:2], known)
 
 
 def primary_box(box: zmp_geometry.ZmpBox, centre: Array, secondary: Secondary) -> zmp_geometry.ZmpBox:
-    """The total-ZMP box (9.6) as a box on x_{z,M} (3.32): centre c + r(c − x_{z,m}), half sizes (1 + r)·half."""
+    """The total-ZMP box (9.6) as a box on x_{z,M} at t_k's labelling (3.32): centre c + r(c − x_{z,m}) − σ,
+    half sizes (1 + r)·half."""
     r = secondary.weight[:, None]
-    return zmp_geometry.ZmpBox((1 + r) * box.half_size, box.offset + r * (centre - secondary.zmp),
+    return zmp_geometry.ZmpBox((1 + r) * box.half_size, box.offset + r * (centre - secondary.zmp) - secondary.relabel,
                                (1 + r) * box.restriction)
+
+
+def primary_centres(tl: Timeline, secondary: Secondary) -> Timeline:
+    """The timeline with the box centres moved as ``primary_box`` moves them: the primary ZMP a tail anticipates."""
+    r = secondary.weight[:, None]
+    return replace(tl, center=tl.center + r * (tl.center - secondary.zmp) - secondary.relabel)
 
 
 @pytree_dataclass
@@ -159,7 +174,6 @@ class BodyTick:
     gravity: Array  # () [m/s²]
     origin: Array  # (2,) the swing foot's origin (the gait's swing origin)
     target: Array  # (2,) where it lands (p_1)
-    support: Array  # (2,) p_0, the foot that lifts next
     step_start: Array  # () start of single support [s]
     ds_start: Array  # () start of double support [s] (+inf: not in this plan)
     ds_end: Array  # () its end [s]
@@ -172,20 +186,16 @@ def body_tick(cfg: Config, gait: footsteps.GaitState, target: Array, ds_start: A
     cast = lambda v: jnp.asarray(v, dtype)  # noqa: E731
     return BodyTick(two_mass.mass_ratio(cast(cfg.two_mass.secondary_mass_fraction)), cast(cfg.two_mass.swing_apex),
                     cast(cfg.robot.gravity), gait.swing_origin[:2], cast(target)[:2],
-                    gait.support[:2], cast(gait.step_start), cast(ds_start), cast(ds_end), gait.support_side == 0)
+                    cast(gait.step_start), cast(ds_start), cast(ds_end), gait.support_side == 0)
 
 
 def secondary_at(b: BodyTick, t: Array) -> tuple[Array, Array, Array]:
     """The secondary mass (3,) [m], its velocity and acceleration at t ∈ [t_k, t_k + period], as
-    ``secondary_trajectory`` at sample 0 (single support (9.1)/(9.2), the double support's quintic, at rest)."""
+    ``secondary_trajectory`` at sample 0 (single support (9.1)/(9.2), on the landed foot in double support, at rest)."""
     single = b.ds_start - b.step_start
     lands = jnp.isfinite(single)
     pos, vel, acc = two_mass.swing_position(b.origin, b.target, b.apex, jnp.where(lands, single, 1.0),
                                             jnp.where(lands, t - b.step_start, -1.0))
-    span = jnp.where(jnp.isfinite(b.ds_end - b.ds_start), b.ds_end - b.ds_start, 1.0)
-    in_ds = lands & (t >= b.ds_start)
-    slide = two_mass.swing_position(b.target, b.support, 0.0, span, jnp.where(in_ds, t - b.ds_start, -1.0))
-    pos, vel, acc = (jnp.where(in_ds, d, s) for d, s in zip(slide, (pos, vel, acc)))
     zero = jnp.zeros((1,), pos.dtype)
     rest = jnp.concatenate([b.origin, zero])
     return jnp.where(b.resting, rest, pos), jnp.where(b.resting, 0.0, vel), jnp.where(b.resting, 0.0, acc)
@@ -245,7 +255,7 @@ class TwoMass(Scheme):
         box = self._box(cfg, model, tl, sec)
         l_z, u_z, angles = constraints.zmp_bounds(tl, x[:, 2], C, half_size=box.half_size, offset=box.offset)
         # the primary ZMP the anticipative tails anticipate: the box centres moved as the box (3.32)
-        primary_tl = replace(tl, center=tl.center + sec.weight[:, None] * (tl.center - sec.zmp))
+        primary_tl = primary_centres(tl, sec)
         b = stability_rhs(cfg, model, state, primary_tl, w)
         op = data.operator.with_angles(angles).with_rho(jnp.reshape(state.rho, (1,)))
         v = self.reference_velocity(cfg, tl)  # (axes, C)
@@ -261,6 +271,19 @@ class TwoMass(Scheme):
         v = footsteps.reference_velocity(ref.times, ref.vx, ref.vy, ref.omega, tl.time[1:C + 1])  # (C, 3)
         c, s = jnp.cos(tl.angle[1:C + 1]), jnp.sin(tl.angle[1:C + 1])
         return jnp.stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]])
+
+    def relabel(self, cfg: Config, lip: Array, gait: footsteps.GaitState, new_gait: footsteps.GaitState,
+                plan: footsteps.Plan) -> Array:
+        """The primary mass (axes, 3) after the lift-off that relabels the legs: x_M, x_{z,M} += (m/M)(p_1 − p_0).
+
+        The secondary mass jumps at rest from the landed foot p_1 to the lifting one p_0, so the whole-body CoM (3.28)
+        and the total ZMP (3.32) stay where they are (docs/deviations.md#two-mass-relabel); none at the switch
+        from the initial midpoint, where the secondary mass already rests on the foot that swings first.
+        """
+        relabelled = (new_gait.step_count != gait.step_count) & (gait.support_side != 0)
+        mu = two_mass.mass_ratio(jnp.asarray(cfg.two_mass.secondary_mass_fraction, lip.dtype))
+        shift = jnp.where(relabelled, mu * (plan.pose[1, :2] - plan.pose[0, :2]), 0.0).astype(lip.dtype)
+        return lip.at[:, 0].add(shift).at[:, 2].add(shift)
 
     def body_outputs(self, cfg: Config, model, state, plan, tl: Timeline) -> tuple[Array, Array, Array]:
         """Whole-body CoM (3,) (3.28), its velocity (2,) and the total ZMP (2,) (3.32) at t_k."""

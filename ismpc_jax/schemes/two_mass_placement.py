@@ -8,11 +8,13 @@ and x_{z,m} depends on them, linearly: in single support, (9.1) and (3.25) give
 
 with the weights of (9.1) (docs/errata.md#eq-9-3); a depends on the timing only, because the
 height z_m(t) is the known parabola (9.2) and the weight r = (m/M)(z̈_m + g)/g of (3.32) is known
-too (docs/errata.md#eq-3-27). In double support x_m slides between the two feet with the box's
-fraction (``schemes.two_mass.secondary_zmp_map``). The box (9.6) on the total ZMP (3.32),
+too (docs/errata.md#eq-3-27). In double support x_m rests on the landed foot
+(``schemes.two_mass.secondary_zmp_map``), and the lift-offs in the horizon relabel the legs: the primary
+mass is shifted by σ = Σ (m/M)(p_{j+1} − p_j), linear in the footsteps too (``relabel_map``;
+docs/deviations.md#two-mass-relabel). The box (9.6) on the total ZMP (3.32),
 |Rᵀ(x_{z,tot} − c)| ≤ d/2, is then |Rᵀ(x_{z,M} − c')| ≤ (1 + r) d/2 on the primary ZMP with the centre
 
-    c' = (1 + r) c − r x_{z,m} = c'(p̂) + ((1 + r) W − r S)(p − p̂),
+    c' = (1 + r) c − r x_{z,m} − σ = c'(p̂) + ((1 + r) W − r S − R)(p − p̂),
 
 affine in the footsteps: the placement QP of Ch. 6 (``placement.build``) with these centre weights
 instead of (5.12)'s W, the half sizes scaled by 1 + r, and the two-mass cost Σ (ẋ_{z,M})² + k_v
@@ -34,23 +36,23 @@ from ismpc_jax.qp.bordered import bordered_operator
 from ismpc_jax.schemes.base import QpParts
 from ismpc_jax.schemes.placement import Placement
 from ismpc_jax.schemes.registry import register
-from ismpc_jax.schemes.two_mass import TwoMass, secondary_trajectory, secondary_zmp_map
+from ismpc_jax.schemes.two_mass import TwoMass, primary_centres, relabel_map, secondary_trajectory, secondary_zmp_map
 from ismpc_jax.timeline import Timeline
 
 __all__ = ["TwoMassPlacement", "centre_weights"]
 
 
 def centre_weights(cfg: Config, gait, plan, tl: Timeline) -> tuple[Timeline, Array, Array]:
-    """(timeline with the primary box centres c + r(c − x_{z,m}) at the candidates, weights (C, M) of slots 1…M in
+    """(timeline with the primary box centres c + r(c − x_{z,m}) − σ at the candidates, weights (C, M) of slots 1…M in
     them, (1 + r) (C,)) over samples 1…C (the weights and scale) for the two-mass box (9.6) on x_{z,M}."""
     C, M = cfg.mpc.control_samples, cfg.footstep_placement.max_moving
     sec = secondary_trajectory(cfg, gait, plan, tl)
     S, _ = secondary_zmp_map(cfg, gait, plan, tl)
+    R, _ = relabel_map(cfg, gait, plan, tl)
     W, _ = placement.footstep_weights(tl, C, M)
     r = sec.weight[1:C + 1, None]
-    weights = (1 + r) * W - r * S[1:C + 1, 1:M + 1]
-    primary_tl = replace(tl, center=tl.center + sec.weight[:, None] * (tl.center - sec.zmp))
-    return primary_tl, weights, 1 + r[:, 0]
+    weights = (1 + r) * W - r * S[1:C + 1, 1:M + 1] - R[1:C + 1, 1:M + 1]
+    return primary_centres(tl, sec), weights, 1 + r[:, 0]
 
 
 class TwoMassPlacement(Placement, TwoMass):
