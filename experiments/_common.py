@@ -18,18 +18,45 @@ ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
 
 
-def parse_args(description: str, default_dtype: str, argv: list[str] | None = None) -> argparse.Namespace:
-    """--dtype (float32: JAX's default; float64: x64 on) and --out (default results/)."""
+def parser(description: str, default_dtype: str) -> argparse.ArgumentParser:
+    """An argument parser with --dtype and --out (default results/); a script adds its own before parsing."""
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--dtype", choices=("float32", "float64"), default=default_dtype,
                         help=f"floating dtype of the runs (default {default_dtype})")
     parser.add_argument("--out", type=Path, default=ROOT / "results", help="results root (default results/)")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def apply_dtype(args: argparse.Namespace) -> argparse.Namespace:
+    """Turn x64 on for --dtype float64 (before any array is made)."""
     if args.dtype == "float64":
         import jax
 
         jax.config.update("jax_enable_x64", True)
     return args
+
+
+def parse_args(description: str, default_dtype: str, argv: list[str] | None = None) -> argparse.Namespace:
+    """--dtype (float32: JAX's default; float64: x64 on) and --out (default results/)."""
+    return apply_dtype(parser(description, default_dtype).parse_args(argv))
+
+
+def mjx_parser(description: str, config: Path) -> argparse.ArgumentParser:
+    """``parser`` (float32) with an MJX config (--config, default ``config``) and --duration [s]."""
+    p = parser(description, "float32")
+    p.add_argument("--config", type=Path, default=config)
+    p.add_argument("--duration", type=float, default=None, help="simulated time [s] (default: the config's)")
+    return p
+
+
+def mjx_load(args: argparse.Namespace, changes: Mapping[str, Any] | None = None):
+    """(Config, Mjx) of --config with --duration and dotted-key ``changes`` (None values skipped) applied."""
+    from ismpc_jax.sim import options
+
+    cfg, opts = options.load(args.config)
+    changes = {"simulation.duration": args.duration, **(changes or {})}
+    changes = {k: v for k, v in changes.items() if v is not None}
+    return options.override(cfg, opts, changes) if changes else (cfg, opts)
 
 
 def results_dir(out: Path, name: str) -> Path:

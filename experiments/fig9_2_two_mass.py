@@ -17,11 +17,12 @@ failure), not when the physics disagrees with the thesis.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
 from pathlib import Path
+
+import _common
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "mjx_nao_two_mass.toml"
@@ -121,29 +122,15 @@ def figure(arrays: dict, path: Path, title: str) -> None:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--config", type=Path, default=CONFIG)
-    p.add_argument("--duration", type=float, default=None, help="simulated time [s] (default: the config's)")
+    p = _common.mjx_parser(__doc__.splitlines()[0], CONFIG)
     p.add_argument("--fraction", type=float, default=None, help="secondary-mass fraction (default: the config's)")
-    p.add_argument("--dtype", choices=("float32", "float64"), default="float32")
-    p.add_argument("--out", type=Path, default=ROOT / "results")
-    args = p.parse_args(argv)
+    args = _common.apply_dtype(p.parse_args(argv))
     import jax
-
-    if args.dtype == "float64":
-        jax.config.update("jax_enable_x64", True)
     import numpy as np
 
     from ismpc_jax.sim import options, rollout
 
-    cfg, opts = options.load(args.config)
-    changes = {}
-    if args.duration is not None:
-        changes["simulation.duration"] = args.duration
-    if args.fraction is not None:
-        changes["two_mass.secondary_mass_fraction"] = args.fraction
-    if changes:
-        cfg, opts = options.override(cfg, opts, changes)
+    cfg, opts = _common.mjx_load(args, {"two_mass.secondary_mass_fraction": args.fraction})
     lip_cfg, _ = options.override(cfg, opts, {"two_mass.enabled": False})
     out = Path(args.out) / "fig9_2_two_mass"
     out.mkdir(parents=True, exist_ok=True)

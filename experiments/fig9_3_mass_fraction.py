@@ -14,11 +14,12 @@ instance fails (a fall, an MPC failure).
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
 from pathlib import Path
+
+import _common
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "mjx_nao_two_mass.toml"
@@ -112,26 +113,17 @@ def figure(fractions, table: dict, leg: float, path: Path, title: str) -> None:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--config", type=Path, default=CONFIG)
-    p.add_argument("--duration", type=float, default=None, help="simulated time [s] (default: the config's)")
+    p = _common.mjx_parser(__doc__.splitlines()[0], CONFIG)
     p.add_argument("--fractions", default=",".join(map(str, FRACTIONS)), help="comma-separated fractions in [0, 1)")
-    p.add_argument("--dtype", choices=("float32", "float64"), default="float32")
-    p.add_argument("--out", type=Path, default=ROOT / "results")
-    args = p.parse_args(argv)
+    args = _common.apply_dtype(p.parse_args(argv))
     import jax
-
-    if args.dtype == "float64":
-        jax.config.update("jax_enable_x64", True)
     import numpy as np
 
     from ismpc_jax import config
     from ismpc_jax.sim import model, options, rollout
 
     fractions = [float(v) for v in args.fractions.split(",") if v.strip()]
-    cfg, opts = options.load(args.config)
-    if args.duration is not None:
-        cfg, opts = options.override(cfg, opts, {"simulation.duration": args.duration})
+    cfg, opts = _common.mjx_load(args)
     batch = config.stack([options.override(cfg, opts, {"two_mass.secondary_mass_fraction": f})[0] for f in fractions])
     out = Path(args.out) / "fig9_3_mass_fraction"
     out.mkdir(parents=True, exist_ok=True)

@@ -18,6 +18,7 @@ from ismpc_jax._pytree import replace
 from ismpc_jax.qp.problem import Status
 from ismpc_jax.schemes import two_mass as fixed_scheme
 from ismpc_jax.timeline import switch_tolerance, timeline
+from two_mass_helpers import ACCURATE, check_fraction_gradient
 
 CONFIG = "configs/nao_two_mass.toml"
 STEPS = 110  # 1.1 s: the initial double support, two single supports and the double support between them
@@ -146,20 +147,4 @@ def test_reduces_to_the_placement_scheme_at_zero_secondary_mass(loop):
 
 def test_gradient_in_the_mass_fraction_matches_central_differences():
     """d loss / d f through the placement loop (implicit differentiation of each QP in its bounds), float64."""
-    cfg = _cfg(**{"simulation.duration": 0.2, "solver.eps_abs": 1e-11, "solver.eps_rel": 1e-11,
-                  "solver.max_iter": 40000, "solver.diff_regularization": 1e-15})
-
-    def loss(f):
-        c = replace(cfg, two_mass=replace(cfg.two_mass, secondary_mass_fraction=f))
-        traj = ismpc.simulate(c, differentiable=True)
-        value = jnp.sum(traj.steps.com[:, :2] ** 2) + jnp.sum(traj.steps.zmp ** 2) + jnp.sum(traj.final.lip[:, 1] ** 2)
-        return value, traj.steps.status
-
-    value_and_grad = jax.jit(jax.value_and_grad(loss, has_aux=True))
-    f0, h = 0.3, 1e-5
-    (_, status), g = value_and_grad(f0)
-    assert np.all(np.asarray(status) == 1)
-    g = float(g)
-    fd = float((value_and_grad(f0 + h)[0][0] - value_and_grad(f0 - h)[0][0]) / (2 * h))
-    assert abs(g) > 1e-4
-    assert g == pytest.approx(fd, rel=1e-4)
+    check_fraction_gradient(_cfg(**ACCURATE))

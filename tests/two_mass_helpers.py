@@ -1,0 +1,37 @@
+"""Shared helpers of the two-mass tests: d loss / d f through the closed loop against central differences."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from ismpc_jax import ismpc
+from ismpc_jax._pytree import replace
+
+# accurate QPs and a tiny KKT regularization: the active-set KKT systems are ill-conditioned (tests/test_two_mass.py)
+ACCURATE = {"simulation.duration": 0.2, "solver.eps_abs": 1e-11, "solver.eps_rel": 1e-11, "solver.max_iter": 40000,
+            "solver.diff_regularization": 1e-15}
+
+
+def check_fraction_gradient(cfg, f0: float = 0.3, h: float = 1e-5, rel: float = 1e-4) -> float:
+    """Assert d loss/d f at ``f0`` (implicit differentiation of each QP) = central differences; returns the gradient.
+
+    The loss: Σ‖whole-body CoM (x, y)‖² + Σ‖total ZMP‖² + ‖final primary velocity‖² over the run of ``cfg`` (float64).
+    """
+
+    def loss(f):
+        c = replace(cfg, two_mass=replace(cfg.two_mass, secondary_mass_fraction=f))
+        traj = ismpc.simulate(c, differentiable=True)
+        value = jnp.sum(traj.steps.com[:, :2] ** 2) + jnp.sum(traj.steps.zmp ** 2) + jnp.sum(traj.final.lip[:, 1] ** 2)
+        return value, traj.steps.status
+
+    value_and_grad = jax.jit(jax.value_and_grad(loss, has_aux=True))  # one compile for the values and the gradient
+    (_, status), g = value_and_grad(f0)
+    assert np.all(np.asarray(status) == 1)
+    g = float(g)
+    fd = float((value_and_grad(f0 + h)[0][0] - value_and_grad(f0 - h)[0][0]) / (2 * h))
+    assert abs(g) > 1e-4
+    assert g == pytest.approx(fd, rel=rel)
+    return g
