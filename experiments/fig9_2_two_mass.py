@@ -80,8 +80,8 @@ def verdict(lip: dict, two: dict) -> tuple[bool, str]:
 def first_single_support_errors(arrays: dict, run: str) -> tuple[float, float]:
     """rms (measured CoP − predicted, ideal − predicted) [m] over the first single support, per MPC step (the record).
 
-    The first single support follows the initial double support, where the secondary mass rests: no transfer of
-    the secondary mass between the legs (docs/deviations.md#two-mass-secondary-outside-single-support) has happened.
+    The first single support follows the initial double support, where the secondary mass rests on the foot that
+    swings first: no relabelling of the legs at lift-off (docs/deviations.md#two-mass-relabel) has happened yet.
     """
     import numpy as np
 
@@ -173,7 +173,7 @@ def main(argv=None) -> int:
         return 1
     ok, why = verdict(summaries["lip"], summaries["two_mass"])
     drop = 1 - first["two_mass"][0] / first["lip"][0]
-    why += (f"; over the first single support alone (before any transfer of the secondary mass between the legs) "
+    why += (f"; over the first single support alone (before the first relabelling of the legs at lift-off) "
             f"{1e3 * first['lip'][0]:.2f} -> {1e3 * first['two_mass'][0]:.2f} mm, a {100 * drop:.1f} % reduction")
     print(("CONFIRMED: " if ok else "NOT CONFIRMED: ") + why)
     (out / "summary.json").write_text(json.dumps({"runs": summaries, "verdict": "CONFIRMED" if ok else "NOT CONFIRMED",
