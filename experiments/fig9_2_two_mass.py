@@ -17,11 +17,12 @@ failure), not when the physics disagrees with the thesis.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
 from pathlib import Path
+
+import _common
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "mjx_nao_two_mass.toml"
@@ -79,8 +80,8 @@ def verdict(lip: dict, two: dict) -> tuple[bool, str]:
 def first_single_support_errors(arrays: dict, run: str) -> tuple[float, float]:
     """rms (measured CoP − predicted, ideal − predicted) [m] over the first single support, per MPC step (the record).
 
-    The first single support follows the initial double support, where the secondary mass rests: no transfer of
-    the secondary mass between the legs (docs/deviations.md#two-mass-secondary-outside-single-support) has happened.
+    The first single support follows the initial double support, where the secondary mass rests on the foot that
+    swings first: no relabelling of the legs at lift-off (docs/deviations.md#two-mass-relabel) has happened yet.
     """
     import numpy as np
 
@@ -121,29 +122,15 @@ def figure(arrays: dict, path: Path, title: str) -> None:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--config", type=Path, default=CONFIG)
-    p.add_argument("--duration", type=float, default=None, help="simulated time [s] (default: the config's)")
+    p = _common.mjx_parser(__doc__.splitlines()[0], CONFIG)
     p.add_argument("--fraction", type=float, default=None, help="secondary-mass fraction (default: the config's)")
-    p.add_argument("--dtype", choices=("float32", "float64"), default="float32")
-    p.add_argument("--out", type=Path, default=ROOT / "results")
-    args = p.parse_args(argv)
+    args = _common.apply_dtype(p.parse_args(argv))
     import jax
-
-    if args.dtype == "float64":
-        jax.config.update("jax_enable_x64", True)
     import numpy as np
 
     from ismpc_jax.sim import options, rollout
 
-    cfg, opts = options.load(args.config)
-    changes = {}
-    if args.duration is not None:
-        changes["simulation.duration"] = args.duration
-    if args.fraction is not None:
-        changes["two_mass.secondary_mass_fraction"] = args.fraction
-    if changes:
-        cfg, opts = options.override(cfg, opts, changes)
+    cfg, opts = _common.mjx_load(args, {"two_mass.secondary_mass_fraction": args.fraction})
     lip_cfg, _ = options.override(cfg, opts, {"two_mass.enabled": False})
     out = Path(args.out) / "fig9_2_two_mass"
     out.mkdir(parents=True, exist_ok=True)
@@ -186,7 +173,7 @@ def main(argv=None) -> int:
         return 1
     ok, why = verdict(summaries["lip"], summaries["two_mass"])
     drop = 1 - first["two_mass"][0] / first["lip"][0]
-    why += (f"; over the first single support alone (before any transfer of the secondary mass between the legs) "
+    why += (f"; over the first single support alone (before the first relabelling of the legs at lift-off) "
             f"{1e3 * first['lip'][0]:.2f} -> {1e3 * first['two_mass'][0]:.2f} mm, a {100 * drop:.1f} % reduction")
     print(("CONFIRMED: " if ok else "NOT CONFIRMED: ") + why)
     (out / "summary.json").write_text(json.dumps({"runs": summaries, "verdict": "CONFIRMED" if ok else "NOT CONFIRMED",
