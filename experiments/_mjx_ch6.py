@@ -160,8 +160,8 @@ def common_checks(flat: dict, cfg) -> tuple[list[str], list[str]]:
     return lines, failures
 
 
-def write(out: Path, name: str, cfg, opts, flat: dict, numbers: dict) -> None:
-    """results/<name>/{config.toml, trajectory.npz, summary.json}."""
+def write(out: Path, cfg, opts, flat: dict, numbers: dict) -> None:
+    """out/{config.toml, trajectory.npz, summary.json}."""
     import numpy as np
 
     from ismpc_jax.sim import options
