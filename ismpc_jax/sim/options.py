@@ -45,13 +45,14 @@ from ismpc_jax.config import (
     vector,
 )
 
-__all__ = ["Mjx", "FEEDBACK_MODES", "INNER_LOOPS", "INTEGRATORS", "SLOPE_MODES", "load", "loads", "from_dict", "to_toml", "override", "validate",
+__all__ = ["Mjx", "FEEDBACK_MODES", "INNER_LOOPS", "INTEGRATORS", "SLOPE_MODES", "FORCE_POINTS", "load", "loads", "from_dict", "to_toml", "override", "validate",
            "substeps", "stack"]
 
 FEEDBACK_MODES = ("none", "com", "com_zmp")
 INNER_LOOPS = ("kinematic", "feedforward")
 INTEGRATORS = ("euler", "implicitfast")
 SLOPE_MODES = ("gravity", "floor")
+FORCE_POINTS = ("torso", "com")
 
 _quarter_turn = config.numeric_rule(lambda a: np.abs(a) < math.pi / 4, "in (-pi/4, pi/4) rad", 1.0)
 _ratio = config.numeric_rule(lambda a: (a > 0) & (a < 1), "in (0, 1)", 1.0)
@@ -90,6 +91,10 @@ class Mjx(Section):
     slope_mode: str = static_param("gravity", choice(*SLOPE_MODES),
                               "how slope is made: 'gravity' tilts gravity over a flat floor; 'floor' tilts the floor and "
                               "orients the feet to it")
+    force_point: str = static_param("torso", choice(*FORCE_POINTS),
+                                    "where the pushes and forces act: 'torso' (the pelvis body's centre of mass, above the "
+                                    "robot's: the force's moment moves the ZMP too) or 'com' (the same force through the "
+                                    "whole-body CoM, as the LIP's w = F/m assumes: the torso also gets the moment arm's torque)")
     freeze_on_fall: bool = static_param(True, boolean, "stop the physics of an instance once it has fallen (its state stays finite)")
     record: bool = static_param(True, boolean, "record per-MPC-step trajectories; false: the summary only (benchmarks, sweeps)")
     ideal_zmp: bool = static_param(True, boolean,
@@ -151,6 +156,11 @@ def validate(cfg: Config, opts: Mjx) -> None:
         # a world of stairs (rollout.scene_robot: the [terrain] boxes on the floor) stands on a level floor
         raise ConfigError(f"mjx.slope = {np.asarray(opts.slope).tolist()}: with terrain.enabled = true the boxes "
                           "stand on a level floor; use slope = 0")
+    if cfg.robust.compensation == "known" and cfg.disturbance.seen == "midrange":
+        # the MJX rollout tells the MPC gain ⊙ w + bias of the true w (seen = 'affine'), w itself ('true') or 0 ('none')
+        raise ConfigError("disturbance.seen = 'midrange' with robust.compensation = 'known': the MJX rollout has no "
+                          "disturbance range to take the mid-range of; use 'true', 'affine' (gain 0, bias w_m: a fixed "
+                          "assumed value) or 'none'")
     if cfg.two_mass.enabled and (opts.feedback != "none" or cfg.robust.compensation == "observer"):
         # the measured CoM and CoP are the whole body's, not the primary mass's state that the two-mass MPC runs on
         raise ConfigError(f"two_mass.enabled = true with mjx.feedback = {opts.feedback!r}, robust.compensation = "

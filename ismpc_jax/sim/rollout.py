@@ -368,11 +368,16 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
     height0 = posture0.qpos[2] - floor.height(posture0.qpos[:2])
 
     def known_disturbance(t: Array) -> Array:
-        """w (2,) [m/s²] of the LIP (3.13) from the true force and gravity slope (compensation = 'known')."""
+        """w (2,) [m/s²] the MPC is told (compensation = 'known'): of the true force and gravity slope, as disturbance.seen says."""
         w = disturbance_force(opts, t)[:2] / mass
         if opts.slope_mode == "gravity":
             g = jnp.linalg.norm(m.opt.gravity)
             w = w + g * jnp.sin(opts.slope) * jnp.stack([jnp.cos(opts.slope_direction), jnp.sin(opts.slope_direction)])
+        seen = cfg.disturbance.seen  # as disturbances.Scenario.known ('midrange' is refused by options.validate)
+        if seen == "affine":
+            w = cfg.disturbance.seen_gain * w + cfg.disturbance.seen_bias
+        elif seen == "none":
+            w = jnp.zeros_like(w)
         return w
 
     def period_step(c: _Carry, k: Array):
@@ -427,6 +432,11 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
                 ideal = dynamics.ideal_zmp(m, data, *motion, floor.rotation[:, 2], ref.plane)
             force = disturbance_force(opts, t)
             xfrc = jnp.zeros_like(data.xfrc_applied).at[ids.pelvis, :3].set(force)
+            if opts.force_point == "com":
+                # xfrc_applied acts at the torso's centre of mass; the torque of the arm to the whole-body CoM makes
+                # it the same force through the CoM (kinematics of the state at the step's start)
+                arm = data.subtree_com[1] - data.xipos[ids.pelvis]  # the root body's subtree: the whole robot
+                xfrc = xfrc.at[ids.pelvis, 3:].set(jnp.cross(arm, force))
             data = mjx.step(m, data.replace(ctrl=ctrl.astype(dtype), xfrc_applied=xfrc))
             # measurements at t (MuJoCo's sensors and kinematics of this step are those at its start)
             readout = zmp.measured_zmp(data.sensordata, layout, opts.min_foot_force)
