@@ -27,6 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import mjx_fig7_common as common  # noqa: E402
 
 NAME = "mjx_fig7_4_push"
+PREFIX = "push_"  # of its run names
 FORCE = 3.2  # [N] the thesis's, on its 4.5 kg NAO
 ONSET, RAMP = 2.5, 0.5  # [s]
 TOLD = 0.9  # share of w the MPC is told
@@ -67,12 +68,10 @@ def verdict(runs) -> list[str]:
     return common.judge(runs, [f"push_nominal/{v}"], [f"push_robust/{v}"])
 
 
-def main(argv=None) -> None:
-    args = common.parse_args(__doc__.splitlines()[0], argv)
-    start = time.perf_counter()
-    scale = common.force_scale()
-    runs, walls = common.run(instances(scale), args.config, args.duration)
+def write(runs, walls, out, start, note: str = "") -> tuple[list[str], str]:
+    """The figure's table, verdict, files and plot under out (``note`` heads the text); (failures, text)."""
     failures = verdict(runs)
+    scale = common.force_scale()
     r77, r711 = max_slope(), prop7_slope()
     rows = {}
     for fb, g in common.FEEDBACK.items():
@@ -84,11 +83,19 @@ def main(argv=None) -> None:
               f"{FORCE / common.THESIS_MASS:.3f} m/s², as thesis) along +y through the CoM from {ONSET} s, rising over "
               f"{RAMP} s; the MPC is told {TOLD:.0%} of w; Δ_max = {DMAX} (thesis). r: thesis 0.071, (7.11) with 𝒯_max "
               f"{r711:.4f}, (7.7) allows ≤ {r77:.4f} m/s. z̄_c 0.33, d 0.05, δ 0.05 every 0.01 s, T_c 1, T_p 2 (thesis)."]
-    out = common.results_dir(args.out, NAME)
-    text = common.report(NAME, "Fig. 7.4 in MJX: lateral push", runs, rows, header, walls, failures, out, start)
+    text = common.report(NAME, "Fig. 7.4 in MJX: lateral push", runs, rows, header, walls, failures, out, start, note)
     common.save(out, NAME, runs, text)
     names = [f"push_{n}/{fb}" for fb in common.FEEDBACK for n in ("nominal", "robust")]
     common.plot(out / f"{NAME}.png", runs, names, 1, "Fig. 7.4 (MJX): lateral push", mass)
+    return failures, text
+
+
+def main(argv=None) -> None:
+    args = common.parse_args(__doc__.splitlines()[0], argv)
+    start = time.perf_counter()
+    scale = common.force_scale()
+    runs, walls = common.run(instances(scale), args.config, args.duration)
+    failures, text = write(runs, walls, common.results_dir(args.out, NAME), start)
     common.finish(not failures, text, failures)
 
 

@@ -26,6 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import mjx_fig7_common as common  # noqa: E402
 
 NAME = "mjx_fig7_5_slope"
+PREFIX = "slope_"  # of its run names
 SLOPE = math.radians(2.3)
 ASSUMED = (math.radians(1.0), math.radians(2.6))
 W_M, DMAX = 0.31, 0.14  # [m/s²] the thesis's rounding of slope_range(1°, 2.6°)
@@ -57,15 +58,12 @@ def verdict(runs) -> list[str]:
     return common.judge(runs, [f"slope_nominal/{v}"], [f"slope_robust/{v}", f"slope_thesis_r/{v}"])
 
 
-def main(argv=None) -> None:
-    args = common.parse_args(__doc__.splitlines()[0], argv)
+def write(runs, walls, out, start, note: str = "") -> tuple[list[str], str]:
+    """The figure's table, verdict, files and plot under out (``note`` heads the text); (failures, text)."""
+    failures = verdict(runs)
     from ismpc_jax import disturbances
 
-    start = time.perf_counter()
     wm, dm = (float(x) for x in disturbances.slope_range(*ASSUMED))
-    assert abs(wm - W_M) < 0.005 and abs(dm - DMAX) < 0.005, (wm, dm)
-    runs, walls = common.run(instances(), args.config, args.duration)
-    failures = verdict(runs)
     r21 = corollary1_slope()
     rows = {}
     for fb, g in common.FEEDBACK.items():
@@ -75,11 +73,22 @@ def main(argv=None) -> None:
     header = [f"Ramp 2.3° downhill along +x (w = {9.81 * math.sin(SLOPE):.3f} m/s²), assumed 1°–2.6°: w_m = {wm:.3f}, "
               f"Δ_max = {dm:.3f} m/s² (thesis 0.31, 0.14; used). r: thesis 0.074, (7.21) {r21:.4f} m/s. z̄_c 0.33, d 0.05, "
               "δ 0.05 every 0.01 s, T_c 1, T_p 2 (thesis)."]
-    out = common.results_dir(args.out, NAME)
-    text = common.report(NAME, "Fig. 7.5 in MJX: 2.3° ramp", runs, rows, header, walls, failures, out, start)
+    text = common.report(NAME, "Fig. 7.5 in MJX: 2.3° ramp", runs, rows, header, walls, failures, out, start, note)
     common.save(out, NAME, runs, text)
     names = [f"slope_{n}/{fb}" for fb in common.FEEDBACK for n in ("nominal", "robust")]
     common.plot(out / f"{NAME}.png", runs, names, 0, "Fig. 7.5 (MJX): 2.3° ramp", common.model_mass())
+    return failures, text
+
+
+def main(argv=None) -> None:
+    args = common.parse_args(__doc__.splitlines()[0], argv)
+    from ismpc_jax import disturbances
+
+    start = time.perf_counter()
+    wm, dm = (float(x) for x in disturbances.slope_range(*ASSUMED))
+    assert abs(wm - W_M) < 0.005 and abs(dm - DMAX) < 0.005, (wm, dm)
+    runs, walls = common.run(instances(), args.config, args.duration)
+    failures, text = write(runs, walls, common.results_dir(args.out, NAME), start)
     common.finish(not failures, text, failures)
 
 

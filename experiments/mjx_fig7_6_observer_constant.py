@@ -27,6 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import mjx_fig7_common as common  # noqa: E402
 
 NAME = "mjx_fig7_6_observer_constant"
+PREFIX = "constant_"  # of its run names
 FORCE = (3.8, 0.0)  # [N] the thesis's, on its 4.5 kg NAO
 ONSET, RAMP = 1.0, 1.0  # [s]
 
@@ -50,12 +51,10 @@ def estimate(d, window: float = 2.0) -> np.ndarray:
     return d["record_compensation"][use].mean(axis=0) if use.any() else np.full(2, np.nan)
 
 
-def main(argv=None) -> None:
-    args = common.parse_args(__doc__.splitlines()[0], argv)
-    start = time.perf_counter()
-    scale = common.force_scale()
-    runs, walls = common.run(instances(scale), args.config, args.duration)
+def write(runs, walls, out, start, note: str = "") -> tuple[list[str], str]:
+    """The figure's table, verdict, files and plot under out (``note`` heads the text); (failures, text)."""
     failures = verdict(runs)
+    scale = common.force_scale()
     rows = {}
     for fb, g in common.FEEDBACK.items():
         rows[f"constant_nominal/{fb}"] = f"nominal, feedback gain {g:g}"
@@ -65,15 +64,25 @@ def main(argv=None) -> None:
               f"w = {w[0]:.3f} m/s², as thesis) along +x through the CoM, fading in over {RAMP} s from {ONSET} s. "
               "z̄_c 0.33, d 0.05, δ 0.05 every 0.01 s, T_c 1, T_p 2 (thesis)."]
     for fb in common.FEEDBACK:
+        if f"constant_observer/{fb}" not in runs:  # a reduced run without the open-loop variants
+            continue
         e = estimate(runs[f"constant_observer/{fb}"])
         header.append(f"- constant_observer/{fb}: mean ŵ over its last 2 s = ({e[0]:.3f}, {e[1]:.3f}) m/s², true w = "
                       f"({w[0]:.3f}, {w[1]:.3f})")
-    out = common.results_dir(args.out, NAME)
     text = common.report(NAME, "Fig. 7.6 in MJX: unknown constant force, observer", runs, rows, header, walls, failures,
-                         out, start)
+                         out, start, note)
     common.save(out, NAME, runs, text)
     names = [f"constant_{n}/{fb}" for fb in common.FEEDBACK for n in ("nominal", "observer")]
     common.plot(out / f"{NAME}.png", runs, names, 0, "Fig. 7.6 (MJX): unknown constant force", common.model_mass())
+    return failures, text
+
+
+def main(argv=None) -> None:
+    args = common.parse_args(__doc__.splitlines()[0], argv)
+    start = time.perf_counter()
+    scale = common.force_scale()
+    runs, walls = common.run(instances(scale), args.config, args.duration)
+    failures, text = write(runs, walls, common.results_dir(args.out, NAME), start)
     common.finish(not failures, text, failures)
 
 

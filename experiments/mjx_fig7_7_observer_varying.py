@@ -22,6 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import mjx_fig7_common as common  # noqa: E402
 
 NAME = "mjx_fig7_7_observer_varying"
+PREFIX = "varying_"  # of its run names
 BIAS, AMPLITUDE, FREQUENCY = 2.0, 3.8, 0.45 * math.pi  # [N], [N], [rad/s] the thesis's, on x and y
 ONSET, RAMP = 1.0, 1.0  # [s]
 DURATION = 10.0  # [s]
@@ -38,12 +39,10 @@ def verdict(runs) -> list[str]:
     return common.judge(runs, [f"varying_nominal/{v}"], [f"varying_observer/{v}"])
 
 
-def main(argv=None) -> None:
-    args = common.parse_args(__doc__.splitlines()[0], argv)
-    start = time.perf_counter()
-    scale = common.force_scale()
-    runs, walls = common.run(instances(scale), args.config, args.duration or DURATION)
+def write(runs, walls, out, start, note: str = "") -> tuple[list[str], str]:
+    """The figure's table, verdict, files and plot under out (``note`` heads the text); (failures, text)."""
     failures = verdict(runs)
+    scale = common.force_scale()
     rows = {}
     for fb, g in common.FEEDBACK.items():
         rows[f"varying_nominal/{fb}"] = f"nominal, feedback gain {g:g}"
@@ -51,12 +50,20 @@ def main(argv=None) -> None:
     header = [f"Force {BIAS} + {AMPLITUDE} sin(0.45πt) N (thesis, 4.5 kg) → ×{scale:.3f} (MJX model "
               f"{common.model_mass():.2f} kg, the same w) on x and y through the CoM, fading in over {RAMP} s from {ONSET} s. "
               "z̄_c 0.33, d 0.05, δ 0.05 every 0.01 s, T_c 1, T_p 2 (thesis)."]
-    out = common.results_dir(args.out, NAME)
     text = common.report(NAME, "Fig. 7.7 in MJX: unknown varying force, observer", runs, rows, header, walls, failures,
-                         out, start)
+                         out, start, note)
     common.save(out, NAME, runs, text)
     names = [f"varying_{n}/{fb}" for fb in common.FEEDBACK for n in ("nominal", "observer")]
     common.plot(out / f"{NAME}.png", runs, names, 1, "Fig. 7.7 (MJX): unknown varying force (y shown)", common.model_mass())
+    return failures, text
+
+
+def main(argv=None) -> None:
+    args = common.parse_args(__doc__.splitlines()[0], argv)
+    start = time.perf_counter()
+    scale = common.force_scale()
+    runs, walls = common.run(instances(scale), args.config, args.duration or DURATION)
+    failures, text = write(runs, walls, common.results_dir(args.out, NAME), start)
     common.finish(not failures, text, failures)
 
 

@@ -149,6 +149,8 @@ def table(runs: Mapping[str, Mapping[str, Any]], rows: Mapping[str, str]) -> lis
     """Markdown rows: run, what it is, outcome, measured ZMP inside the polygon, single-support ZMP error rms."""
     lines = ["| run | setting | outcome | ZMP inside polygon | ZMP error SS rms [mm] |", "|---|---|---|---:|---:|"]
     for name, text in rows.items():
+        if name not in runs:  # a reduced run without the open-loop variants
+            continue
         d = runs[name]
         lines.append(f"| {name} | {text} | {outcome(d)} | {float(d['zmp_inside_fraction']):.3f} | "
                      f"{float(d['zmp_error_ss_rms']) * 1e3:.1f} |")
@@ -170,6 +172,7 @@ def plot(path: Path, runs: Mapping[str, Mapping[str, Any]], names: list[str], ax
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
+    names = [n for n in names if n in runs]
     rows = 2 if compensation else 1
     fig = Figure(figsize=(3.6 * len(names), 2.8 * rows), layout="constrained")
     FigureCanvasAgg(fig)
@@ -219,10 +222,10 @@ def judge(runs: Mapping[str, Mapping[str, Any]], must_fail: list[str], must_surv
 
 
 def report(name: str, title: str, runs, rows: Mapping[str, str], header: list[str], walls: Mapping[str, float],
-           failures: list[str], out: Path, start: float) -> str:
-    """The figure's markdown summary: header lines, the table, the verdict with its reasons, and the wall times."""
+           failures: list[str], out: Path, start: float, note: str = "") -> str:
+    """The figure's markdown summary: note, header lines, the table, the verdict with its reasons, the wall times."""
     verdict = "REPRODUCED" if not failures else "NOT REPRODUCED: " + "; ".join(failures)
-    lines = [f"# {title}", ""] + header + [""] + table(runs, rows) + ["", f"Verdict (feedback '{VERDICT}', gain "
+    lines = [f"# {title}", ""] + ([note, ""] if note else []) + header + [""] + table(runs, rows) + ["", f"Verdict (feedback '{VERDICT}', gain "
              f"{FEEDBACK[VERDICT]:g}; open loop reported): {verdict}", ""]
     lines += [f"- program {p}: {w:.0f} s (compile included)" for p, w in walls.items()]
     lines += [f"- total {time.perf_counter() - start:.0f} s; wrote {out}"]

@@ -1,9 +1,9 @@
 """Ch. 7's MJX figures (experiments/mjx_fig7_*.py) at reduced size: one compiled run per program, shared by the checks.
 
-The figures' own instances (thesis forces scaled to the 5.3 kg model, thesis r values, feedback gain 0.1), with
-the disturbances moved earlier and the walk shortened to REDUCED seconds, open-loop variants dropped: the
-``known`` program (nominal and restricted runs of Figs 7.4, 7.5 and the nominal of 7.6, 7.7) and the ``observer``
-program, each compiled once.
+The figures' own instances (thesis forces scaled to the 5.3 kg model, thesis r values, feedback gain 0.1) with the
+walk shortened to 2.5 s and the push and forces from 0.5 s (experiments/mjx_fig7_all.py --reduced): the ``known``
+program (the nominal and restricted runs of Figs 7.4, 7.5, the nominal runs of 7.6, 7.7) and the ``observer``
+program, each compiled once for the four figures.
 """
 
 import sys
@@ -20,19 +20,14 @@ import mjx_fig7_4_push as fig4  # noqa: E402
 import mjx_fig7_5_slope as fig5  # noqa: E402
 import mjx_fig7_6_observer_constant as fig6  # noqa: E402
 import mjx_fig7_7_observer_varying as fig7  # noqa: E402
+import mjx_fig7_all as everything  # noqa: E402
 import mjx_fig7_common as common  # noqa: E402
-
-REDUCED = 2.5  # [s] simulated
-ONSET = 0.5  # [s] the push's and the forces' onset (the thesis's 2.5 s and 1 s)
 
 
 @pytest.fixture(scope="module")
 def runs():
     jax.config.update("jax_enable_x64", True)
-    scale = common.force_scale()
-    instances = fig4.instances(scale, ONSET) + fig5.instances() + fig6.instances(scale, ONSET) + fig7.instances(scale, ONSET)
-    instances = [i for i in instances if i.name.endswith(f"/{common.VERDICT}")]
-    out, walls = common.run(instances, duration=REDUCED)
+    out, walls = common.run(everything.instances(reduced=True), duration=everything.REDUCED_DURATION)
     assert set(walls) == {"known", "observer"}  # two compiled programs for the four figures
     return out
 
