@@ -307,7 +307,8 @@ def terrain_reference(cfg: Config, gait: footsteps.GaitState, com_offset) -> con
                                   z_origin, z_target, apex, moving, standing, stance, last_side.astype(dtype))
 
 
-def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: tuple[Array, Array] | None = None) -> Rollout:
+def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: tuple[Array, Array] | None = None,
+            kick_known: bool = True) -> Rollout:
     """One coupled IS-MPC + IK + MJX rollout (traceable: jit it, vmap it over ``opts`` and/or ``cfg``).
 
     Args:
@@ -319,6 +320,9 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
             velocity (so the CoM's) jumps by Δv, and so does the MPC's model ẋ_c (it is told of the kick,
             as a perfect measurement would; with ``mjx.feedback`` it measures it anyway); ``Rollout.kick``
             holds the MPC's state and Prop. 4's region there (docs/deviations.md#mjx-kick).
+        kick_known: false: the kick is a push the MPC is not told of (its model ẋ_c keeps going; it learns of the
+            jump through ``mjx.feedback`` alone); ``Rollout.kick`` then holds the state the told MPC would have
+            solved from, so that Prop. 4's prediction is the same as for a known kick (docs/deviations.md#mjx-push).
     """
     shapes = {jnp.shape(leaf) for leaf in jax.tree.leaves(opts)} - {()}
     if shapes - {(2,)} or any(jnp.ndim(x) != 1 for x in (opts.force_constant, opts.force_amplitude)):
@@ -381,8 +385,9 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
             hit = jnp.abs(t_k - kick[0]) < period / 2
             dv = jnp.where(hit, jnp.asarray(kick[1], dtype), 0.0)
             # the free joint's linear velocity is in the world frame: every body moves by Δv more
-            c = replace(c, data=c.data.replace(qvel=c.data.qvel.at[:2].add(dv)),
-                        mpc=replace(c.mpc, lip=c.mpc.lip.at[:, 1].add(dv)))
+            c = replace(c, data=c.data.replace(qvel=c.data.qvel.at[:2].add(dv)))
+            if kick_known:
+                c = replace(c, mpc=replace(c.mpc, lip=c.mpc.lip.at[:, 1].add(dv)))
         # at t_0 nothing has been measured yet (the robot stands at the MPC's initial state)
         planar = c.mpc.lip[:2]  # x, y: what is measured (a 3-D LIP's z row is not)
         measured = jnp.where(k == 0, planar, _measured_lip(rb, m, c.data, planar))
@@ -403,7 +408,9 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
             # (7.9): the region moves with the w the MPC compensates (as the sweep's closed_loop task draws it)
             w_comp = out.compensation if compensation != "none" else None
             lo, hi, _ = feasibility.region_at(cfg, eta, state.time, state.lip[:, 2], plan, w_comp)
-            kicked = jnp.where(hit, jnp.concatenate([state.lip, lo[:, None], hi[:, None]], axis=1), c.kick)
+            # not told: the told MPC's state is model + Δv + g (measured − model − Δv) = this state + (1 − g) Δv
+            told = state.lip if kick_known else state.lip.at[:2, 1].add((1 - columns[1]) * dv)
+            kicked = jnp.where(hit, jnp.concatenate([told, lo[:, None], hi[:, None]], axis=1), c.kick)
         if cfg.two_mass.enabled:
             tk = replace(tk, body=two_mass_scheme.body_tick(cfg, state.gait, out.next_footstep, plan.ds_start[0],
                                                             plan.ds_end[0]))
