@@ -46,6 +46,18 @@ def reduced_spec() -> str:
     return text
 
 
+CPU_NOTE = "the shared 2-core CPU of the development machine (load about 10 from other jobs)"
+
+
+def timing(results) -> str:
+    """Compile and run seconds of the sweep's own runs (its manifest), and their devices."""
+    runs = results.manifest.get("runs", [])
+    compile_s = sum(sum(r.get("compile_s", {}).values()) for r in runs)
+    busy = sum(r.get("busy_s", 0.0) for r in runs)
+    kinds = sorted({k for r in runs for k in r.get("devices", {}).get("kinds", [])})
+    return f"sweep: compile {compile_s:.0f} s + run {busy:.0f} s on {', '.join(kinds) or '?'} ({len(runs)} run(s))"
+
+
 def lip_numbers(spec) -> dict:
     """The LIP-level predictions that do not depend on the push's state, from the sweep's base config: η, m, and
     per restriction slope r its tolerated Δ (Prop. 7, (7.11) solved for Δ_max with the saturated 𝓡 (7.17)), and
@@ -111,7 +123,8 @@ def main(argv=None) -> int:
     label = "REDUCED (CPU-sized: %s)" % ", ".join(f"{k} {v}" for k, v in REDUCED.items()) if args.reduced else "full size"
     impulses = margin_map.margins(results, "impulse.impulse", lip=margin_map.impulse_prediction(lipn["eta"]))
     lines = [f"# MJX robustness margins ({title}): {label}", "",
-             f"{results.index.size} rollouts; {'wall time %.0f s (compile included); ' % wall if wall else ''}{device}", "",
+             f"{results.index.size} rollouts; {timing(results)}; this call: {'%.0f s' % wall if wall else 'read only'} on {device}"
+             + (f"; `python experiments/mjx_robustness_margins.py --reduced` on {CPU_NOTE}" if args.reduced else ""), "",
              f"LIP: η = {lipn['eta']:.3f} /s, m = {lipn['mass']:.2f} kg (the MJX model), δ = {lipn['delta']} s, "
              f"d = {lipn['d']} m; Prop. 7's tolerated Δ per restriction slope r (saturated at d/2, (7.11) with the "
              f"saturated 𝓡 (7.17)): " + ", ".join(f"r = {r:g} m/s: Δ = {t:.3f} m/s² (impulse Δ δ m = {t * lipn['delta'] * lipn['mass']:.4f} N s)"

@@ -220,6 +220,8 @@ def draw(panels: list[tuple[str, list[Margin]]], title: str = ""):
         ax.set_title(f"{label}, phase {p:.2f}\n(solid: MJX, dashed: LIP)", fontsize=9)
         ax.legend(fontsize=7, loc="lower left", bbox_to_anchor=(-0.15, -0.15))
     if title:
-        fig.suptitle(title, fontsize=10)
+        import textwrap
+
+        fig.suptitle("\n".join(textwrap.wrap(title, 48 * cols)), fontsize=9)
     fig.tight_layout()
     return fig
