@@ -15,6 +15,8 @@ import os
 import shutil
 import tempfile
 
+import pytest
+
 os.environ.setdefault("XLA_FLAGS", "")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # see ismpc_jax/__init__.py
 
@@ -38,14 +40,58 @@ jax.config.update("jax_persistent_cache_min_compile_time_secs",
 jax.config.update("jax_persistent_cache_min_entry_size_bytes", int(os.environ["JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"]))
 
 
+# Compile accounting, opt-in: with ISMPC_JAX_TEST_COMPILE_STATS=FOLDER every test process (the workers; not the CLI
+# subprocesses) writes FOLDER/compile-<pid>.json: per test node id [XLA compile seconds, compiles, persistent-cache
+# hits]. It tells compile time from run time in --durations and shows whether programs are shared (a hit is an
+# executable another process, or an earlier test of this one, compiled). A hit's seconds are its load time.
+STATS_ENV = "ISMPC_JAX_TEST_COMPILE_STATS"
+_STATS: dict[str, list] = {}
+_CURRENT = ["(collection)"]
+
+
+def _on_duration(event, duration_secs, **kwargs):
+    if event == "/jax/core/compile/backend_compile_duration":
+        row = _STATS.setdefault(_CURRENT[0], [0.0, 0, 0])
+        row[0] += duration_secs
+        row[1] += 1
+
+
+def _on_event(event, **kwargs):
+    if event == "/jax/compilation_cache/cache_hits":
+        _STATS.setdefault(_CURRENT[0], [0.0, 0, 0])[2] += 1
+
+
+if os.environ.get(STATS_ENV):
+    jax.monitoring.register_event_duration_secs_listener(_on_duration)
+    jax.monitoring.register_event_listener(_on_event)
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    """Attribute compiles to the running test (its fixtures' setup included)."""
+    _CURRENT[0] = item.nodeid
+    try:
+        return (yield)
+    finally:
+        _CURRENT[0] = "(between tests)"
+
+
 def pytest_unconfigure(config):
-    """The process that made the cache folder removes it (after its xdist workers have stopped)."""
+    """Write this process's compile accounting (opt-in); the process that made the cache folder removes it (after
+    its xdist workers have stopped)."""
+    if os.environ.get(STATS_ENV) and _STATS:
+        import json
+
+        folder = os.environ[STATS_ENV]
+        os.makedirs(folder, exist_ok=True)
+        with open(os.path.join(folder, f"compile-{os.getpid()}.json"), "w") as f:
+            json.dump(_STATS, f, indent=0)
     if _OWNS_CACHE and os.environ.get(CACHE_OWNER_ENV) == str(os.getpid()):
         shutil.rmtree(os.environ["JAX_COMPILATION_CACHE_DIR"], ignore_errors=True)
 
 
-# The slowest files (measured on the full suite, most compile-bound), started first: xdist's loadfile hands
-# whole files to the workers in collection order (with --no-loadscope-reorder, pyproject.toml), so a long
+# The slowest files (measured on the full suite, most compile-bound), started first: xdist's loadgroup hands
+# whole files (groups, below) to the workers in collection order (with --no-loadscope-reorder, pyproject.toml), so a long
 # file started late would run alone at the end while the other core idles. Files not named keep their
 # order after these. A stale list only costs balance, never correctness.
 SLOWEST_FIRST = (  # full suite on 2 cores, 2026-12-16 (per-file seconds, machine loaded ~3x)
@@ -72,7 +118,19 @@ SLOWEST_FIRST = (  # full suite on 2 cores, 2026-12-16 (per-file seconds, machin
 )
 
 
+# Files that share session-wide compiled programs and their results (a helper module's cached functions, one per
+# process): each group goes to one xdist worker as one unit, so the programs compile and run once. Every other
+# file is a group of its own (xdist's loadgroup, pyproject.toml: loadfile with these files merged).
+SHARED_GROUPS = {
+    "test_sim_walk.py": "mjx_nao_walk",  # tests/mjx_walks.py
+    "test_sim_realize.py": "mjx_nao_walk",
+}
+
+
 def pytest_collection_modifyitems(session, config, items):
-    """Put the files of SLOWEST_FIRST first, in its order (a stable sort: tests inside a file keep theirs)."""
+    """Put the files of SLOWEST_FIRST first, in its order (a stable sort: tests inside a file keep theirs); give
+    every test its xdist group: its file's, or its file's entry of SHARED_GROUPS."""
     rank = {name: i for i, name in enumerate(SLOWEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+    for item in items:
+        item.add_marker(pytest.mark.xdist_group(SHARED_GROUPS.get(item.path.name, item.nodeid.split("::", 1)[0])))
