@@ -124,6 +124,7 @@ SLOWEST_FIRST = (  # full suite on 2 cores, 2026-12-16 (per-file seconds, machin
 SHARED_GROUPS = {
     "test_sim_walk.py": "mjx_nao_walk",  # tests/mjx_walks.py
     "test_sim_realize.py": "mjx_nao_walk",
+    "test_sim_render.py": "mjx_nao_walk",  # `ismpc simulate` of mjx_walks' single walk: a compilation cache hit
 }
 
 

@@ -4,9 +4,12 @@ Each robot's walk config (inner loop "feedforward", feedback "com") runs four in
 feedback gain 0 (open loop: the MPC propagates its own LIP), the config's gain (the MPC starts from the measured
 CoM and CoM velocity, filtered: docs/deviations.md#mjx-feedback-filter), and two commands the robot cannot follow
 (a CoM out of the legs' reach; a robot 4x heavier than its model), which must come back as status bits, not NaN.
+The NAO-like batch is test_sim_walk.py's (tests/mjx_walks.py: one compile and one run for both files, 3 s, with a
+fifth instance, the push, that this file does not look at); the HRP-4-like one is this file's own.
 """
 
 import jax
+import mjx_walks
 import numpy as np
 import pytest
 from sim_helpers import ROBOTS
@@ -14,7 +17,7 @@ from sim_helpers import ROBOTS
 from ismpc_jax.sim import options, rollout
 
 CONFIGS = {"nao": "configs/mjx_nao_walk.toml", "hrp4": "configs/mjx_hrp4_walk.toml"}
-DURATION = {"nao": 2.0, "hrp4": 1.5}  # [s]: the initial double support and 3 single supports
+DURATION = {"nao": 3.0, "hrp4": 1.5}  # [s]: NAO mjx_walks' walk; HRP-4 the initial double support and 3 single supports
 # issue 12's targets for the single-support tracking error rms and its max (the touchdown oscillation) [m]. The
 # NAO-like max is 10.4 mm here (10.5 mm over 10 s, in single support; 7 mm at touchdown): the 10 mm target is
 # missed by half a millimetre (experiments/results/mjx_realize.md), so this guards 11 mm
@@ -26,6 +29,11 @@ COM_RMS = 0.005  # [m]
 @pytest.fixture(scope="module", params=ROBOTS)
 def batch(request):
     robot = request.param
+    if robot == "nao":  # the shared batch, in the order of the instances below
+        names = ("walk", "feedback", "unreachable", "heavy")
+        assert mjx_walks.setup()[1].simulation.duration == DURATION[robot]
+        summary = jax.tree.map(lambda x: np.asarray(x)[[mjx_walks.index(n) for n in names]], mjx_walks.batch().summary)
+        return robot, summary
     cfg, opts = options.load(CONFIGS[robot])
     cfg, opts = options.override(cfg, opts, {"simulation.duration": DURATION[robot], "mjx.feedback": "com",
                                              "mjx.record": False})

@@ -224,16 +224,18 @@ def test_floor_grid_changes_no_physics(name):
 
 
 def test_ismpc_simulate_writes_trajectories_and_plots(tmp_path, capsys):
-    # through the main `ismpc` CLI: 0.1 s of the NAO walk, in process (float64 from conftest)
+    # through the main `ismpc` CLI, in process (float64 from conftest): the 3 s NAO walk of tests/mjx_walks.py with
+    # its static options set here, the same program as its SINGLE's, so that on the worker of its group (conftest
+    # SHARED_GROUPS) the executable comes from the session's compilation cache instead of a second MJX compile
     from ismpc_jax import cli as main_cli
 
     out = tmp_path / "run"
-    assert main_cli.main(["simulate", "--config", "configs/mjx_nao_walk.toml", "--out", str(out), "--duration", "0.1",
-                          "--dtype", "float64"]) == 0
+    assert main_cli.main(["simulate", "--config", "configs/mjx_nao_walk.toml", "--out", str(out), "--set",
+                          'mjx.feedback="com"', "--set", "mjx.feedback_gain=0.0", "--dtype", "float64"]) == 0
     for name in ("config.toml", "trajectory.npz", "summary.json", "top_view.png", "time_series.png"):
         assert (out / name).stat().st_size > 0, name
     data = np.load(out / "trajectory.npz")
-    assert data["record_qpos"].shape == (10, 25) and not bool(data["fallen"])
+    assert data["record_qpos"].shape == (300, 25) and not bool(data["fallen"])
     assert "zmp_inside_fraction" in capsys.readouterr().out
     # a bad override is one line and exit status 2
     assert main_cli.main(["simulate", "--config", "configs/mjx_nao_walk.toml", "--out", str(out), "--set",

@@ -1,51 +1,36 @@
 """IS-MPC + IK + MJX rollouts of the NAO-like model (configs/mjx_nao_walk.toml, 3 s, float64).
 
-Two compiled functions for the whole module (MJX compile dominates): the single-instance rollout,
-shared by the walk, the push and the one-by-one runs, and its vmap over 4 instances.
+Two compiled functions, shared with test_sim_realize.py (tests/mjx_walks.py; MJX compile dominates): the
+single-instance rollout, shared by the walk and the push, and its vmap over the instances of mjx_walks.BATCH.
+The static option feedback = "com" at gain 0 is the open loop of the config's feedback = "none".
 """
 
 import jax
-import jax.numpy as jnp
+import mjx_walks
 import numpy as np
 import pytest
 
 from ismpc_jax.qp.problem import Status
 from ismpc_jax.sim import options, rollout
 
-CONFIG = "configs/mjx_nao_walk.toml"
-PUSH_START = 1.2  # [s], in the single support of the third step
-TRACES = []
-
-
-def _single(rb, cfg, opts):
-    TRACES.append(None)
-    return rollout.rollout(rb, cfg, opts)
-
-
-SINGLE = jax.jit(_single)
-BATCH = jax.jit(jax.vmap(rollout.rollout, in_axes=(None, None, 0)))
+PUSH_START = mjx_walks.PUSH_START
 
 
 @pytest.fixture(scope="module")
 def setup():
-    cfg, opts = options.load(CONFIG)
-    return rollout.robot("nao"), cfg, opts
-
-
-def _run(setup, **changes):
-    rb, cfg, opts = setup
-    return SINGLE(rb, cfg, options.from_dict(changes, base=opts))
+    rb, cfg, opts, _ = mjx_walks.setup()
+    return rb, cfg, opts
 
 
 @pytest.fixture(scope="module")
-def walk(setup):
-    return _run(setup)
+def walk():
+    return mjx_walks.single("walk")
 
 
 @pytest.fixture(scope="module")
-def pushed(setup):
-    # 40 N for 0.15 s on a 5.3 kg robot: 6 N s, a 1.1 m/s change of the CoM velocity, sideways
-    return _run(setup, push_force=40.0, push_direction=np.pi / 2, push_start=PUSH_START, push_duration=0.15)
+def pushed():
+    # 40 N for 0.15 s on a 5.3 kg robot: 6 N s, a 1.1 m/s change of the CoM velocity, sideways (on a 0.02 slope)
+    return mjx_walks.single("pushed")
 
 
 def test_short_walk_does_not_fall_and_its_zmp_stays_in_the_support_polygon(setup, walk):
@@ -98,41 +83,30 @@ def test_a_strong_push_makes_it_fall_and_the_fall_is_detected(pushed):
     assert np.max(np.asarray(r.tilt)) > 0.3 or np.min(np.asarray(r.pelvis_height)) < 0.2
 
 
-def _instances(opts):
-    """4 instances: different pushes (magnitude, direction, start, duration) and gravity slopes."""
-    rows = [
-        dict(),
-        dict(push_force=8.0, push_direction=0.0, push_start=1.0, push_duration=0.1, slope=0.02),
-        dict(push_force=40.0, push_direction=np.pi / 2, push_start=PUSH_START, push_duration=0.15),
-        dict(push_force=5.0, push_direction=-2.0, push_start=0.7, push_duration=0.2, slope=0.03, slope_direction=np.pi / 2),
-    ]
-    return [options.from_dict(row, base=opts) for row in rows]
-
-
-def test_vmap_over_pushes_and_slopes_equals_running_them_one_by_one(setup, walk, pushed):
-    rb, cfg, opts = setup
-    instances = _instances(opts)
-    batched = BATCH(rb, cfg, options.stack(instances))
-    singles = [walk, None, pushed, None]
-    for k, inst in enumerate(instances):
-        one = singles[k] if singles[k] is not None else SINGLE(rb, cfg, inst)
+def test_vmap_over_pushes_and_slopes_equals_running_them_one_by_one(walk, pushed):
+    batched = mjx_walks.batch()
+    for name, one in (("walk", walk), ("pushed", pushed)):  # the pushed instance is also on a gravity slope
+        k = mjx_walks.index(name)
         b = jax.tree.map(lambda x: np.asarray(x)[k], batched)
         # the same program: equal to rounding (measured: qpos within 4e-15 after 3 s; the rollout starts the
         # soles 0.1 mm deep, since contact activation at exactly zero depth is decided by rounding)
-        for name in one.summary.__dataclass_fields__:
-            np.testing.assert_allclose(getattr(b.summary, name), np.asarray(getattr(one.summary, name)),
-                                       rtol=1e-9, atol=1e-12, err_msg=f"instance {k}: summary.{name}")
-        for name in one.record.__dataclass_fields__:
-            np.testing.assert_allclose(getattr(b.record, name), np.asarray(getattr(one.record, name)),
-                                       rtol=1e-9, atol=1e-11, err_msg=f"instance {k}: record.{name}")
+        for field in one.summary.__dataclass_fields__:
+            np.testing.assert_allclose(getattr(b.summary, field), np.asarray(getattr(one.summary, field)),
+                                       rtol=1e-9, atol=1e-12, err_msg=f"{name}: summary.{field}")
+        for field in one.record.__dataclass_fields__:
+            np.testing.assert_allclose(getattr(b.record, field), np.asarray(getattr(one.record, field)),
+                                       rtol=1e-9, atol=1e-11, err_msg=f"{name}: record.{field}")
     fallen = np.asarray(batched.summary.fallen)
-    assert fallen.tolist() == [False, False, True, False]
+    assert not fallen[mjx_walks.index("walk")] and fallen[mjx_walks.index("pushed")]
 
 
 def test_the_single_instance_rollout_compiled_once(setup, walk, pushed):
-    # walk, push and the one-by-one runs: different traced options, one trace
-    _run(setup, push_force=1.0, slope=0.01, mass_scale=1.05, kp_scale=0.9, com_height_error=0.005)
-    assert len(TRACES) == 1
+    # walk and push, and other traced options (traced only: lower() would trace again on a static change)
+    rb, cfg, opts = setup
+    changed = options.from_dict(dict(push_force=1.0, slope=0.01, mass_scale=1.05, kp_scale=0.9, com_height_error=0.005,
+                                     feedback_gain=0.3), base=opts)
+    mjx_walks.SINGLE.lower(rb, cfg, changed)
+    assert len(mjx_walks.TRACES) == 1
 
 
 def test_rollout_rejects_a_batch(setup):
