@@ -101,7 +101,7 @@ SLOWEST_FIRST = (  # full suite on 2 cores, 2026-12-16 (per-file seconds, machin
     "test_robust.py",  # 558
     "test_placement.py",  # 425
     "test_tune.py",  # 381
-    "test_sim_walk.py",  # 326
+    "test_sim_walk.py",  # 326; its group (SHARED_GROUPS) starts here: test_sim_realize, test_sim_render with it
     "test_cli.py",  # 298
     "test_vertical.py",  # 228
     "test_feasibility.py",  # 225

@@ -19,8 +19,8 @@ from ismpc_jax.sim import options, rollout
 CONFIGS = {"nao": "configs/mjx_nao_walk.toml", "hrp4": "configs/mjx_hrp4_walk.toml"}
 DURATION = {"nao": 3.0, "hrp4": 1.5}  # [s]: NAO mjx_walks' walk; HRP-4 the initial double support and 3 single supports
 # issue 12's targets for the single-support tracking error rms and its max (the touchdown oscillation) [m]. The
-# NAO-like max is 10.4 mm here (10.5 mm over 10 s, in single support; 7 mm at touchdown): the 10 mm target is
-# missed by half a millimetre (experiments/results/mjx_realize.md), so this guards 11 mm
+# NAO-like max was 10.4 mm over 2 s and is 10.5 mm over 10 s (in single support; 7 mm at touchdown; this file now
+# runs 3 s): the 10 mm target is missed by half a millimetre (experiments/results/mjx_realize.md), so this guards 11 mm
 TRACKING_SS_RMS = {"nao": 0.003, "hrp4": 0.006}
 TRACKING_MAX = {"nao": 0.011, "hrp4": 0.020}
 COM_RMS = 0.005  # [m]
