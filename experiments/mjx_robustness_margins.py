@@ -27,21 +27,24 @@ ROOT = Path(__file__).resolve().parents[1]
 SPECS = ROOT / "configs" / "sweeps"
 SPEC = SPECS / "mjx_robustness_margins.toml"
 REDUCED = dict(directions=4, impulses=6, top=1.5, phase=0.2, duration=2.5)
+REDUCED_FORCE = 10.0  # [N], --reduced-force
 
 
-def reduced_spec() -> str:
-    """The impulse sweep at CPU size (``REDUCED``): nominal and restriction (one compiled program), ``base`` made
-    absolute so that the copy loads from anywhere."""
+def reduced_spec(kind: str = "") -> str:
+    """A sweep at CPU size (``REDUCED``): the impulse sweep (``kind`` "") or the force sweep ("_force", forces
+    0 ... ``REDUCED_FORCE`` N), nominal and restriction only (one compiled program), ``base`` made absolute so that
+    the copy loads from anywhere."""
     r = REDUCED
-    text = SPEC.read_text()
+    text = (SPECS / f"mjx_robustness_margins{kind}.toml").read_text()
     text = text.replace('base = "../nao_robust.toml"', f'base = "{(ROOT / "configs" / "nao_robust.toml").as_posix()}"')
-    text = text.replace('name = "mjx_robustness_margins"', 'name = "mjx_robustness_margins_reduced"')
+    text = text.replace(f'name = "mjx_robustness_margins{kind}"', f'name = "mjx_robustness_margins{kind}_reduced"')
     text = text.replace('values = ["none", "observer"]', 'values = ["none"]')
     text = text.replace("values = [false, true]", "values = [false]")
     text = re.sub(r"linspace = \[0.0, 5.497787143782138, 8\]", f"linspace = [0.0, {2 * math.pi * (1 - 1 / r['directions'])!r}, {r['directions']}]", text)
     text = text.replace("values = [0.2, 0.5, 0.8]", f"values = [{r['phase']}]")
     text = re.sub(r"linspace = \[0.0, 2.75, 56\]", f"linspace = [0.0, {r['top']}, {r['impulses']}]", text)
-    text = text.replace("simulation.duration = 3.5", f"simulation.duration = {r['duration']}")
+    text = re.sub(r"linspace = \[0.0, 19.5, 40\]", f"linspace = [0.0, {REDUCED_FORCE}, {r['impulses']}]", text)
+    text = re.sub(r"simulation.duration = 3.5 .*", f"simulation.duration = {r['duration']}  # reduced: 0.9 s after the push, 1 s after the force", text)
     text = re.sub(r"chunk_size = \d+", f"chunk_size = {2 * r['directions'] * r['impulses']}", text)
     return text
 
@@ -92,6 +95,8 @@ def main(argv=None) -> int:
     p.add_argument("--force-results", type=Path, help="... of mjx_robustness_margins_force.toml")
     p.add_argument("--slope-results", type=Path, help="... of mjx_robustness_margins_slope.toml")
     p.add_argument("--reduced", action="store_true", help="run the CPU-sized impulse sweep first")
+    p.add_argument("--reduced-force", action="store_true",
+                   help="with --reduced: also run the CPU-sized force sweep (forces 0 ... REDUCED_FORCE N, 1 s after the onset)")
     p.add_argument("--out", type=Path, default=ROOT / "experiments" / "results" / "mjx_robustness_margins")
     p.add_argument("--devices", default=None)
     args = p.parse_args(argv)
@@ -109,6 +114,10 @@ def main(argv=None) -> int:
         spec = sweep.loads_spec(reduced_spec(), origin=args.out / "reduced.toml")
         start = time.perf_counter()
         results = sweep.run(spec, ROOT / "results" / "mjx_robustness_margins_reduced", devices=args.devices, plots=False)
+        if args.reduced_force:
+            fspec = sweep.loads_spec(reduced_spec("_force"), origin=args.out / "reduced_force.toml")
+            args.force_results = ROOT / "results" / "mjx_robustness_margins_force_reduced"
+            sweep.run(fspec, args.force_results, devices=args.devices, plots=False)
         wall = time.perf_counter() - start
     elif args.results:
         results = sweep.load(args.results)
@@ -124,7 +133,8 @@ def main(argv=None) -> int:
     impulses = margin_map.margins(results, "impulse.impulse", lip=margin_map.impulse_prediction(lipn["eta"]))
     lines = [f"# MJX robustness margins ({title}): {label}", "",
              f"{results.index.size} rollouts; {timing(results)}; this call: {'%.0f s' % wall if wall else 'read only'} on {device}"
-             + (f"; `python experiments/mjx_robustness_margins.py --reduced` on {CPU_NOTE}" if args.reduced else ""), "",
+             + (f"; `python experiments/mjx_robustness_margins.py {' '.join(sys.argv[1:] if argv is None else argv)}` on {CPU_NOTE}"
+                if args.reduced else ""), "",
              f"LIP: η = {lipn['eta']:.3f} /s, m = {lipn['mass']:.2f} kg (the MJX model), δ = {lipn['delta']} s, "
              f"d = {lipn['d']} m; Prop. 7's tolerated Δ per restriction slope r (saturated at d/2, (7.11) with the "
              f"saturated 𝓡 (7.17)): " + ", ".join(f"r = {r:g} m/s: Δ = {t:.3f} m/s² (impulse Δ δ m = {t * lipn['delta'] * lipn['mass']:.4f} N s)"
@@ -141,7 +151,7 @@ def main(argv=None) -> int:
         res = sweep.load(folder)
         to_unit = (lambda w: w * lipn["mass"]) if unit == "N" else (lambda w: math.asin(min(w / lipn["gravity"], 1.0)))
         found = margin_map.margins(res, key, lip=margin_map.constant(to_unit(lipn["box_w"])))
-        lines += [f"## Largest {name} [{unit}]", "",
+        lines += [f"## Largest {name} [{unit}]", "", f"{res.index.size} rollouts ({res.manifest.get('name', '')}); {timing(res)}", "",
                   margin_map.table(found, unit=unit, prop7={s: to_unit(t) for s, t in lipn["tolerated"].items()}), "",
                   margin_map.NOTE_CONSTANT, ""]
         figures.append((f"{name} [{unit}]", found))
