@@ -27,7 +27,7 @@ class _Args:
 def walkto():
     cfg, opts, thesis = _mjx_ch6.load("mjx_nao_walkto.toml", "nao_walkto.toml", _Args)
     flat, _ = _mjx_ch6.run(cfg, opts)
-    return cfg, thesis, flat
+    return cfg, thesis, flat, opts
 
 
 def test_the_mjx_configs_keep_every_thesis_parameter():
@@ -56,7 +56,7 @@ def test_the_kinematic_check_finds_a_step_outside_the_box():
 
 
 def test_the_short_mjx_walkto_stays_feasible_balanced_and_within_the_kinematic_constraints(walkto):
-    cfg, _, flat = walkto
+    cfg, _, flat, _ = walkto
     lines, failures = _mjx_ch6.common_checks(flat, cfg)
     assert failures == [], lines
     assert int(flat["status"]) == 0
@@ -65,13 +65,15 @@ def test_the_short_mjx_walkto_stays_feasible_balanced_and_within_the_kinematic_c
     assert np.all(np.isfinite(flat["record_com"]))
 
 
-def test_a_reduced_run_is_never_labelled_reproduced(walkto, capsys):
-    cfg, thesis, flat = walkto
+def test_a_reduced_run_is_never_labelled_reproduced(walkto, capsys, tmp_path):
+    cfg, thesis, flat, opts = walkto
     changed = _mjx_ch6.changed_parameters(cfg, thesis)
     assert ("simulation.duration", 20.0, DURATION) in changed
     lines, failures = _mjx_ch6.common_checks(flat, cfg)
     t_goal, closest, _ = mjx_fig6_6_walkto.goal_outcome(flat, cfg.footstep_placement)
     assert t_goal is None and closest > 0.5  # 1.5 s is far too short to reach (1.2, 0.6)
+    _mjx_ch6.write(tmp_path, cfg, opts, flat, {"goal_closest_m": closest})
+    assert {p.name for p in tmp_path.iterdir()} == {"config.toml", "trajectory.npz", "summary.json"}
     with pytest.raises(SystemExit) as done:
         _mjx_ch6.finish("reduced walk-to", lines, failures, changed)
     assert done.value.code == 0
