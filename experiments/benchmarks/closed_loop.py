@@ -38,7 +38,7 @@ first instances are the same for every B). All walks are straight (ω = 0): foot
 basic scheme's A are constant, OSQP updates vectors only; under AFP A (the footstep weights of the ZMP boxes
 and the fixed-slot masks) changes on most steps.
 
-Timing: ``time.perf_counter`` around each call, ``jax.block_until_ready`` on its outputs; one untimed
+Timing: ``common.now()`` (wall clock; ``--clock process``: process CPU time, OSQP's too) around each call, ``jax.block_until_ready`` on its outputs; one untimed
 warm-up call, then the median of ``--repeats`` calls, fewer when a call is long (``--budget``). Compile time
 is ahead-of-time ``jit(...).lower(...).compile()``. Default dtype float32 (JAX's default), ``--x64`` float64.
 No target is asserted: the "Targets" section compares the numbers with the issues' targets.
@@ -259,7 +259,7 @@ class Stepper:
 
     def __init__(self, cfg: config.Config, device: jax.Device, replay: bool):
         self.device = device
-        start = time.perf_counter()
+        start = common.now()
         with jax.default_device(device):
             cfg = _loop_config(config.cast(cfg))
             model, state = jax.jit(ismpc.prepare)(cfg), jax.jit(ismpc.initial_state)(cfg)
@@ -269,7 +269,7 @@ class Stepper:
             self.problem = jax.jit(dense_problem).lower(cfg, model, state).compile()
             self.advance = jax.jit(advance).lower(cfg, model, state, xs, ys, ok, rho).compile()
             self.solve = jax.jit(our_solve).lower(cfg, model, state).compile() if replay else None
-        self.compile_seconds = time.perf_counter() - start
+        self.compile_seconds = common.now() - start
         self.n, self.m, self.dtype = n, m, np.dtype(dtype)
 
     def start(self, cfg: config.Config):
@@ -298,7 +298,7 @@ class OsqpDriver:
         return mask if self.mask is None else mask | self.mask
 
     def _setup(self, P, q, A, l, u):
-        start = time.perf_counter()
+        start = common.now()
         self.mask = self._pattern(A)
         cols, rows = np.nonzero(self.mask.T)  # CSC order: by column, then row
         self.rows, self.cols = rows, cols
@@ -308,7 +308,7 @@ class OsqpDriver:
         self.solver.setup(self.sparse.csc_matrix(np.triu(P)), q, A_csc, l, u, eps_abs=self.eps, eps_rel=self.eps,
                           polishing=False, warm_starting=True, max_iter=self.max_iter, verbose=False)
         self.setups += 1
-        self.setup_seconds += time.perf_counter() - start
+        self.setup_seconds += common.now() - start
 
     def step(self, P, q, A, l, u, x0, y0, a_changed: bool):
         """Solve one step's QP (float64 numpy); returns (x, y, ok, iterations, solve seconds)."""
@@ -320,9 +320,9 @@ class OsqpDriver:
         else:
             self.solver.update(q=q, l=l, u=u)
         self.solver.warm_start(x=x0, y=y0)
-        start = time.perf_counter()
+        start = common.now()
         res = self.solver.solve()
-        seconds = time.perf_counter() - start
+        seconds = common.now() - start
         x = np.nan_to_num(np.asarray(res.x, float)) if res.x is not None else np.zeros_like(q)
         y = np.nan_to_num(np.asarray(res.y, float)) if res.y is not None else np.zeros_like(l)
         return x, y, res.info.status_val == self.osqp.constant("OSQP_SOLVED"), int(res.info.iter), seconds
@@ -337,18 +337,18 @@ def osqp_walk(stepper: Stepper, cfg: config.Config, K: int, eps: float, max_iter
     build, per_step, solve, iters, ok_all, com = [], [], [], [], [], []
     A_prev = None
     for _ in range(K):
-        t0 = time.perf_counter()
+        t0 = common.now()
         P, q, A, l, u, x0, y0 = (np.asarray(v, float) for v in jax.device_get(stepper.problem(cfg_j, model, state)))
         a_changed = A_prev is None or not np.array_equal(A, A_prev)
         A_prev = A
-        t1 = time.perf_counter()
+        t1 = common.now()
         l, u = np.clip(l, -OSQP_INFINITY, OSQP_INFINITY), np.clip(u, -OSQP_INFINITY, OSQP_INFINITY)
         x, y, ok, it, s = driver.step(P, q, A, l, u, x0, y0, a_changed)
-        t2 = time.perf_counter()
+        t2 = common.now()
         state, c = stepper.advance(cfg_j, model, state, x.astype(stepper.dtype), y.astype(stepper.dtype), np.asarray(ok),
                                    state.rho)
         c = np.asarray(c)
-        t3 = time.perf_counter()
+        t3 = common.now()
         build.append((t1 - t0) + (t3 - t2))
         per_step.append(t2 - t1)
         solve.append(s)
@@ -644,7 +644,9 @@ def settings_lines(args) -> list[str]:
         "in JAX (plan, timeline, QP, `op.dense()`, warm start) and the state update after the solve (first input, "
         "`lip.step`, gait, footsteps), shared by any driver. OSQP's first step (setup) is left out; its setup time is in the JSON.",
         f"- Timing: one warm-up call, then the median of up to {args.repeats} calls within {args.budget:g} s; compile "
-        "(AOT lower + compile) apart. OSQP: means over all steps but the first.",
+        "(AOT lower + compile) apart. OSQP: means over all steps but the first. Clock: "
+        + ("process CPU time (`time.process_time`), OSQP's too; XLA's threads as XLA_FLAGS above." if args.clock == "process"
+           else "wall (`time.perf_counter`)."),
         f"- Batches: instance 0 the preset, others v_x × U(0.8, 1.2), CoM height × U(0.95, 1.05), initial CoM ± 2 mm; "
         f"AFP batches up to B = {args.afp_batch_max}. OSQP's loop over the first {args.osqp_instances} instance(s) at "
         "the batch walk (sequential: its rate does not depend on B). 'batch max per step': the mean over steps of the batch's largest iteration count, which a plain vmapped "
@@ -686,6 +688,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     add("--no-replay", dest="replay", action="store_false",
         help="skip the check that the Python driver with our solver reproduces simulate (nao)")
     add("--x64", action="store_true", help="float64 (default float32)")
+    add("--clock", choices=tuple(common.CLOCKS), default="wall",
+        help="wall (default) or process: CPU time of this process (less noisy on a shared machine; with "
+             "XLA_FLAGS='--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1' it is one thread's time)")
     add("--seed", type=int, default=0)
     add("--out", type=Path, default=Path("results/benchmarks/closed_loop.md"), help="Markdown report; .json beside it")
     args = p.parse_args(argv)
@@ -712,6 +717,7 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 def main(argv=None) -> None:
     args = parse_args(argv)
+    common.use_clock(args.clock)
     if args.x64:
         jax.config.update("jax_enable_x64", True)
     dtype = jnp.float64 if args.x64 else jnp.float32

@@ -1,7 +1,8 @@
 """Shared helpers of the speed benchmarks: machine description, median timing, Markdown and JSON output.
 
 Every benchmark reports compile time apart from steady-state time, names the device and takes medians
-(docs/architecture.md#performance). Times are wall-clock seconds from ``time.perf_counter`` around a call whose JAX
+(docs/architecture.md#performance). Times are seconds of ``now()`` (wall clock, ``time.perf_counter``; or process CPU
+time, ``time.process_time``, after ``use_clock("process")``: on a shared machine the less noisy one) around a call whose JAX
 outputs are waited for with ``jax.block_until_ready``.
 """
 
@@ -21,7 +22,7 @@ from typing import Any
 import jax
 import numpy as np
 
-__all__ = ["compile_timed", "cpu_model", "format_ratio", "format_time", "header_lines", "machine_info",
+__all__ = ["CLOCKS", "now", "use_clock", "compile_timed", "cpu_model", "format_ratio", "format_time", "header_lines", "machine_info",
            "markdown_table", "median_time", "timed", "write_report"]
 
 
@@ -68,11 +69,27 @@ def header_lines(info: dict) -> list[str]:
             for key, value in info.items() if value != ""]
 
 
+CLOCKS = {"wall": time.perf_counter, "process": time.process_time}
+_clock = ["wall"]
+
+
+def use_clock(name: str) -> None:
+    """Time with ``CLOCKS[name]`` from now on: "wall" (default) or "process" (CPU time of this process, all threads)."""
+    if name not in CLOCKS:
+        raise ValueError(f"clock {name!r}: valid: {', '.join(CLOCKS)}")
+    _clock[0] = name
+
+
+def now() -> float:
+    """Seconds on the clock in use (``use_clock``)."""
+    return CLOCKS[_clock[0]]()
+
+
 def timed(fn: Callable, *args) -> tuple[float, Any]:
     """Seconds of one call ``fn(*args)``, waiting for its JAX outputs; returns (seconds, output)."""
-    start = time.perf_counter()
+    start = now()
     out = jax.block_until_ready(fn(*args))
-    return time.perf_counter() - start, out
+    return now() - start, out
 
 
 def median_time(fn: Callable, *args, repeats: int = 5, warmup: int = 1) -> tuple[float, list[float], Any]:
@@ -89,9 +106,9 @@ def median_time(fn: Callable, *args, repeats: int = 5, warmup: int = 1) -> tuple
 
 def compile_timed(fn: Callable, *args) -> tuple[Callable, float]:
     """Ahead-of-time ``jax.jit(fn).lower(*args).compile()``; returns (compiled, seconds of tracing + compiling)."""
-    start = time.perf_counter()
+    start = now()
     compiled = jax.jit(fn).lower(*args).compile()
-    return compiled, time.perf_counter() - start
+    return compiled, now() - start
 
 
 def format_time(seconds: float | None) -> str:

@@ -46,6 +46,7 @@ class BorderedZmpOperator:
     D_all: Array | None = None  # (n,) D, E and ρ/ρ_base of all rows, concatenated once at assembly: ADMM reads them
     E_all: Array | None = None  # every iteration, and inside its while loop they would be rebuilt each time
     rho_rel: Array | None = None
+    ZT: Array | None = None  # (M, C) Zᵀ, stored: the operator is carried by the ADMM loop, where a transpose of a leaf is a copy per iteration
     M: int = static_field(0)  # footstep positions per axis (the first 2M entries of v are f_x, f_y)
 
     @property
@@ -121,7 +122,7 @@ class BorderedZmpOperator:
         R = r_u.reshape(b.k, b.C)[:2]
         kvu = jnp.zeros(self.extra.shape[1], rhs.dtype).at[: 2 * self.M].set((R @ self.Z).reshape(-1))
         x_v = self.S_inv @ (r_v - kvu)
-        corr = self._footsteps(x_v) @ self.Z.T  # (2, C): Z x_v per axis
+        corr = self._footsteps(x_v) @ self.ZT  # (2, C): Z x_v per axis
         pad = jnp.zeros((b.k - 2, b.C), corr.dtype)
         return jnp.concatenate([x_u0 - jnp.concatenate([corr, pad]).reshape(-1), x_v])
 
@@ -160,12 +161,13 @@ def _factor(op: BorderedZmpOperator) -> BorderedZmpOperator:
     K_uv1 = -rho * _rcumsum(op.W.T).T  # (C, M): −ρ Lᵀ W
     if isinstance(base, ZmpOperator):
         d = base._diag()[0]  # (C,) identical rows for x and y
-        T = d[:, None] * (base.V.T @ K_uv1)
+        S_v = base.VT @ K_uv1
+        T = d[:, None] * S_v
         if base.stability:
             rho_eq = rho * base.rho_eq_scale
             dv = d * base.weights_v[0]
             gamma = rho_eq / (1.0 + rho_eq * jnp.sum(dv * base.weights_v[0]))
-            T = T - gamma * dv[:, None] * (dv @ (base.V.T @ K_uv1))[None, :]
+            T = T - gamma * dv[:, None] * (dv @ S_v)[None, :]
         Z = base.V @ T  # (C, M)
     else:
         # any other base (a dense cost block, the two-mass scheme of Ch. 9): M solves with its K_uu on the x axis
@@ -175,7 +177,7 @@ def _factor(op: BorderedZmpOperator) -> BorderedZmpOperator:
     block = rho * (op.W.T @ op.W) - K_uv1.T @ Z  # the footstep block of K_vv − K_vu Z, per axis
     S = K_vv.at[:M, :M].add(block).at[M:2 * M, M:2 * M].add(block)
     S = (S + S.T) / 2
-    return replace(op, Z=Z, S_inv=jnp.linalg.inv(S))
+    return replace(op, Z=Z, S_inv=jnp.linalg.inv(S), ZT=Z.T)
 
 
 @full_precision

@@ -159,6 +159,7 @@ class ZmpOperator(_ZmpRows):
     sin: Array  # (C,)
     weights: Array  # (k, C) scaled stability rows ā_c = a_c / ‖a_c‖∞
     V: Array  # (C, C) eigenvectors of LᵀL (shared constant)
+    VT: Array  # (C, C) Vᵀ, stored: a transpose of a leaf carried through the ADMM loop is a copy in every iteration
     lam: Array  # (C,) eigenvalues of LᵀL
     cost0: Array  # (k,) h0_c
     cost1: Array  # (k,) h1_c δ² (coefficient of LᵀL in H_c)
@@ -194,7 +195,7 @@ class ZmpOperator(_ZmpRows):
             dv = d * self.weights_v
             gamma = rho_eq / (1.0 + rho_eq * jnp.sum(dv * self.weights_v, axis=-1))
             T = T - (gamma * jnp.sum(dv * S, axis=-1))[:, None] * dv
-        return (T @ self.V.T).reshape(-1)
+        return (T @ self.VT).reshape(-1)
 
     def with_rho(self, rho: Array) -> "ZmpOperator":
         """New per-row ρ: the ZMP-row value is taken (rows keep their ρ_eq/ρ ratio); O(kC)."""
@@ -347,6 +348,6 @@ def zmp_operator(angles: Array, delta: float, weights: Array | None, settings: S
     E = jnp.concatenate([jnp.full((m_zmp,), 1.0 / delta, dtype), row_scale.astype(dtype)])
     step = jnp.asarray(s.rho if rho is None else rho, dtype)
     height_cost = not (isinstance(cost1, (int, float)) and cost1 == 0)
-    return ZmpOperator(jnp.cos(angles), jnp.sin(angles), wbar, V, lam, h0, h1, wbar @ V, step,
+    return ZmpOperator(jnp.cos(angles), jnp.sin(angles), wbar, V, jnp.asarray(V_np.T, dtype), lam, h0, h1, wbar @ V, step,
                        jnp.ones(k * C, dtype), E, c, sigma=s.sigma, rho_eq_scale=s.rho_eq_scale, stability=stability,
                        height_cost=height_cost)
