@@ -25,10 +25,10 @@ def walk():
 def test_the_two_mass_walk_survives_with_the_zmp_in_the_polygon(walk):
     _, a = walk
     assert not np.any(a["fallen"]) and not np.any(a["mpc_failed"]), a["status"]
-    # measured: 100 % at f = 0, 93 % at f = 0.3 (the CoP reaches the sole edges in the double support's transfer of
-    # the secondary mass between the legs: experiments/results/fig9_2_two_mass.md)
-    assert np.all(a["zmp_inside_fraction"] > 0.9), a["zmp_inside_fraction"]
-    assert a["tracking_error_ss_rms"][0] < 0.003  # f = 0: the inner loop realizes the motion (measured 2.1 mm)
+    # measured: 100 % at f = 0 and at f = 0.3 (93 % at f = 0.3 while the secondary mass slid between the legs over
+    # the double support, before the relabelling at lift-off: docs/deviations.md#two-mass-relabel)
+    assert np.all(a["zmp_inside_fraction"] > 0.99), a["zmp_inside_fraction"]
+    assert a["tracking_error_ss_rms"][0] < 0.003  # f = 0: the inner loop realizes the motion (measured 1.3 mm)
 
 
 def test_the_controller_places_the_whole_body_com_with_the_secondary_mass_on_the_swing_foot(walk):
@@ -46,8 +46,9 @@ def test_the_controller_places_the_whole_body_com_with_the_secondary_mass_on_the
     swing = np.where((side > 0)[:, None], a["record_soles"][1][:, 1, :2], a["record_soles"][1][:, 0, :2])
     gap = np.linalg.norm(secondary - swing, axis=-1)
     first = single & (a["record_time"][1] < 0.8)  # the first single support, 0.5-0.8 s
-    # measured: 0.24 mm in the first single support, 5.5 mm in the next (the sole's tracking error after the transfer)
-    assert first.sum() == 30 and np.max(gap[first]) < 1e-3, np.max(gap[first])
+    # measured: 1.4 mm in both single supports (the swing sole's tracking error; 0.24 mm in the first and 5.5 mm in
+    # the next while the secondary mass slid between the legs over the double support)
+    assert first.sum() == 30 and np.max(gap[first]) < 2e-3, np.max(gap[first])
     assert single.sum() > 50 and np.max(gap[single]) < 1e-2, np.max(gap[single])
     # the nominal ZMP the sim records is the total ZMP (3.32): it differs from the primary's by the secondary's share
     total_gap = np.abs(a["record_zmp_reference"][1] - a["record_mpc_state"][1, :, :, 2])

@@ -86,6 +86,11 @@ def secondary_trajectory(cfg: Config, gait: footsteps.GaitState, plan: footsteps
     pos, vel, acc = jax.vmap(two_mass.swing_position, in_axes=(0, 0, None, 0, 0))(
         origin, plan.pose[nxt, :2], cfg.two_mass.swing_apex, jnp.where(lands, single, 1.0),
         jnp.where(lands, tl.time - start, -1.0))
+    # double support from p_j to p_{j+1}: at rest on the landed foot, from its first sample (the parabola (9.2)
+    # still has z̈_m ≠ 0 at t = t_ss, which would weigh x_{z,m} as in the air)
+    ds = tl.double_support[:, None]
+    vel = jnp.where(ds, 0.0, vel)
+    acc = jnp.where(ds, 0.0, acc)
     zero = jnp.zeros_like(tl.time)[:, None]
     # nothing swings while p_0 is the initial midpoint: the foot that swings first rests
     rest = (virtual & (j == 0))[:, None]
@@ -196,6 +201,8 @@ def secondary_at(b: BodyTick, t: Array) -> tuple[Array, Array, Array]:
     lands = jnp.isfinite(single)
     pos, vel, acc = two_mass.swing_position(b.origin, b.target, b.apex, jnp.where(lands, single, 1.0),
                                             jnp.where(lands, t - b.step_start, -1.0))
+    landed = lands & (t >= b.ds_start)  # at rest from the double support's start on (as ``secondary_trajectory``)
+    vel, acc = jnp.where(landed, 0.0, vel), jnp.where(landed, 0.0, acc)
     zero = jnp.zeros((1,), pos.dtype)
     rest = jnp.concatenate([b.origin, zero])
     return jnp.where(b.resting, rest, pos), jnp.where(b.resting, 0.0, vel), jnp.where(b.resting, 0.0, acc)
