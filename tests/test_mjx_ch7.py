@@ -6,6 +6,7 @@ program (the nominal and restricted runs of Figs 7.4, 7.5, the nominal runs of 7
 program, each compiled once for the four figures.
 """
 
+import os
 import sys
 from pathlib import Path
 
@@ -23,6 +24,12 @@ import mjx_fig7_6_observer_constant as fig6  # noqa: E402
 import mjx_fig7_7_observer_varying as fig7  # noqa: E402
 import mjx_fig7_all as everything  # noqa: E402
 import mjx_fig7_common as common  # noqa: E402
+
+
+# The fixture compiles two MJX programs and runs 16 rollouts: 432 s of one CI worker (fresh clone, 2 cores,
+# 2026-12-21), a third of the whole suite's budget. Opt-in, as tests/test_tune_physics.py: ISMPC_MJX_FIGURES=1.
+figures = pytest.mark.skipif(not os.environ.get("ISMPC_MJX_FIGURES"),
+                             reason="Ch. 7 MJX figures at reduced size (two MJX compiles, ~7 min): set ISMPC_MJX_FIGURES=1")
 
 
 @pytest.fixture(scope="module")
@@ -45,6 +52,7 @@ def _failed_at(d):
 
 # The reduced runs do not reproduce the thesis (experiments/results/mjx_ch7/summary.md); each test asserts the
 # documented measured outcome, so that a change that reproduces a figure (or breaks one further) shows here.
+@figures
 def test_fig7_4_push_both_schemes_lose_the_mpc_the_restricted_one_later(runs):
     v = common.VERDICT
     nominal, robust = runs[f"push_nominal/{v}"], runs[f"push_robust/{v}"]
@@ -55,6 +63,7 @@ def test_fig7_4_push_both_schemes_lose_the_mpc_the_restricted_one_later(runs):
     assert fig4.verdict(runs) == [f"push_robust/{v} {common.outcome(robust)}"]
 
 
+@figures
 def test_fig7_5_slope_nominal_survives_the_reduced_walk(runs):
     v = common.VERDICT
     assert all(common.survived(runs[f"slope_{n}/{v}"]) for n in ("nominal", "robust", "thesis_r"))
@@ -62,6 +71,7 @@ def test_fig7_5_slope_nominal_survives_the_reduced_walk(runs):
     assert len(failures) == 1 and failures[0].startswith(f"slope_nominal/{v} survived")
 
 
+@figures
 def test_fig7_6_7_the_observer_loses_its_mpc_at_the_first_single_support(runs):
     """Poles −20 … −24 turn the measured CoP's jump at the first single support (0.5 s) into a ŵ the QP cannot take."""
     v = common.VERDICT
