@@ -64,3 +64,16 @@ def infeasible_dense(rng, n=8, m=12):
     prob["l"][-1] = prob["u"][0] + 1.0  # row 0 and the last row contradict each other
     prob["u"][-1] = prob["u"][0] + 2.0
     return prob
+
+
+def dot_precisions(jaxpr) -> list:
+    """The ``precision`` of every dot_general in ``jaxpr`` and the jaxprs nested in its equations (loops, scans, …)."""
+    import jax.extend
+
+    found = []
+    for eqn in jaxpr.eqns:
+        if eqn.primitive.name == "dot_general":
+            found.append(eqn.params["precision"])
+        for sub in jax.extend.core.jaxprs_in_params(eqn.params):
+            found.extend(dot_precisions(sub))
+    return found

@@ -10,6 +10,7 @@ from ismpc_jax import config, ismpc, lip
 from ismpc_jax.config import ConfigError
 from ismpc_jax.qp.problem import Status
 from ismpc_jax.schemes import standard
+from qp_helpers import dot_precisions
 
 SIMULATE = jax.jit(ismpc.simulate, static_argnames=("steps",))
 
@@ -264,21 +265,11 @@ def test_every_product_of_a_batched_closed_loop_runs_at_full_precision(scheme_ch
     late (the scan body is batched after mpc_step returned); none of them may fall back to default precision."""
     cfg = _short(**scheme_changes)
     cfgs = jax.tree.map(lambda x: jnp.stack([jnp.asarray(x)] * 2), cfg)
-    precisions = []
-
-    def walk(jaxpr):
-        for eqn in jaxpr.eqns:
-            if eqn.primitive.name == "dot_general":
-                precisions.append(eqn.params["precision"])
-            for sub in jax.extend.core.jaxprs_in_params(eqn.params):
-                walk(sub)
-
     with jax.default_matmul_precision("default"):
         closed = jax.make_jaxpr(jax.vmap(lambda c: ismpc.rollout(c, steps=2).final.lip))(cfgs)
-    for eqn in closed.jaxpr.eqns:  # the loop only (prepare and the initial state run once, outside it)
-        if eqn.primitive.name == "scan":
-            for sub in jax.extend.core.jaxprs_in_params(eqn.params):
-                walk(sub)
+    # the loop only (prepare and the initial state run once, outside it)
+    precisions = [p for eqn in closed.jaxpr.eqns if eqn.primitive.name == "scan"
+                  for sub in jax.extend.core.jaxprs_in_params(eqn.params) for p in dot_precisions(sub)]
     highest = (jax.lax.Precision.HIGHEST, jax.lax.Precision.HIGHEST)
     assert len(precisions) > 10
     assert all(p == highest for p in precisions), sorted({str(p) for p in precisions})

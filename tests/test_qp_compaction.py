@@ -10,7 +10,7 @@ from ismpc_jax import qp
 from ismpc_jax.errors import ConfigError
 from ismpc_jax.qp import compaction, families, structured
 from ismpc_jax.qp.problem import Status
-from qp_helpers import infeasible_dense, stack_problems
+from qp_helpers import dot_precisions, infeasible_dense, stack_problems
 
 C = 40
 # levels of 24, 6 and 2 instances (the batches below have 24): the hard instances end in the last one
@@ -143,17 +143,8 @@ def test_the_compacted_loop_keeps_full_precision_products():
             return carry, qp.solve_operator(op, q, l, u, settings).x
         return jax.lax.scan(body, 0, None, length=1)[1]
 
-    precisions = []
-
-    def walk(jaxpr):
-        for eqn in jaxpr.eqns:
-            if eqn.primitive.name == "dot_general":
-                precisions.append(eqn.params["precision"])
-            for sub in jax.extend.core.jaxprs_in_params(eqn.params):
-                walk(sub)
-
     with jax.default_matmul_precision("default"):
-        walk(jax.make_jaxpr(jax.vmap(one))(angles, weights, q, l, u).jaxpr)
+        precisions = dot_precisions(jax.make_jaxpr(jax.vmap(one))(angles, weights, q, l, u).jaxpr)
     highest = (jax.lax.Precision.HIGHEST, jax.lax.Precision.HIGHEST)
     assert len(precisions) > 10
     assert all(p == highest for p in precisions), sorted({str(p) for p in precisions})
