@@ -28,7 +28,7 @@ import numpy as np
 
 from ismpc_jax import lip
 from ismpc_jax._pytree import replace
-from ismpc_jax.config import Config, ConfigError
+from ismpc_jax.config import Config
 from ismpc_jax.sim import kick_sweep, options, rollout
 from ismpc_jax.sweep.base import SweepError
 from ismpc_jax.sweep.registry import Family, FamilyBatch, FamilyOutput, Task, register_family, register_task
@@ -79,16 +79,7 @@ def _bind(spec):
     known = settings.pop("known", False)
     if not isinstance(known, bool):
         raise SweepError(f"[family.impulse] known = {known!r}: must be true or false")
-    try:
-        opts = kick_sweep.mjx_options(settings)
-        for g in spec.groups():
-            options.validate(g.cfg, opts)
-    except ConfigError as exc:
-        raise SweepError(f"[family.impulse] as [mjx] options: {exc}") from None
-    names = {g.cfg.robot.name for g in spec.groups()}
-    if len(names) != 1:
-        raise SweepError(f"mjx_impulse: one robot per sweep, got {sorted(names)}")
-    rb = rollout.robot(names.pop())
+    opts, rb = kick_sweep.bind_rollout(spec, "impulse", "mjx_impulse", settings)
 
     def run(cfg: Config, inputs: Mapping, disturbance=None) -> dict:
         if disturbance is not None:

@@ -31,7 +31,7 @@ from ismpc_jax.sweep.closed_loop import region_margin
 from ismpc_jax.sweep.registry import Family, FamilyBatch, FamilyOutput, Task, register_family, register_task
 from ismpc_jax.sweep.standard_families import push_time
 
-__all__ = ["KICK", "MJX_KICK", "kick_time", "mjx_options", "kick_outcome"]
+__all__ = ["KICK", "MJX_KICK", "kick_time", "mjx_options", "kick_outcome", "bind_rollout"]
 
 _MJX_FIELDS = {f.name: f.default for f in dataclasses.fields(options.Mjx) if f.name != "section"}
 
@@ -84,17 +84,23 @@ def kick_outcome(result: rollout.Rollout, eta) -> dict:
             "region_hi_x": k[0, 4], "region_hi_y": k[1, 4]}
 
 
-def _bind(spec):
+def bind_rollout(spec, family: str, task: str, settings: Mapping) -> tuple[options.Mjx, rollout.Robot]:
+    """The rollout's options from ``[family.<family>]``'s ``settings``, validated against every group, and the
+    sweep's one robot; a SweepError naming the family or the task otherwise."""
     try:
-        opts = mjx_options(spec.family_settings.get("kick", {}))
+        opts = mjx_options(settings)
         for g in spec.groups():
             options.validate(g.cfg, opts)
     except ConfigError as exc:
-        raise SweepError(f"[family.kick] as [mjx] options: {exc}") from None
+        raise SweepError(f"[family.{family}] as [mjx] options: {exc}") from None
     names = {g.cfg.robot.name for g in spec.groups()}
     if len(names) != 1:
-        raise SweepError(f"mjx_kick: one robot per sweep, got {sorted(names)}")
-    rb = rollout.robot(names.pop())
+        raise SweepError(f"{task}: one robot per sweep, got {sorted(names)}")
+    return opts, rollout.robot(names.pop())
+
+
+def _bind(spec):
+    opts, rb = bind_rollout(spec, "kick", "mjx_kick", spec.family_settings.get("kick", {}))
 
     def run(cfg: Config, inputs: Mapping, disturbance=None) -> dict:
         if disturbance is not None:
