@@ -20,7 +20,6 @@ outcome); robust_77 and the open-loop runs are reported beside it.
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -91,12 +90,7 @@ def write(runs, walls, out, start, note: str = "") -> tuple[list[str], str]:
 
 
 def main(argv=None) -> None:
-    args = common.parse_args(__doc__.splitlines()[0], argv)
-    start = time.perf_counter()
-    scale = common.force_scale()
-    runs, walls = common.run(instances(scale), args.config, args.duration)
-    failures, text = write(runs, walls, common.results_dir(args.out, NAME), start)
-    common.finish(not failures, text, failures)
+    common.figure_main(__doc__, NAME, lambda: instances(common.force_scale()), write, argv)
 
 
 if __name__ == "__main__":

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -81,15 +80,14 @@ def write(runs, walls, out, start, note: str = "") -> tuple[list[str], str]:
 
 
 def main(argv=None) -> None:
-    args = common.parse_args(__doc__.splitlines()[0], argv)
-    from ismpc_jax import disturbances
+    def checked():
+        from ismpc_jax import disturbances
 
-    start = time.perf_counter()
-    wm, dm = (float(x) for x in disturbances.slope_range(*ASSUMED))
-    assert abs(wm - W_M) < 0.005 and abs(dm - DMAX) < 0.005, (wm, dm)
-    runs, walls = common.run(instances(), args.config, args.duration)
-    failures, text = write(runs, walls, common.results_dir(args.out, NAME), start)
-    common.finish(not failures, text, failures)
+        wm, dm = (float(x) for x in disturbances.slope_range(*ASSUMED))
+        assert abs(wm - W_M) < 0.005 and abs(dm - DMAX) < 0.005, (wm, dm)
+        return instances()
+
+    common.figure_main(__doc__, NAME, checked, write, argv)
 
 
 if __name__ == "__main__":

@@ -18,7 +18,6 @@ reported: the observer's mean ŵ over the last 2 s against the true w.
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -78,12 +77,7 @@ def write(runs, walls, out, start, note: str = "") -> tuple[list[str], str]:
 
 
 def main(argv=None) -> None:
-    args = common.parse_args(__doc__.splitlines()[0], argv)
-    start = time.perf_counter()
-    scale = common.force_scale()
-    runs, walls = common.run(instances(scale), args.config, args.duration)
-    failures, text = write(runs, walls, common.results_dir(args.out, NAME), start)
-    common.finish(not failures, text, failures)
+    common.figure_main(__doc__, NAME, lambda: instances(common.force_scale()), write, argv)
 
 
 if __name__ == "__main__":

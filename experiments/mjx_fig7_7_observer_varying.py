@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -59,12 +58,7 @@ def write(runs, walls, out, start, note: str = "") -> tuple[list[str], str]:
 
 
 def main(argv=None) -> None:
-    args = common.parse_args(__doc__.splitlines()[0], argv)
-    start = time.perf_counter()
-    scale = common.force_scale()
-    runs, walls = common.run(instances(scale), args.config, args.duration or DURATION)
-    failures, text = write(runs, walls, common.results_dir(args.out, NAME), start)
-    common.finish(not failures, text, failures)
+    common.figure_main(__doc__, NAME, lambda: instances(common.force_scale()), write, argv, duration=DURATION)
 
 
 if __name__ == "__main__":

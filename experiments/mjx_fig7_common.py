@@ -95,6 +95,16 @@ def with_feedback(instances: list[Instance]) -> list[Instance]:
             for i in instances for fb, g in FEEDBACK.items()]
 
 
+def figure_main(doc: str, name: str, instances, write, argv=None, duration: float | None = None) -> None:
+    """A figure script's main: parse, run ``instances()`` (a callable, after any checks in it), ``write`` the results
+    under results_dir(out, name), and exit with the verdict; ``duration`` [s]: the figure's default."""
+    args = parse_args(doc.splitlines()[0], argv)
+    start = time.perf_counter()
+    runs, walls = run(instances(), args.config, args.duration or duration)
+    failures, text = write(runs, walls, results_dir(args.out, name), start)
+    finish(not failures, text, failures)
+
+
 def run(instances: list[Instance], config_path: Path = CONFIG, duration: float | None = None,
         record: bool = True) -> tuple[dict[str, dict], dict[str, float]]:
     """Run the instances, one compiled program per program name. Returns ({name: NumPy outcome}, {program: wall s})."""
