@@ -118,16 +118,17 @@ def run(instances: list[Instance], config_path: Path = CONFIG, duration: float |
         base_cfg = config.override(base_cfg, {"simulation.duration": duration})
     if not record:
         base_opts = options.from_dict({"record": False}, base=base_opts)
-    rb = rollout.robot(base_cfg.robot.name)
     out, walls = {}, {}
-    for program in dict.fromkeys(i.program for i in instances):
-        batch = [i for i in instances if i.program == program]
+    # one compiled program per program name and carried pendulum (a static option: it is the model's structure)
+    for program in dict.fromkeys(program_key(i) for i in instances):
+        batch = [i for i in instances if program_key(i) == program]
         cfgs, opts = [], []
         for i in batch:
-            c, o = options.override(base_cfg, base_opts, {**PROGRAMS[program], **i.config,
+            c, o = options.override(base_cfg, base_opts, {**PROGRAMS[i.program], **i.config,
                                                            **{f"mjx.{k}": v for k, v in i.mjx.items()}})
             cfgs.append(c)
             opts.append(o)
+        rb = rollout.robot_for(cfgs[0], opts[0])
         t0 = time.perf_counter()
         fn = jax.jit(jax.vmap(lambda c, o: rollout.rollout(rb, c, o)))
         result = jax.block_until_ready(fn(config.stack(cfgs), options.stack(opts)))
@@ -139,6 +140,15 @@ def run(instances: list[Instance], config_path: Path = CONFIG, duration: float |
             out[i.name] = {key: value[k] for key, value in arrays.items()}
             out[i.name]["config"] = options.to_toml(cfgs[k], opts[k])
     return out, walls
+
+
+def program_key(i: Instance) -> str:
+    """The compiled program an instance runs in: its program's name, plus its carried pendulum (mass, length) if any."""
+    from ismpc_jax.sim.options import Mjx
+
+    mass = float(i.mjx.get("pendulum_mass", Mjx.pendulum_mass))
+    length = float(i.mjx.get("pendulum_length", Mjx.pendulum_length))
+    return i.program if mass <= 0 else f"{i.program}+pendulum({mass:g} kg, {length:g} m)"
 
 
 def outcome(d: Mapping[str, Any]) -> str:
@@ -177,8 +187,9 @@ def save(out: Path, name: str, runs: Mapping[str, Mapping[str, Any]], text: str)
 
 
 def plot(path: Path, runs: Mapping[str, Mapping[str, Any]], names: list[str], axis: int, title: str, mass: float,
-         compensation: bool = True) -> None:
-    """Per run: measured CoM and ZMP and the nominal ZMP on ``axis`` (top), and w used against the true F/m (bottom)."""
+         compensation: bool = True, lower=None) -> None:
+    """Per run: measured CoM and ZMP and the nominal ZMP on ``axis`` (top), and w used against the true F/m (bottom);
+    ``lower(ax, name, run)``: draws the bottom row instead (with ``compensation``)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -203,7 +214,9 @@ def plot(path: Path, runs: Mapping[str, Mapping[str, Any]], names: list[str], ax
                 ax.axvline(float(d[key]), color="0.3", ls=style, lw=0.8)
         ax.set_title(f"{n}: {outcome(d)}", fontsize=8)
         ax.set_ylabel(f"{'xy'[axis]} [m]")
-        if compensation:
+        if compensation and lower is not None:
+            lower(axes[1, j], n, d)
+        elif compensation:
             b = axes[1, j]
             b.plot(t, d["record_force"][:, axis] / mass, color="k", ls="--", lw=0.8, label="F / m")
             b.plot(t, d["record_compensation"][:, axis], color="tab:blue", lw=1.0, label="w used")

@@ -14,21 +14,27 @@ import numpy as np
 from jax import Array
 from mujoco import mjx
 
-__all__ = ["com_velocity", "sole_corners", "polygon_margin", "support_corners", "tilt", "PAIRS"]
+__all__ = ["com_position", "com_velocity", "sole_corners", "polygon_margin", "support_corners", "tilt", "PAIRS"]
 
 # pairs (i, j) of the 8 corners of two soles; their normals contain every edge normal of the hull
 PAIRS = np.array(list(itertools.combinations(range(8), 2)))
 
 
-def com_velocity(model: mjx.Model, data: mjx.Data) -> Array:
+def com_position(data: mjx.Data, mass: Array) -> Array:
+    """CoM (3,) [m] of the bodies weighted by ``mass`` (nbody,) [kg]: e.g. the robot's own, a carried pendulum's mass 0."""
+    return (mass @ data.xipos) / jnp.sum(mass)
+
+
+def com_velocity(model: mjx.Model, data: mjx.Data, mass: Array | None = None) -> Array:
     """Whole-body CoM velocity (3,) [m/s] from ``cvel``: MuJoCo's ``subtree_linvel`` of the root body.
 
     ``cvel`` is each body's spatial velocity (angular, linear) at its tree root's ``subtree_com``; a
-    body's CoM moves with v_i = v + ω × (xipos_i − c).
+    body's CoM moves with v_i = v + ω × (xipos_i − c). ``mass`` (nbody,) [kg]: the bodies' weights (default
+    ``model.body_mass``; a carried pendulum's 0 for the robot's own CoM).
     """
     root = data.subtree_com[model.body_rootid]  # (nbody, 3)
     v = data.cvel[:, 3:] + jnp.cross(data.cvel[:, :3], data.xipos - root)
-    mass = model.body_mass
+    mass = model.body_mass if mass is None else mass
     return (mass @ v) / jnp.sum(mass)
 
 

@@ -29,7 +29,7 @@ from pathlib import Path
 from ismpc_jax.config import preset
 
 __all__ = ["LEG_LINKS", "LEG_JOINTS", "ARM_LINKS", "ARM_JOINTS", "JOINT_AXES", "SIDES", "BipedSpec", "SPECS", "spec", "mjcf", "terrain_boxes",
-           "asset_path", "write_assets"]
+           "PENDULUM_BODY", "PENDULUM_JOINTS", "PENDULUM_SIDE", "PENDULUM_DAMPING_RATIO", "pendulum", "asset_path", "write_assets"]
 
 SIDES = ("left", "right")
 # bodies of one leg, root to tip, and the joint that moves each (same order: joint i moves link i)
@@ -41,6 +41,13 @@ JOINT_AXES = {"hip_yaw": (0, 0, 1), "hip_roll": (1, 0, 0), "hip_pitch": (0, 1, 0
               "ankle_roll": (1, 0, 0), "shoulder_pitch": (0, 1, 0), "shoulder_roll": (1, 0, 0), "elbow": (0, 1, 0)}
 
 ASSETS = Path(__file__).parent / "assets"
+# a carried pendulum (Sect. 7.6, Fig. 7.8: "a 0.2 kg pendulum is attached to the humanoid arm"): a point mass on a
+# massless rod from the right hand by a passive universal joint (x then y hinge). The right arm is the last chain of
+# the tree, so its two hinges are the last qpos / qvel entries and every robot address stays as without it
+PENDULUM_BODY = "pendulum"
+PENDULUM_JOINTS = ("pendulum_x", "pendulum_y")
+PENDULUM_SIDE = "right"
+PENDULUM_DAMPING_RATIO = 0.05  # of each hinge's small-swing mode sqrt(g / length): a little damping, not a brake
 
 
 @dataclasses.dataclass(frozen=True)
@@ -195,7 +202,55 @@ def _arm_depths(s: BipedSpec) -> tuple[tuple[float, float, float], ...]:
     return (shoulder, add(shoulder, half_upper), add(shoulder, elbow_point, half_fore))
 
 
-def _arm(s: BipedSpec, side: str, sign: float) -> list[str]:
+def pendulum(mass: float, length: float) -> tuple[float, float]:
+    """(mass [kg], length [m]) of a carried pendulum, checked: mass > 0 and length > 0, both finite."""
+    mass, length = float(mass), float(length)
+    if not (math.isfinite(mass) and mass > 0):
+        raise ValueError(f"pendulum mass = {mass!r} kg: must be finite and > 0 (0 in the options: no pendulum)")
+    if not (math.isfinite(length) and length > 0):
+        raise ValueError(f"pendulum length = {length!r} m: must be finite and > 0")
+    return mass, length
+
+
+def _quat_mul(a, b):
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return (w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2)
+
+
+def _axis_quat(axis: str, angle: float):
+    c, n = math.cos(angle / 2), math.sin(angle / 2)
+    return (c, n, 0.0, 0.0) if axis == "x" else (c, 0.0, n, 0.0)
+
+
+def _pendulum(s: BipedSpec, sign: float, mass: float, length: float, r: float) -> list[str]:
+    """The pendulum's body lines, a child of the forearm at the hand (its tip): a point mass ``length`` below.
+
+    Its frame undoes the held arm's rotation (shoulder pitch, roll, elbow), so that with the pelvis upright and the
+    arm at ``arm_posture`` the hinges at 0 hang the mass straight down. No armature (the default hinge's rotor
+    inertia would outweigh a 0.2 kg bob), damping ``PENDULUM_DAMPING_RATIO`` of critical: 2 ζ sqrt(g / L) m L².
+    """
+    pitch, roll, elbow = s.arm_posture
+    held = _quat_mul(_quat_mul(_axis_quat("y", pitch), _axis_quat("x", sign * roll)), _axis_quat("y", elbow))
+    undo = (held[0], -held[1], -held[2], -held[3])
+    omega = math.sqrt(9.81 / length)
+    damping = 2 * PENDULUM_DAMPING_RATIO * omega * mass * length * length
+    bob = 0.01 if s.name == "nao" else 0.03  # radius [m] of the drawn bob and of its (solid sphere) inertia
+    inertia = 0.4 * mass * bob * bob
+    return [
+        f'<body name="{PENDULUM_BODY}" pos="0 0 {-s.forearm_length:.6g}" quat="{_vec(undo)}">',
+        *(f'  <joint name="{j}" axis="{_vec(a)}" armature="0" damping="{damping:.6g}"/>'
+          for j, a in zip(PENDULUM_JOINTS, ((1, 0, 0), (0, 1, 0)))),
+        f'  <inertial pos="0 0 {-length:.6g}" mass="{mass:.6g}" diaginertia="{_vec((inertia,) * 3)}"/>',
+        f'  <geom type="capsule" fromto="0 0 0 0 0 {-length:.6g}" size="{0.2 * r:.6g}" rgba="0.4 0.3 0.2 1"/>',
+        f'  <geom type="sphere" pos="0 0 {-length:.6g}" size="{bob:.6g}" rgba="0.85 0.55 0.15 1"/>',
+        "</body>",
+    ]
+
+
+def _arm(s: BipedSpec, side: str, sign: float, carried: tuple[float, float] | None = None) -> list[str]:
+    """One arm's chain; ``carried`` (mass, length): a pendulum hanging from its hand."""
     r = s.link_radius * 0.8
     m = dict(zip(ARM_LINKS, s.arm_masses))
     u, f = s.upper_arm_length, s.forearm_length
@@ -205,7 +260,8 @@ def _arm(s: BipedSpec, side: str, sign: float) -> list[str]:
         "upper_arm": ('pos="0 0 0"', _inertial(m["upper_arm"], (0, 0, -u / 2), (2 * r, 2 * r, u)),
                       [f'<geom type="capsule" fromto="0 0 0 0 0 {-u:.6g}" size="{r:.6g}"/>']),
         "forearm": (f'pos="0 0 {-u:.6g}"', _inertial(m["forearm"], (0, 0, -f / 2), (2 * r, 2 * r, f)),
-                    [f'<geom type="capsule" fromto="0 0 0 0 0 {-f:.6g}" size="{0.8 * r:.6g}"/>']),
+                    [f'<geom type="capsule" fromto="0 0 0 0 0 {-f:.6g}" size="{0.8 * r:.6g}"/>']
+                    + ([] if carried is None else _pendulum(s, sign, *carried, r))),
     }
     return _chain(side, ARM_LINKS, ARM_JOINTS, body)
 
@@ -311,15 +367,19 @@ def _box_geoms(boxes) -> list[str]:
     return out
 
 
-def mjcf(name: str, boxes=None) -> str:
+def mjcf(name: str, boxes=None, carried: tuple[float, float] | None = None) -> str:
     """MJCF text of the robot ``name`` ("nao" or "hrp4"); sizes from the preset of the same name.
 
     ``boxes``: rows [x_min, y_min, x_max, y_max, top] [m] of a world of stairs (``[terrain] boxes``, the planner's
     map, Sect. 8.1) built as static box geoms on the floor, each sole colliding with them as with the floor, and
     the sole contact sensors matching any geom the sole touches. None (default): the flat floor of the shipped files.
+    ``carried``: (mass [kg], length [m]) of a pendulum hanging from the right hand (Fig. 7.8; ``pendulum``'s checks);
+    its mass is not in the preset's (the robot's links keep theirs) and the sensors' CoM includes it
+    (docs/mjx_models.md#pendulum). None (default): no pendulum.
     """
     s = spec(name)
     boxes = None if boxes is None else terrain_boxes(boxes)
+    carried = None if carried is None else pendulum(*carried)
     robot, gait = preset(name).robot, preset(name).gait
     mass, foot_length, foot_width = float(robot.mass), float(robot.foot_length), float(robot.foot_width)
     hip_y = float(gait.coronal_distance) / 2
@@ -373,7 +433,7 @@ def mjcf(name: str, boxes=None) -> str:
     for side, sign in zip(SIDES, (1.0, -1.0)):
         out += _leg(s, side, sign * hip_y, foot_length, foot_width)
     for side, sign in zip(SIDES, (1.0, -1.0)):
-        out += _arm(s, side, sign)
+        out += _arm(s, side, sign, carried if side == PENDULUM_SIDE else None)
     out += ["    </body>", "  </worldbody>", "  <contact>"]
     grounds = ["floor"] + [f"terrain_{i}" for i in range(len(boxes or []))]
     for side in SIDES:

@@ -25,6 +25,7 @@ __all__ = [
     "LEG_JOINT_NAMES",
     "ARM_JOINT_NAMES",
     "load_mj_model",
+    "carries_pendulum",
     "load_mjx_model",
     "load",
     "LegGeometry",
@@ -96,8 +97,15 @@ def _name2id(m: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
 def _check_layout(m: mujoco.MjModel) -> None:
     """Raise unless ``m`` has the kinematic layout the closed-form IK assumes."""
     n = len(JOINT_NAMES)
-    if m.nq != 7 + n or m.nu != n or m.jnt_type[0] != mujoco.mjtJoint.mjJNT_FREE:
-        raise ValueError(f"expected a free joint and {n} hinges with {n} actuators, got nq={m.nq}, nu={m.nu}")
+    extra = len(mjcf.PENDULUM_JOINTS) if carries_pendulum(m) else 0
+    if m.nq != 7 + n + extra or m.nu != n or m.jnt_type[0] != mujoco.mjtJoint.mjJNT_FREE:
+        raise ValueError(f"expected a free joint and {n} hinges with {n} actuators (and {len(mjcf.PENDULUM_JOINTS)} "
+                         f"passive pendulum hinges after them, if carried), got nq={m.nq}, nu={m.nu}")
+    for k, name in enumerate(mjcf.PENDULUM_JOINTS if extra else ()):
+        # after every robot joint: qpos[:7 + n] and qvel[:6 + n] stay the robot's
+        j = _name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
+        if m.jnt_qposadr[j] != 7 + n + k or m.jnt_dofadr[j] != 6 + n + k:
+            raise ValueError(f"pendulum joint {name!r} must be qpos {7 + n + k}, dof {6 + n + k}")
     pelvis = _name2id(m, mujoco.mjtObj.mjOBJ_BODY, "pelvis")
     for k, name in enumerate(JOINT_NAMES):
         j = _name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
@@ -128,11 +136,18 @@ def _check_layout(m: mujoco.MjModel) -> None:
         raise ValueError(f"numeric 'arm_posture' must hold {len(ARM_JOINT_NAMES)} angles")
 
 
+def carries_pendulum(m: mujoco.MjModel) -> bool:
+    """Whether ``m`` has the carried pendulum of ``mjcf.mjcf(..., carried=...)`` (a body named ``pendulum``)."""
+    return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, mjcf.PENDULUM_BODY) >= 0
+
+
 def _upper_body(m: mujoco.MjModel, arms: np.ndarray) -> tuple[float, np.ndarray]:
-    """Mass [kg] and CoM (3,) in the pelvis frame of the pelvis and the arms at the joint angles ``arms`` (6,)."""
+    """Mass [kg] and CoM (3,) in the pelvis frame of the pelvis and the arms at the joint angles ``arms`` (6,).
+
+    A carried pendulum is not part of it: the IK's model is the robot's own (the pendulum is the disturbance)."""
     data = mujoco.MjData(m)
     data.qpos[3] = 1.0
-    data.qpos[7 + len(LEG_JOINT_NAMES):] = arms
+    data.qpos[7 + len(LEG_JOINT_NAMES):7 + len(JOINT_NAMES)] = arms
     mujoco.mj_kinematics(m, data)
     pelvis = _name2id(m, mujoco.mjtObj.mjOBJ_BODY, "pelvis")
     bodies = [pelvis] + [_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{side}_{link}") for side in SIDES for link in ARM_LINKS]

@@ -95,6 +95,15 @@ class Mjx(Section):
                                     "where the pushes and forces act: 'torso' (the pelvis body's centre of mass, above the "
                                     "robot's: the force's moment moves the ZMP too) or 'com' (the same force through the "
                                     "whole-body CoM, as the LIP's w = F/m assumes: the torso also gets the moment arm's torque)")
+    # a pendulum hanging from the right hand (Sect. 7.6, Fig. 7.8): static, it changes the model's structure (a body and
+    # two passive hinges: rollout.robot_for builds that model, one compiled program per value); the MPC and the IK keep
+    # the robot's own model, so the pendulum's pull on the hand is a disturbance they do not know
+    # (docs/mjx_models.md#pendulum)
+    pendulum_mass: float = static_param(0.0, nonnegative,
+                                        "mass [kg] of a pendulum hanging from the right hand by a passive universal "
+                                        "joint; 0: none. Static (changes the model's structure: rollout.robot_for)")
+    pendulum_length: float = static_param(0.1, positive,
+                                          "pivot (the hand) to the pendulum's point mass [m]. Static (model structure)")
     freeze_on_fall: bool = static_param(True, boolean, "stop the physics of an instance once it has fallen (its state stays finite)")
     record: bool = static_param(True, boolean, "record per-MPC-step trajectories; false: the summary only (benchmarks, sweeps)")
     ideal_zmp: bool = static_param(True, boolean,

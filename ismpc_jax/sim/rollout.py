@@ -40,11 +40,11 @@ from ismpc_jax import config, feasibility, footsteps, ismpc, lip
 from ismpc_jax._pytree import pytree_dataclass, replace, static_field
 from ismpc_jax.config import Config
 from ismpc_jax.schemes import two_mass as two_mass_scheme
-from ismpc_jax.sim import controller, dynamics, feedforward, measure, model, variations, zmp
+from ismpc_jax.sim import controller, dynamics, feedforward, measure, mjcf, model, variations, zmp
 from ismpc_jax.sim.model import LegGeometry, SensorLayout
 from ismpc_jax.sim.options import Mjx, substeps, validate
 
-__all__ = ["FELL", "MPC_FAILED", "IK_UNREACHABLE", "TORQUE_SATURATED", "STATUS_BITS", "Robot", "robot", "scene_robot", "from_mj_model", "instance_model", "disturbance_force", "Stats", "Summary", "Record",
+__all__ = ["FELL", "MPC_FAILED", "IK_UNREACHABLE", "TORQUE_SATURATED", "STATUS_BITS", "Robot", "robot", "scene_robot", "robot_for", "from_mj_model", "instance_model", "disturbance_force", "Stats", "Summary", "Record",
            "Rollout", "rollout", "simulate", "step_schedule", "push_time", "to_numpy", "terrain_reference"]
 
 
@@ -54,6 +54,7 @@ class _Ids:
     soles: tuple[int, int]  # sole sites (left, right)
     feet: tuple[int, int]  # foot bodies (left, right)
     floor: int  # floor plane geom
+    pendulum: int = -1  # body of a carried pendulum (-1: none): not the robot's, the measurements leave it out
 
 
 @pytree_dataclass
@@ -65,10 +66,20 @@ class Robot:
     layout: SensorLayout = static_field()
     ids: _Ids = static_field()
     name: str = static_field()
+    # a carried pendulum (mjx.pendulum_mass > 0): its (mass [kg], length [m]), () without; ``bare`` is then the
+    # same robot without it, the controller's model (feed-forward, ideal ZMP) and None without
+    carried: tuple = static_field(())
+    bare: mjx.Model | None = None
 
 
-def from_mj_model(mj_model: mujoco.MjModel, name: str) -> Robot:
-    """A :class:`Robot` from a compiled biped of the shipped layout (e.g. a modified ``mjcf.mjcf`` text)."""
+def from_mj_model(mj_model: mujoco.MjModel, name: str, bare: mujoco.MjModel | None = None,
+                  carried: tuple[float, float] = ()) -> Robot:
+    """A :class:`Robot` from a compiled biped of the shipped layout (e.g. a modified ``mjcf.mjcf`` text).
+
+    A model that carries a pendulum (``mjcf.mjcf(..., carried=...)``) needs ``bare``, the same text without it, and
+    ``carried``, the (mass, length) it was built with."""
+    if model.carries_pendulum(mj_model) != (bare is not None) or (bare is not None) != bool(carried):
+        raise ValueError("a model carrying a pendulum needs its bare model and its (mass, length), and only it does")
     mx = model.load_mjx_model(mj_model)
     dtype = jnp.float64 if jax.config.jax_enable_x64 else jnp.float32
     geometry = jax.tree.map(lambda a: jnp.asarray(a, dtype), model.leg_geometry(mj_model))
@@ -78,8 +89,12 @@ def from_mj_model(mj_model: mujoco.MjModel, name: str) -> Robot:
         soles=tuple(mujoco.mj_name2id(mj_model, obj.mjOBJ_SITE, f"{s}_sole") for s in ("left", "right")),
         feet=tuple(mujoco.mj_name2id(mj_model, obj.mjOBJ_BODY, f"{s}_foot") for s in ("left", "right")),
         floor=mujoco.mj_name2id(mj_model, obj.mjOBJ_GEOM, "floor"),
+        pendulum=mujoco.mj_name2id(mj_model, obj.mjOBJ_BODY, mjcf.PENDULUM_BODY),
     )
-    return Robot(mx, geometry, model.sensor_layout(mj_model), ids, name)
+    if bare is not None and (bare.nbody != mj_model.nbody - 1 or ids.pendulum != bare.nbody):
+        raise ValueError("the bare model must be the carrying one without its pendulum (the last body)")
+    return Robot(mx, geometry, model.sensor_layout(mj_model), ids, name, tuple(float(v) for v in carried),
+                 None if bare is None else model.load_mjx_model(bare))
 
 
 @functools.lru_cache(maxsize=None)
@@ -95,10 +110,12 @@ def robot(name: str) -> Robot:
 
 
 @functools.lru_cache(maxsize=8)
-def _load_scene(name: str, boxes: tuple, x64: bool) -> Robot:
-    from ismpc_jax.sim import mjcf
-
-    return from_mj_model(mujoco.MjModel.from_xml_string(mjcf.mjcf(name, boxes)), name)
+def _load_scene(name: str, boxes: tuple, x64: bool, carried: tuple = ()) -> Robot:
+    boxes = boxes or None
+    if not carried:
+        return from_mj_model(mujoco.MjModel.from_xml_string(mjcf.mjcf(name, boxes)), name)
+    return from_mj_model(mujoco.MjModel.from_xml_string(mjcf.mjcf(name, boxes, carried)), name,
+                         mujoco.MjModel.from_xml_string(mjcf.mjcf(name, boxes)), carried)
 
 
 def scene_robot(name: str, boxes) -> Robot:
@@ -108,6 +125,28 @@ def scene_robot(name: str, boxes) -> Robot:
         raise ValueError(f"unknown robot {name!r}; valid: {', '.join(model.ROBOTS)}")
     rows = tuple(tuple(float(v) for v in row) for row in np.asarray(boxes, float).reshape(-1, 5))
     return _load_scene(name, rows, bool(jax.config.jax_enable_x64))
+
+
+def _carried(opts: Mjx) -> tuple:
+    """(mass, length) of the pendulum ``opts`` asks for, () for none."""
+    return (float(opts.pendulum_mass), float(opts.pendulum_length)) if float(opts.pendulum_mass) > 0 else ()
+
+
+def robot_for(cfg: Config, opts: Mjx) -> Robot:
+    """The robot an instance of (cfg, opts) runs on (cached): the shipped one, on the ``[terrain]`` world of stairs
+    when terrain.enabled, carrying the pendulum of ``mjx.pendulum_mass`` / ``pendulum_length`` when the mass is > 0."""
+    name, carried = cfg.robot.name, _carried(opts)
+    if name not in model.ROBOTS:
+        raise ValueError(f"unknown robot {name!r}; valid: {', '.join(model.ROBOTS)}")
+    rows = ()
+    if cfg.terrain.enabled:
+        from ismpc_jax.terrain_walk import world_from_config
+
+        boxes = world_from_config(cfg).boxes
+        rows = tuple(tuple(float(v) for v in row) for row in np.asarray(boxes, float).reshape(-1, 5))
+    if not rows and not carried:
+        return robot(name)
+    return _load_scene(name, rows, bool(jax.config.jax_enable_x64), carried)
 
 
 def instance_model(rb: Robot, opts: Mjx) -> mjx.Model:
@@ -260,18 +299,18 @@ class _Carry:
     kick: Array | None = None  # (2, 5) see Rollout.kick
 
 
-def _measured_lip(rb: Robot, m: mjx.Model, data: mjx.Data, fallback: Array) -> Array:
+def _measured_lip(rb: Robot, m: mjx.Model, data: mjx.Data, fallback: Array, own: Array | None = None) -> Array:
     """(2, 3) (x_c, ẋ_c, x_z) per axis at the state ``data`` holds now (after the last physics step).
 
     MuJoCo's sensors and ``cvel`` in ``data`` are those of the last step's *start*, one timestep old: the CoM
     and its velocity are recomputed at the current qpos, qvel (kinematics, CoM, CoM velocities). A velocity one
     timestep old lacks ẍ_c dt every MPC period, which the MPC started from it would see as a steady drift of
     x_u. The ZMP is the last step's CoP (it depends on the contact forces); with no sole loaded it keeps
-    ``fallback``'s.
+    ``fallback``'s. ``own``: the bodies' masses with a carried pendulum's 0 (the robot's own CoM), None: all.
     """
     now = mjx.com_vel(m, mjx.com_pos(m, mjx.kinematics(m, data)))
-    com = now.subtree_com[1]  # the root body's subtree: the whole robot
-    vel = measure.com_velocity(m, now)
+    com = now.subtree_com[1] if own is None else measure.com_position(now, own)  # the root's subtree: the whole robot
+    vel = measure.com_velocity(m, now, own)
     readout = zmp.measured_zmp(data.sensordata, rb.layout)
     touching = readout.foot_force.sum() > 0
     z = jnp.where(touching, readout.zmp[:2], fallback[:, 2])
@@ -324,6 +363,10 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
             jump through ``mjx.feedback`` alone); ``Rollout.kick`` then holds the state the told MPC would have
             solved from, so that Prop. 4's prediction is the same as for a known kick (docs/deviations.md#mjx-push).
     """
+    if len(rb.carried) != len(_carried(opts)) or not np.allclose(rb.carried, _carried(opts), rtol=1e-9, atol=0):
+        # a static mismatch: the options' pendulum is the model's structure, which ``rb`` fixes
+        raise ValueError(f"mjx.pendulum_mass = {opts.pendulum_mass!r}, pendulum_length = {opts.pendulum_length!r}: the "
+                         f"robot carries {rb.carried or 'no pendulum'}; build it with rollout.robot_for(cfg, opts)")
     shapes = {jnp.shape(leaf) for leaf in jax.tree.leaves(opts)} - {()}
     if shapes - {(2,)} or any(jnp.ndim(x) != 1 for x in (opts.force_constant, opts.force_amplitude)):
         raise ValueError(f"rollout is one instance: the Mjx fields must be scalars (force vectors (2,)); vmap for "
@@ -341,12 +384,19 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
     mpc_model = ismpc.prepare(cfg)
     eta = mpc_model.eta
     height = cfg.robot.com_height + opts.com_height_error
-    mass = jnp.sum(m.body_mass)
+    # the robot's own bodies (a carried pendulum's mass 0): what its CoM, CoM velocity and mass are measured of
+    own = None if ids.pendulum < 0 else m.body_mass.at[ids.pendulum].set(0.0)
+    mass = jnp.sum(m.body_mass if own is None else own)
     columns = jnp.asarray(_FEEDBACK_COLUMNS[opts.feedback], dtype) * opts.feedback_gain
     force_limit = jnp.where(m.actuator_forcelimited, jnp.abs(m.actuator_forcerange[:, 1]), jnp.inf)
     # the servo gains the controller sets (mjx.kp_scale / kv_scale included): the feed-forward goes through them
     kp, kv = m.actuator_gainprm[:, 0], -m.actuator_biasprm[:, 2]
-    nominal = instance_model(rb, Mjx(timestep=opts.timestep, integrator=opts.integrator))
+    # the controller's models: the robot without a carried pendulum (it does not know of it), with ``buffers`` of
+    # their shapes for the inverse dynamics (which only use a Data's buffers)
+    bare = rb if rb.bare is None else replace(rb, model=rb.bare, ids=dataclasses.replace(ids, pendulum=-1))
+    nominal = instance_model(bare, Mjx(timestep=opts.timestep, integrator=opts.integrator))
+    m_bare = m if rb.bare is None else instance_model(bare, opts)
+    buffers = None if rb.bare is None else mjx.make_data(m_bare)
     feedforward_on = opts.inner_loop == "feedforward"
 
     # standing on both initial feet, CoM at its initial position: the IK's cold start
@@ -368,7 +418,9 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
     # zero depth the contact's activation is decided by rounding, and batched and single runs part ways
     ref0 = replace(ref0, soles=ref0.soles - INITIAL_DEPTH * floor.rotation[:, 2])
     posture0 = controller.joint_targets(geometry, ref0, floor, None, 8)
-    data0 = mjx.make_data(m).replace(qpos=posture0.qpos.astype(dtype), ctrl=posture0.qpos[7:].astype(dtype))
+    # a carried pendulum's hinges (the last qpos) at 0: hanging straight down from the held arm (mjcf._pendulum)
+    qpos0 = jnp.concatenate([posture0.qpos, jnp.zeros(m.nq - posture0.qpos.shape[0], posture0.qpos.dtype)])
+    data0 = mjx.make_data(m).replace(qpos=qpos0.astype(dtype), ctrl=posture0.qpos[7:].astype(dtype))
     height0 = posture0.qpos[2] - floor.height(posture0.qpos[:2])
 
     def known_disturbance(t: Array) -> Array:
@@ -395,7 +447,7 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
                 c = replace(c, mpc=replace(c.mpc, lip=c.mpc.lip.at[:, 1].add(dv)))
         # at t_0 nothing has been measured yet (the robot stands at the MPC's initial state)
         planar = c.mpc.lip[:2]  # x, y: what is measured (a 3-D LIP's z row is not)
-        measured = jnp.where(k == 0, planar, _measured_lip(rb, m, c.data, planar))
+        measured = jnp.where(k == 0, planar, _measured_lip(rb, m, c.data, planar, own))
         # x and y rows (a 3-D LIP's z row has no measurement: it runs on its own model)
         state = replace(c.mpc, lip=c.mpc.lip.at[:2].add(columns * (measured - c.mpc.lip[:2])))
         # "known": the true w of the force and the gravity slope; "observer": mpc_step's observer supplies ŵ
@@ -432,22 +484,24 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
                 motion = controller.commanded_motion(geometry, tk, t, floor, posture.pelvis_position, opts.ik_iterations)
             if feedforward_on:
                 # the controller's model is the nominal robot (mass and friction variations are errors it does not know)
-                tau, _ = feedforward.joint_torques(nominal, data, *motion, ids.feet, ids.soles, floor.rotation[:, 2],
+                tau, _ = feedforward.joint_torques(nominal, data if buffers is None else buffers, *motion, ids.feet, ids.soles, floor.rotation[:, 2],
                                                    ref.support_side, ref.double_support, ref.transfer)
                 ctrl = feedforward.servo_targets(motion[0][7:], motion[1][6:], tau, kp, kv)
             if opts.ideal_zmp:
-                ideal = dynamics.ideal_zmp(m, data, *motion, floor.rotation[:, 2], ref.plane)
+                ideal = dynamics.ideal_zmp(m_bare, data if buffers is None else buffers, *motion, floor.rotation[:, 2],
+                                           ref.plane)
             force = disturbance_force(opts, t)
             xfrc = jnp.zeros_like(data.xfrc_applied).at[ids.pelvis, :3].set(force)
             if opts.force_point == "com":
                 # xfrc_applied acts at the torso's centre of mass; the torque of the arm to the whole-body CoM makes
                 # it the same force through the CoM (kinematics of the state at the step's start)
-                arm = data.subtree_com[1] - data.xipos[ids.pelvis]  # the root body's subtree: the whole robot
+                centre = data.subtree_com[1] if own is None else measure.com_position(data, own)  # the whole robot
+                arm = centre - data.xipos[ids.pelvis]
                 xfrc = xfrc.at[ids.pelvis, 3:].set(jnp.cross(arm, force))
             data = mjx.step(m, data.replace(ctrl=ctrl.astype(dtype), xfrc_applied=xfrc))
             # measurements at t (MuJoCo's sensors and kinematics of this step are those at its start)
             readout = zmp.measured_zmp(data.sensordata, layout, opts.min_foot_force)
-            com = zmp.measured_com(data.sensordata, layout)
+            com = zmp.measured_com(data.sensordata, layout) if own is None else measure.com_position(data, own)
             corners = jax.vmap(lambda p, r: measure.sole_corners(p, r, geometry.foot_length, geometry.foot_width))(
                 data.site_xpos[jnp.asarray(ids.soles)], data.site_xmat[jnp.asarray(ids.soles)].reshape(2, 3, 3))
             polygon = measure.support_corners(corners, ref.support_side, ref.double_support)
@@ -482,7 +536,7 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
             )
             sample = None
             if opts.record:
-                vel = measure.com_velocity(m, data)
+                vel = measure.com_velocity(m, data, own)
                 sample = dict(com_reference=ref.com, com=com, com_velocity=vel, zmp_reference=ref.zmp, zmp=readout.zmp,
                               ideal_zmp=ideal,
                               zmp_margin=margin, zmp_inside=inside, double_support=ref.double_support,
@@ -529,7 +583,8 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
         **_split("tracking_error", s.tracking, opts.ideal_zmp), **_split("model_error", s.model_error, opts.ideal_zmp),
         torque_max=s.torque_max, torque_saturated_fraction=s.saturated / jnp.maximum(s.samples, 1.0),
         measured_fraction=s.samples / (K * n_sub), ik_unreachable_fraction=s.unreachable / jnp.maximum(s.samples, 1.0),
-        final_com=zmp.measured_com(final.data.sensordata, layout),
+        final_com=(zmp.measured_com(final.data.sensordata, layout) if own is None
+                   else measure.com_position(final.data, own)),
     )
     return Rollout(summary, record, final.kick)
 
@@ -555,13 +610,8 @@ def simulate(cfg: Config, opts: Mjx, steps: int | None = None) -> Rollout:
     """Validate, compile and run one instance (eager entry point)."""
     ismpc.validate(cfg)
     validate(cfg, opts)
-    if cfg.terrain.enabled:  # the 3-D IS-MPC on its world of stairs: the [terrain] boxes in the scene
-        from ismpc_jax.terrain_walk import world_from_config
-
-        rb = scene_robot(cfg.robot.name, world_from_config(cfg).boxes)
-    else:
-        rb = robot(cfg.robot.name)
-    return _jitted(steps)(rb, cfg, opts)
+    # on a world of stairs (terrain.enabled) the [terrain] boxes are in the scene; a carried pendulum in the model
+    return _jitted(steps)(robot_for(cfg, opts), cfg, opts)
 
 
 @functools.lru_cache(maxsize=None)

@@ -1,0 +1,133 @@
+"""Fig. 7.8 in MJX: a 0.2 kg pendulum hanging from the arm while walking; observer-based IS-MPC, no restriction.
+
+Config: configs/mjx_nao_ch7.toml (Sect. 7.6 on the MJX NAO-like model). The thesis: "A 0.2 kg pendulum is attached to
+the humanoid arm (this could represent, e.g., an oscillating shopping bag)", "the disturbance is not directly applied
+to the CoM". It gives the mass only. Here (docs/mjx_models.md#pendulum): a 0.2 kg point mass on a massless 0.1 m rod
+(the length is chosen: a bag's handle to its centre) hanging from the right hand by a passive universal joint with 5 %
+of critical damping (``mjx.pendulum_mass``, ``mjx.pendulum_length``), hanging still at t = 0. The mass is the
+thesis's, not scaled to the 5.3 kg model (0.2 / 5.3 = 3.8 % of the robot; the thesis's 0.2 / 4.5 = 4.4 %). The MPC,
+its observer and the IK know the robot without it; the measured CoM is the robot's own. Runs, each at feedback gain
+0.1 and 0:
+
+- observer: the ``observer`` program (Sect. 7.5: ŵ from the measured CoM and ZMP in (7.3)), no restriction, the
+  poles −20 … −24 1/s of the LIP-level runs (the thesis says "simple pole placement");
+- nominal: the ``known`` program told w = 0 with r = 0 (nominal IS-MPC), carrying the same pendulum: reported, not
+  judged (the thesis does not say how nominal IS-MPC fares here).
+
+Verdict (exit 1 otherwise), at feedback gain 0.1: the observer survives. The plot (the thesis's bottom panel): the
+observed disturbances ŵ_x, ŵ_y over time, beside the pendulum's horizontal pull on the hand over the robot's mass
+(−m_p a_bob / M, from the recorded pendulum motion).
+
+    python experiments/mjx_fig7_8_pendulum.py [--out results] [--duration 6]
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import mjx_fig7_common as common  # noqa: E402
+
+NAME = "mjx_fig7_8_pendulum"
+PREFIX = "pendulum_"  # of its run names
+MASS = 0.2  # [kg] the thesis's
+LENGTH = 0.1  # [m] not in the thesis: chosen (docs/mjx_models.md#pendulum)
+
+
+def instances(nominal: bool = True) -> list[common.Instance]:
+    """The observer run (and, with ``nominal``, nominal IS-MPC) carrying the pendulum, at every feedback gain."""
+    carried = dict(pendulum_mass=MASS, pendulum_length=LENGTH)
+    runs = [common.observer("pendulum_observer", **carried)]
+    if nominal:
+        runs.append(common.known("pendulum_nominal", 0.0, **carried))
+    return common.with_feedback(runs)
+
+
+def verdict(runs) -> list[str]:
+    return common.judge(runs, [], [f"pendulum_observer/{common.VERDICT}"])
+
+
+def _bob_positions(qpos: np.ndarray) -> np.ndarray:
+    """World positions (K, 3) [m] of the pendulum's point mass at the recorded postures ``qpos`` (K, nq)."""
+    import mujoco
+
+    from ismpc_jax.sim import mjcf
+
+    m = mujoco.MjModel.from_xml_string(mjcf.mjcf("nao", carried=(MASS, LENGTH)))
+    d = mujoco.MjData(m)
+    bob = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, mjcf.PENDULUM_BODY)
+    out = np.empty((len(qpos), 3))
+    for k, q in enumerate(qpos):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        out[k] = d.xipos[bob]
+    return out
+
+
+def pendulum_motion(d) -> dict[str, np.ndarray]:
+    """From a run's record: ``time`` (K,) [s] of the postures (each period's end), the swing ``angle`` (K,) [rad]
+    from the vertical, and ``pull`` (K, 2) [m/s²], the pendulum's horizontal force on the hand over the robot's mass:
+    −m_p a_bob / M (the rod carries m_p (g − a_bob); central differences of the recorded bob positions)."""
+    t = np.asarray(d["record_time"]) + (d["record_time"][1] - d["record_time"][0])  # qpos is at the period's end
+    qpos = np.asarray(d["record_qpos"])
+    # its x then y hinge are the last two qpos entries (model._check_layout): the rod's tilt is arccos(cos a cos b)
+    angle = np.arccos(np.clip(np.cos(qpos[:, -2]) * np.cos(qpos[:, -1]), -1.0, 1.0))
+    accel = np.gradient(np.gradient(_bob_positions(qpos), t, axis=0), t, axis=0)
+    pull = -MASS * accel[:, :2] / common.model_mass()
+    return dict(time=t, angle=angle, pull=pull)
+
+
+def _lower(ax, name, d) -> None:
+    """The thesis's bottom panel: ŵ_x and ŵ_y (the w the MPC compensated) and the pendulum's pull over M."""
+    t, valid = d["record_time"], d["record_valid"].astype(bool)
+    motion = pendulum_motion(d)
+    keep = np.interp(motion["time"], t, valid.astype(float)) > 0.5
+    for axis, colour in ((0, "tab:blue"), (1, "tab:orange")):
+        ax.plot(t[valid], d["record_compensation"][valid, axis], color=colour, lw=1.0, label=f"ŵ_{'xy'[axis]}")
+        ax.plot(motion["time"][keep], motion["pull"][keep, axis], color=colour, ls=":", lw=0.8,
+                label=f"pull_{'xy'[axis]} / M")
+    ax.set_ylabel("w [m/s²]")
+
+
+def write(runs, walls, out, start, note: str = "") -> tuple[list[str], str]:
+    """The figure's table, verdict, files and plot under out (``note`` heads the text); (failures, text)."""
+    failures = verdict(runs)
+    rows = {}
+    for fb, g in common.FEEDBACK.items():
+        rows[f"pendulum_observer/{fb}"] = f"observer (poles −20 … −24), no restriction, gain {g:g}"
+        rows[f"pendulum_nominal/{fb}"] = f"nominal (not judged), feedback gain {g:g}"
+    header = [f"Pendulum {MASS} kg (thesis) on a {LENGTH} m rod (chosen; the thesis gives no length) from the right "
+              f"hand, 5 % of critical damping, hanging still at t = 0; the MJX model {common.model_mass():.2f} kg "
+              f"without it ({MASS / common.model_mass():.1%} of it; the thesis's NAO: {MASS / common.THESIS_MASS:.1%}). "
+              "z̄_c 0.33, d 0.05, δ 0.05 every 0.01 s, T_c 1, T_p 2 (thesis)."]
+    for name in rows:
+        if name not in runs:  # a reduced run without the open-loop or nominal variants
+            continue
+        d = runs[name]
+        motion = pendulum_motion(d)
+        t, valid = d["record_time"], d["record_valid"].astype(bool)
+        ok = valid & ~d["record_mpc_failed"].astype(bool)
+        w_hat = d["record_compensation"][ok]
+        pull = motion["pull"][np.interp(motion["time"], t, ok.astype(float)) > 0.5]
+        rms = lambda a: np.sqrt(np.mean(a ** 2, axis=0)) if len(a) else np.full(2, np.nan)  # noqa: E731
+        header.append(f"- {name}: swing up to {np.degrees(motion['angle'][valid].max()):.1f}° from the vertical; before "
+                      f"any failure ŵ rms ({rms(w_hat)[0]:.3f}, {rms(w_hat)[1]:.3f}) m/s², the pull / M rms "
+                      f"({rms(pull)[0]:.3f}, {rms(pull)[1]:.3f}) m/s²")
+    text = common.report(NAME, "Fig. 7.8 in MJX: a 0.2 kg pendulum on the arm, observer", runs, rows, header, walls,
+                         failures, out, start, note)
+    common.save(out, NAME, runs, text)
+    names = [f"pendulum_{n}/{fb}" for fb in common.FEEDBACK for n in ("observer", "nominal")]
+    common.plot(out / f"{NAME}.png", runs, names, 1, "Fig. 7.8 (MJX): 0.2 kg pendulum on the right hand (y shown; "
+                "bottom: observed disturbances)", common.model_mass(), lower=_lower)
+    return failures, text
+
+
+def main(argv=None) -> None:
+    common.figure_main(__doc__, NAME, instances, write, argv)
+
+
+if __name__ == "__main__":
+    main()
