@@ -5,7 +5,7 @@ mjx_fig7_7_observer_varying.py and mjx_fig7_8_pendulum.py together (the ``known`
 mjx_fig7_common.py, each compiled once, and the same two on the model carrying Fig. 7.8's pendulum), all for the same
 duration (default 6 s; Fig. 7.7's own script runs 10 s), and writes each figure's results as its script does.
 ``--reduced`` is the size of tests/test_mjx_ch7.py: 2.5 s, the push and the forces from 0.5 s (the thesis's 2.5 s and
-1 s), the verdict's feedback gain only (Fig. 7.8: its observer run only); that is not the thesis's timing, so its
+1 s), the verdict's feedback gain only (Fig. 7.8: its two observer runs, not nominal); that is not the thesis's timing, so its
 verdicts are printed as "reduced" and the exit status is 0. ``--verdict-only``: full size without the open-loop runs.
 ``--figures 7.6 7.8``: only those figures.
 

@@ -108,10 +108,11 @@ def test_a_rollout_refuses_a_robot_that_does_not_carry_the_options_pendulum():
 
 def test_fig7_8_runs_the_observer_on_the_carrying_model_in_its_own_programs():
     runs = fig8.instances()
-    assert {i.name for i in runs} == {f"pendulum_{n}/{fb}" for n in ("observer", "nominal") for fb in common.FEEDBACK}
+    assert {i.name for i in runs} == {f"pendulum_{n}/{fb}" for n in ("observer", "observer_slow", "nominal")
+                                      for fb in common.FEEDBACK}
     keys = {common.program_key(i) for i in runs}
     assert keys == {"observer+pendulum(0.2 kg, 0.1 m)", "known+pendulum(0.2 kg, 0.1 m)"}
     assert everything.figure("7.8") is fig8
     reduced = everything.instances(reduced=True, figures=(fig8,))
-    assert [i.name for i in reduced] == [f"pendulum_observer/{common.VERDICT}"]
+    assert [i.name for i in reduced] == [f"pendulum_observer/{common.VERDICT}", f"pendulum_observer_slow/{common.VERDICT}"]
     assert fig8.verdict({f"pendulum_observer/{common.VERDICT}": {"survived": True}}) == []
