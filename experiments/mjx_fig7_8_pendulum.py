@@ -15,7 +15,9 @@ its observer and the IK know the robot without it; the measured CoM is the robot
   judged (the thesis does not say how nominal IS-MPC fares here);
 - observer_slow, a VARIANT with a changed parameter, reported beside the thesis-setting run and never judged: the
   observer with the slow poles −2 … −3.5, −20 1/s of configs/mjx_nao_robust.toml (the same compiled program: the
-  poles are traced).
+  poles are traced);
+- controls 0kg_observer, 0kg_observer_slow: both observers on the robot without the pendulum (what the pendulum
+  changes), not judged.
 
 Verdict (exit 1 otherwise), at feedback gain 0.1: the observer survives. The plot (the thesis's bottom panel): the
 observed disturbances ŵ_x, ŵ_y over time, beside the pendulum's own w: its force on the hand as the LIP sees it
@@ -42,19 +44,24 @@ LENGTH = 0.1  # [m] not in the thesis: chosen (docs/mjx_models.md#pendulum)
 SLOW_POLES = [-2.0, -2.5, -3.0, -3.5, -20.0]
 
 
-def instances(nominal: bool = True) -> list[common.Instance]:
-    """The observer run, the slow-pole variant (and, with ``nominal``, nominal IS-MPC) carrying the pendulum, at every
-    feedback gain."""
+def instances(nominal: bool = True, control: bool = True) -> list[common.Instance]:
+    """The observer run, the slow-pole variant (and, with ``nominal``, nominal IS-MPC) carrying the pendulum, and with
+    ``control`` both observers without it (the plain model's observer program), at every feedback gain."""
     carried = dict(pendulum_mass=MASS, pendulum_length=LENGTH)
     runs = [common.observer("pendulum_observer", **carried),
             common.Instance("pendulum_observer_slow", "observer", {"robust.observer_poles": SLOW_POLES}, carried)]
     if nominal:
         runs.append(common.known("pendulum_nominal", 0.0, **carried))
+    if control:
+        runs += [common.observer("pendulum_0kg_observer"),
+                 common.Instance("pendulum_0kg_observer_slow", "observer", {"robust.observer_poles": SLOW_POLES}, {})]
     return common.with_feedback(runs)
 
 
 def verdict(runs) -> list[str]:
-    return common.judge(runs, [], [f"pendulum_observer/{common.VERDICT}"])
+    """The thesis's outcome: the observer survives (a batch without that run fails: it was not shown)."""
+    name = f"pendulum_observer/{common.VERDICT}"
+    return common.judge(runs, [], [name]) if name in runs else [f"{name} was not run"]
 
 
 def _pendulum_points(qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -120,12 +127,15 @@ def write(runs, walls, out, start, note: str = "") -> tuple[list[str], str]:
         rows[f"pendulum_observer_slow/{fb}"] = (f"VARIANT, not judged: observer poles −2 … −3.5, −20 (CHANGED from "
                                                 f"−20 … −24), no restriction, gain {g:g}")
         rows[f"pendulum_nominal/{fb}"] = f"nominal (not judged), feedback gain {g:g}"
+        rows[f"pendulum_0kg_observer/{fb}"] = f"control, not judged: observer (poles −20 … −24) WITHOUT the pendulum, gain {g:g}"
+        rows[f"pendulum_0kg_observer_slow/{fb}"] = (f"control, not judged: the slow-pole VARIANT WITHOUT the pendulum, "
+                                                    f"gain {g:g}")
     header = [f"Pendulum {MASS} kg (thesis) on a {LENGTH} m rod (chosen; the thesis gives no length) from the right "
               f"hand, 5 % of critical damping, hanging still at t = 0; the MJX model {common.model_mass():.2f} kg "
               f"without it ({MASS / common.model_mass():.1%} of it; the thesis's NAO: {MASS / common.THESIS_MASS:.1%}). "
               "z̄_c 0.33, d 0.05, δ 0.05 every 0.01 s, T_c 1, T_p 2 (thesis)."]
     for name in rows:
-        if name not in runs:  # a reduced run without the open-loop or nominal variants
+        if name not in runs or "_0kg_" in name:  # a reduced run without some runs; a control has no pendulum
             continue
         d = runs[name]
         motion = pendulum_motion(d)
@@ -142,8 +152,9 @@ def write(runs, walls, out, start, note: str = "") -> tuple[list[str], str]:
                          failures, out, start, note)
     common.save(out, NAME, runs, text)
     names = [f"pendulum_{n}/{fb}" for fb in common.FEEDBACK for n in ("observer", "observer_slow", "nominal")]
-    common.plot(out / f"{NAME}.png", runs, names, 1, "Fig. 7.8 (MJX): 0.2 kg pendulum, right hand\n(top: y; bottom: "
-                "observed w)", common.model_mass(), lower=_lower)
+    if any(n in runs for n in names):  # the controls (no pendulum) are in the table only: the plot is the pendulum's
+        common.plot(out / f"{NAME}.png", runs, names, 1, "Fig. 7.8 (MJX): 0.2 kg pendulum, right hand\n(top: y; "
+                    "bottom: observed w)", common.model_mass(), lower=_lower)
     return failures, text
 
 

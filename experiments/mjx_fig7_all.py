@@ -5,7 +5,7 @@ mjx_fig7_7_observer_varying.py and mjx_fig7_8_pendulum.py together (the ``known`
 mjx_fig7_common.py, each compiled once, and the same two on the model carrying Fig. 7.8's pendulum), all for the same
 duration (default 6 s; Fig. 7.7's own script runs 10 s), and writes each figure's results as its script does.
 ``--reduced`` is the size of tests/test_mjx_ch7.py: 2.5 s, the push and the forces from 0.5 s (the thesis's 2.5 s and
-1 s), the verdict's feedback gain only (Fig. 7.8: its two observer runs, not nominal); that is not the thesis's timing, so its
+1 s), the verdict's feedback gain only (Fig. 7.8: not its nominal run); that is not the thesis's timing, so its
 verdicts are printed as "reduced" and the exit status is 0. ``--verdict-only``: full size without the open-loop runs.
 ``--figures 7.6 7.8``: only those figures.
 
@@ -46,7 +46,7 @@ def instances(reduced: bool = False, verdict_only: bool = False, figures=FIGURES
     onset = {} if not reduced else {"onset": REDUCED_ONSET}
     make = {fig4: lambda: fig4.instances(scale, **onset), fig5: fig5.instances,
             fig6: lambda: fig6.instances(scale, **onset), fig7: lambda: fig7.instances(scale, **onset),
-            fig8: lambda: fig8.instances(nominal=not reduced)}
+            fig8: lambda: fig8.instances(nominal=not reduced)}  # its controls share Figs 7.6, 7.7's observer program
     batch = [i for fig in figures for i in make[fig]()]
     if reduced or verdict_only:
         batch = [i for i in batch if i.name.endswith(f"/{common.VERDICT}")]

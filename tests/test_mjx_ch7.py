@@ -3,7 +3,8 @@
 The figures' own instances (thesis forces scaled to the 5.3 kg model, thesis r values, feedback gain 0.1) with the
 walk shortened to 2.5 s and the push and forces from 0.5 s (experiments/mjx_fig7_all.py --reduced): the ``known``
 program (the nominal and restricted runs of Figs 7.4, 7.5, the nominal runs of 7.6, 7.7) and the ``observer``
-program, each compiled once for the four figures.
+program (also Fig. 7.8's controls without the pendulum), each compiled once, and Fig. 7.8's observer program on the
+model carrying the pendulum.
 """
 
 import os
@@ -22,21 +23,24 @@ import mjx_fig7_4_push as fig4  # noqa: E402
 import mjx_fig7_5_slope as fig5  # noqa: E402
 import mjx_fig7_6_observer_constant as fig6  # noqa: E402
 import mjx_fig7_7_observer_varying as fig7  # noqa: E402
+import mjx_fig7_8_pendulum as fig8  # noqa: E402
 import mjx_fig7_all as everything  # noqa: E402
 import mjx_fig7_common as common  # noqa: E402
 
 
-# The fixture compiles two MJX programs and runs 16 rollouts: 432 s of one CI worker (fresh clone, 2 cores,
-# 2026-12-21), a third of the whole suite's budget. Opt-in, as tests/test_tune_physics.py: ISMPC_MJX_FIGURES=1.
+# The fixture compiled two MJX programs and ran 16 rollouts in 432 s of one CI worker (fresh clone, 2 cores,
+# 2026-12-21), a third of the whole suite's budget; Fig. 7.8 adds a third program (its pendulum model: 472 s on the
+# loaded 2-core CPU, alone). Opt-in, as tests/test_tune_physics.py: ISMPC_MJX_FIGURES=1.
 figures = pytest.mark.skipif(not os.environ.get("ISMPC_MJX_FIGURES"),
-                             reason="Ch. 7 MJX figures at reduced size (two MJX compiles, ~7 min): set ISMPC_MJX_FIGURES=1")
+                             reason="Ch. 7 MJX figures at reduced size (three MJX compiles, ~12 min): set ISMPC_MJX_FIGURES=1")
 
 
 @pytest.fixture(scope="module")
 def runs():
     jax.config.update("jax_enable_x64", True)
     out, walls = common.run(everything.instances(reduced=True), duration=everything.REDUCED_DURATION)
-    assert set(walls) == {"known", "observer"}  # two compiled programs for the four figures
+    # two compiled programs for Figs 7.4–7.7 (and Fig. 7.8's controls), a third on the model carrying the pendulum
+    assert set(walls) == {"known", "observer", "observer+pendulum(0.2 kg, 0.1 m)"}
     return out
 
 
@@ -88,3 +92,41 @@ def test_fig7_6_7_the_observer_loses_its_mpc_at_the_first_single_support(runs):
     # nominal: survives the constant force's 2 s, loses its MPC under the varying one
     assert common.survived(runs[f"constant_nominal/{v}"])
     assert _failed_at(runs[f"varying_nominal/{v}"]) is not None
+
+
+@figures
+def test_fig7_8_the_observer_sees_the_pendulum_then_loses_its_mpc_as_without_it(runs):
+    """Before the first single support the pendulum moves ŵ_y by about −0.2 m/s² against the run without it (its w as
+    a point force: −0.14, mostly its weight at the right hand); the QP then fails at the time it fails without the
+    pendulum: the CoP's jump, not the pendulum."""
+    v = common.VERDICT
+    d, control = runs[f"pendulum_observer/{v}"], runs[f"pendulum_0kg_observer/{v}"]
+    t = _failed_at(d)
+    assert t is not None and 0.5 < t < 0.8, t
+    assert _failed_at(control) is not None and abs(_failed_at(control) - t) < 0.05, (_failed_at(control), t)
+    before = (d["record_time"] < 0.5) & (d["record_time"] > 0.2)
+    motion = fig8.pendulum_motion(d)
+    w = motion["w"][(motion["time"] < 0.5) & (motion["time"] > 0.2)].mean(axis=0)
+    shift = d["record_compensation"][before].mean(axis=0) - control["record_compensation"][before].mean(axis=0)
+    # measured: w_y −0.14, the shift −0.22 (1.5 times: not explained, experiments/results/mjx_ch7/summary.md)
+    assert -0.2 < w[1] < -0.1 and 1.0 < shift[1] / w[1] < 2.0, (shift, w)
+    assert np.degrees(motion["angle"][d["record_valid"].astype(bool)].max()) < 20  # a swing, not a spin
+    assert fig8.verdict(runs) == [f"pendulum_observer/{v} {common.outcome(d)}"]
+
+
+@figures
+def test_fig7_8_the_slow_pole_variant_holds_longer_and_loses_to_the_pendulum_only(runs):
+    """The VARIANT (poles −2 … −3.5, −20; not the thesis's): without the pendulum it survives the reduced walk, with it
+    it tracks the pendulum's w and keeps its MPC far past the thesis-setting observer's 0.59 s (measured: 2.44 s)."""
+    v = common.VERDICT
+    control = runs[f"pendulum_0kg_observer_slow/{v}"]
+    assert common.survived(control)
+    slow = runs[f"pendulum_observer_slow/{v}"]
+    assert not bool(slow["fallen"])
+    assert _failed_at(slow) is None or _failed_at(slow) > 2.0, _failed_at(slow)
+    motion = fig8.pendulum_motion(slow)
+    late = (slow["record_time"] > 1.0) & (slow["record_time"] < 2.0)
+    w = motion["w"][(motion["time"] > 1.0) & (motion["time"] < 2.0)].mean(axis=0)
+    # measured over 1–2 s: ŵ_y −0.20 with the pendulum, −0.000 without; its w as a point force −0.14
+    assert abs(control["record_compensation"][late].mean(axis=0)[1]) < 0.03
+    assert 1.0 < slow["record_compensation"][late].mean(axis=0)[1] / w[1] < 2.0

@@ -108,11 +108,13 @@ def test_a_rollout_refuses_a_robot_that_does_not_carry_the_options_pendulum():
 
 def test_fig7_8_runs_the_observer_on_the_carrying_model_in_its_own_programs():
     runs = fig8.instances()
-    assert {i.name for i in runs} == {f"pendulum_{n}/{fb}" for n in ("observer", "observer_slow", "nominal")
-                                      for fb in common.FEEDBACK}
+    assert {i.name for i in runs} == {f"pendulum_{n}/{fb}" for n in ("observer", "observer_slow", "nominal", "0kg_observer",
+                                                                    "0kg_observer_slow") for fb in common.FEEDBACK}
     keys = {common.program_key(i) for i in runs}
-    assert keys == {"observer+pendulum(0.2 kg, 0.1 m)", "known+pendulum(0.2 kg, 0.1 m)"}
+    # the controls without the pendulum run in the plain observer program (Figs 7.6, 7.7's in mjx_fig7_all.py)
+    assert keys == {"observer+pendulum(0.2 kg, 0.1 m)", "known+pendulum(0.2 kg, 0.1 m)", "observer"}
     assert everything.figure("7.8") is fig8
     reduced = everything.instances(reduced=True, figures=(fig8,))
-    assert [i.name for i in reduced] == [f"pendulum_observer/{common.VERDICT}", f"pendulum_observer_slow/{common.VERDICT}"]
+    assert [i.name for i in reduced] == [f"pendulum_{n}/{common.VERDICT}" for n in ("observer", "observer_slow",
+                                                                                  "0kg_observer", "0kg_observer_slow")]
     assert fig8.verdict({f"pendulum_observer/{common.VERDICT}": {"survived": True}}) == []
