@@ -144,8 +144,8 @@ def robot_for(cfg: Config, opts: Mjx) -> Robot:
 
         boxes = world_from_config(cfg).boxes
         rows = tuple(tuple(float(v) for v in row) for row in np.asarray(boxes, float).reshape(-1, 5))
-    if not rows and not carried:
-        return robot(name)
+    if not carried:
+        return scene_robot(name, rows) if rows else robot(name)
     return _load_scene(name, rows, bool(jax.config.jax_enable_x64), carried)
 
 
@@ -484,8 +484,9 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
                 motion = controller.commanded_motion(geometry, tk, t, floor, posture.pelvis_position, opts.ik_iterations)
             if feedforward_on:
                 # the controller's model is the nominal robot (mass and friction variations are errors it does not know)
-                tau, _ = feedforward.joint_torques(nominal, data if buffers is None else buffers, *motion, ids.feet, ids.soles, floor.rotation[:, 2],
-                                                   ref.support_side, ref.double_support, ref.transfer)
+                tau, _ = feedforward.joint_torques(nominal, data if buffers is None else buffers, *motion, ids.feet,
+                                                   ids.soles, floor.rotation[:, 2], ref.support_side,
+                                                   ref.double_support, ref.transfer)
                 ctrl = feedforward.servo_targets(motion[0][7:], motion[1][6:], tau, kp, kv)
             if opts.ideal_zmp:
                 ideal = dynamics.ideal_zmp(m_bare, data if buffers is None else buffers, *motion, floor.rotation[:, 2],
