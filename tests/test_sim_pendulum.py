@@ -118,3 +118,16 @@ def test_fig7_8_runs_the_observer_on_the_carrying_model_in_its_own_programs():
     assert [i.name for i in reduced] == [f"pendulum_{n}/{common.VERDICT}" for n in ("observer", "observer_slow",
                                                                                   "0kg_observer", "0kg_observer_slow")]
     assert fig8.verdict({f"pendulum_observer/{common.VERDICT}": {"survived": True}}) == []
+
+
+def test_robot_for_builds_the_world_of_stairs_with_or_without_a_pendulum():
+    from ismpc_jax.terrain_walk import world_from_config
+
+    jax.config.update("jax_enable_x64", True)
+    cfg, opts = options.load(Path(__file__).resolve().parents[1] / "configs" / "mjx_hrp4_stairs.toml")
+    assert cfg.terrain.enabled
+    boxes = world_from_config(cfg).boxes
+    assert rollout.robot_for(cfg, opts) is rollout.scene_robot(cfg.robot.name, boxes)
+    rb = rollout.robot_for(cfg, options.from_dict({"pendulum_mass": 0.3}, base=opts))
+    assert rb.carried == (0.3, 0.1) and rb.model.ngeom == rb.bare.ngeom + 2  # the boxes in both, the rod and bob
+    assert rb.bare.ngeom == rollout.scene_robot(cfg.robot.name, boxes).model.ngeom
