@@ -108,7 +108,7 @@ def test_fig7_8_the_observer_sees_the_pendulum_then_loses_its_mpc_as_without_it(
     motion = fig8.pendulum_motion(d)
     w = motion["w"][(motion["time"] < 0.5) & (motion["time"] > 0.2)].mean(axis=0)
     shift = d["record_compensation"][before].mean(axis=0) - control["record_compensation"][before].mean(axis=0)
-    # measured: w_y −0.14, the shift −0.22 (1.5 times: not explained, experiments/results/mjx_ch7/summary.md)
+    # measured: w_y −0.14, the shift −0.22 (the run's dynamics differ from the control's: summary.md's reasons)
     assert -0.2 < w[1] < -0.1 and 1.0 < shift[1] / w[1] < 2.0, (shift, w)
     assert np.degrees(motion["angle"][d["record_valid"].astype(bool)].max()) < 20  # a swing, not a spin
     assert fig8.verdict(runs) == [f"pendulum_observer/{v} {common.outcome(d)}"]
@@ -127,6 +127,7 @@ def test_fig7_8_the_slow_pole_variant_holds_longer_and_loses_to_the_pendulum_onl
     motion = fig8.pendulum_motion(slow)
     late = (slow["record_time"] > 1.0) & (slow["record_time"] < 2.0)
     w = motion["w"][(motion["time"] > 1.0) & (motion["time"] < 2.0)].mean(axis=0)
-    # measured over 1–2 s: ŵ_y −0.20 with the pendulum, −0.000 without; its w as a point force −0.14
+    # measured over 1–2 s: ŵ_y −0.20 with the pendulum, −0.000 without; its w as a point force −0.14 (the measured
+    # state implies −0.145: the slow observer's estimate is biased by 0.05, experiments/results/mjx_ch7/summary.md)
     assert abs(control["record_compensation"][late].mean(axis=0)[1]) < 0.03
     assert 1.0 < slow["record_compensation"][late].mean(axis=0)[1] / w[1] < 2.0
