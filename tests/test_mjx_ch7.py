@@ -32,7 +32,7 @@ import mjx_fig7_common as common  # noqa: E402
 # 2026-12-21), a third of the whole suite's budget; Fig. 7.8 adds a third program (its pendulum model: 472 s on the
 # loaded 2-core CPU, alone). Opt-in, as tests/test_tune_physics.py: ISMPC_MJX_FIGURES=1.
 figures = pytest.mark.skipif(not os.environ.get("ISMPC_MJX_FIGURES"),
-                             reason="Ch. 7 MJX figures at reduced size (three MJX compiles, ~12 min): set ISMPC_MJX_FIGURES=1")
+                             reason="Ch. 7 MJX figures at reduced size (three MJX compiles, ~12 min estimated): set ISMPC_MJX_FIGURES=1")
 
 
 @pytest.fixture(scope="module")
