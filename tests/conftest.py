@@ -17,7 +17,15 @@ import tempfile
 
 import pytest
 
-os.environ.setdefault("XLA_FLAGS", "")
+# The suite is compile-bound (a closed loop: ~10 s of XLA compile, ~0.1 s of run; an MJX walk: ~100 s and ~1 s), and
+# most of XLA's CPU compile is LLVM optimizing the kernels it emits: at LLVM level 0 the suite's CPU time falls by
+# about a quarter (measured: docs/testing.md#compile-bound), the kernels run 2–4x slower, and the arithmetic is the
+# same (XLA CPU does not reassociate floating point at any level). So the tests, and the CLI subprocesses they start,
+# compile at level 0 unless ISMPC_JAX_TEST_OPTIMIZE=1 or XLA_FLAGS already chooses a level.
+TEST_OPTIMIZE_ENV = "ISMPC_JAX_TEST_OPTIMIZE"
+_LEVEL_FLAG = "--xla_backend_optimization_level"
+if os.environ.get(TEST_OPTIMIZE_ENV) != "1" and _LEVEL_FLAG not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" {_LEVEL_FLAG}=0").strip()
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # see ismpc_jax/__init__.py
 
 CACHE_OWNER_ENV = "ISMPC_JAX_TEST_CACHE_OWNER"  # pid of the process that made this run's cache folder
@@ -129,9 +137,22 @@ SHARED_GROUPS = {
 }
 
 
+# The extended tier (marker ``extended``): tests whose compiled programs cost minutes of CI's 15 (an MJX rollout of a
+# model or scheme the default tier already covers in another program), run only with ISMPC_JAX_EXTENDED=1. The
+# default tier keeps one MJX program family per concern (docs/testing.md#tiers says which test covers what).
+EXTENDED_ENV = "ISMPC_JAX_EXTENDED"
+
+
 def pytest_collection_modifyitems(session, config, items):
     """Put the files of SLOWEST_FIRST first, in its order (a stable sort: tests inside a file keep theirs); give
-    every test its xdist group: its file's, or its file's entry of SHARED_GROUPS."""
+    every test its xdist group: its file's, or its file's entry of SHARED_GROUPS; skip the extended tier unless
+    ISMPC_JAX_EXTENDED=1."""
+    if os.environ.get(EXTENDED_ENV) != "1":
+        skip = pytest.mark.skip(reason=f"extended tier (an MJX program of minutes): set {EXTENDED_ENV}=1 "
+                                       "(docs/testing.md#tiers)")
+        for item in items:
+            if "extended" in item.keywords:
+                item.add_marker(skip)
     rank = {name: i for i, name in enumerate(SLOWEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
     for item in items:

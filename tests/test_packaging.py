@@ -43,6 +43,7 @@ import subprocess  # noqa: E402
 import sys  # noqa: E402
 
 import pytest  # noqa: E402
+from xla_env import xla_flags  # noqa: E402
 
 
 @pytest.fixture(scope="session")
@@ -66,7 +67,7 @@ def installed(tmp_path_factory):
 def _run(installed, *args):
     site, cwd = installed
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "XLA_FLAGS")}
-    env.update(PYTHONPATH=str(site), JAX_PLATFORMS="cpu")
+    env.update(PYTHONPATH=str(site), JAX_PLATFORMS="cpu", XLA_FLAGS=xla_flags())  # the session's level only
     return subprocess.run([str(site / "bin" / "ismpc"), *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
 
 

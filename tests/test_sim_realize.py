@@ -26,7 +26,8 @@ TRACKING_MAX = {"nao": 0.011, "hrp4": 0.020}
 COM_RMS = 0.005  # [m]
 
 
-@pytest.fixture(scope="module", params=ROBOTS)
+# the HRP-4-like walk is its own MJX program (~3 min of CI): extended tier; the NAO-like one is mjx_walks' batch
+@pytest.fixture(scope="module", params=[pytest.param(r, marks=pytest.mark.extended) if r == "hrp4" else r for r in ROBOTS])
 def batch(request):
     robot = request.param
     if robot == "nao":  # the shared batch, in the order of the instances below

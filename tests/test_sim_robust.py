@@ -56,6 +56,9 @@ def test_the_observer_estimates_an_unknown_force_from_the_measurements(fixed):
     assert 0.7 < w_hat[1, 1] / (FORCE / mass) < 2.0
 
 
+# its own MJX program (~3 min of CI): extended tier; automatic placement in MJX is in the default tier through
+# test_mjx_ch6.py's walk-to
+@pytest.mark.extended
 def test_automatic_placement_moves_the_footsteps_and_the_swing_foot_lands_on_them(automatic):
     _, r = automatic
     rec, s = r.record, r.summary

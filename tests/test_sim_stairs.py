@@ -63,6 +63,8 @@ def step_up():
     return walk, jax.jit(rollout.rollout)(rb, walk, opts)
 
 
+# the HRP-4-like walk on a scene with a box is its own MJX program (~2 min of CI): extended tier
+@pytest.mark.extended
 def test_one_step_up_onto_a_low_box(step_up):
     walk, result = step_up
     s, r = result.summary, result.record

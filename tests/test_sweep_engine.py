@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 from sweep_helpers import Stream, meta, toy_spec
+from xla_env import xla_flags
 
 from ismpc_jax import config, ismpc, sweep
 from ismpc_jax.sweep import SweepError, materialize
@@ -61,7 +62,7 @@ def _env(tmp_cache: Path, devices: int = 1, delay: float = 0.0) -> dict:
         "JAX_COMPILATION_CACHE_DIR": str(tmp_cache),
         "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
         "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "0",
-        "XLA_FLAGS": f"--xla_force_host_platform_device_count={devices}" if devices > 1 else "",
+        "XLA_FLAGS": xla_flags(*([f"--xla_force_host_platform_device_count={devices}"] if devices > 1 else [])),
         sweep.CHUNK_DELAY_ENV: str(delay),
     })
     return env

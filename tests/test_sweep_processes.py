@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from sweep_helpers import TOY, meta, toy_spec
+from xla_env import xla_flags
 
 from ismpc_jax import distributed, sweep
 from ismpc_jax.config import ConfigError
@@ -163,7 +164,7 @@ def test_jax_distributed_processes_on_the_cpu_write_one_folder(tmp_path):
     spec.write_text(TOY.format(seed=1).replace('task = "toy"', 'task = "toy"\nplugins = ["sweep_helpers"]'))
     port = _free_port()
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), str(ROOT / "tests"), os.environ.get("PYTHONPATH", "")]),
-               JAX_PLATFORMS="cpu", JAX_ENABLE_X64="1", XLA_FLAGS="--xla_force_host_platform_device_count=2",
+               JAX_PLATFORMS="cpu", JAX_ENABLE_X64="1", XLA_FLAGS=xla_flags("--xla_force_host_platform_device_count=2"),
                ISMPC_DISTRIBUTED="1", JAX_COORDINATOR_ADDRESS=f"127.0.0.1:{port}", JAX_NUM_PROCESSES="2")
     procs = [subprocess.Popen([sys.executable, "-m", "ismpc_jax.sweep.cli", "sweep", str(spec), "--out",
                                str(tmp_path / "out"), "--no-plots", "--quiet"], env=dict(env, JAX_PROCESS_ID=str(i)),

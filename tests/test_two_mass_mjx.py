@@ -22,6 +22,8 @@ def walk():
     return cfg, rollout.to_numpy(result)
 
 
+# the two-mass MJX walk is its own program (~3 min of CI): extended tier (docs/testing.md#tiers)
+@pytest.mark.extended
 def test_the_two_mass_walk_survives_with_the_zmp_in_the_polygon(walk):
     _, a = walk
     assert not np.any(a["fallen"]) and not np.any(a["mpc_failed"]), a["status"]
@@ -31,6 +33,7 @@ def test_the_two_mass_walk_survives_with_the_zmp_in_the_polygon(walk):
     assert a["tracking_error_ss_rms"][0] < 0.003  # f = 0: the inner loop realizes the motion (measured 1.3 mm)
 
 
+@pytest.mark.extended
 def test_the_controller_places_the_whole_body_com_with_the_secondary_mass_on_the_swing_foot(walk):
     """CoM reference (3.28): p_M + f (p_m − p_M); in single support p_m is the swing foot's (x, y), within tracking."""
     cfg, a = walk
