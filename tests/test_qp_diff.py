@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ismpc_jax import qp
-from ismpc_jax.qp import families, structured
+from ismpc_jax.qp import diff, families, structured
 from qp_helpers import ACCURATE
 
 
@@ -82,3 +82,28 @@ def test_gradient_of_factored_and_structured_solves():
         d[i] = eps
         fd = (loss(prob["l"], prob["u"] + d) - loss(prob["l"], prob["u"] - d)) / (2 * eps)
         assert float(gu[i]) == pytest.approx(float(fd), rel=1e-4, abs=1e-6)
+
+
+@pytest.mark.parametrize("dtype, tilt, biased, refined", [(jnp.float64, 2e-4, 1e-2, 1e-7), (jnp.float32, 1e-2, 5e-2, 5e-5)])
+def test_refinement_removes_the_regularization_bias_on_an_ill_conditioned_active_set(dtype, tilt, biased, refined):
+    """Two nearly parallel equality rows (σ_min(A) ≈ tilt/√2): the KKT regularization alone (ε = 1e-10 in float64,
+    the floor 10·eps ≈ 1.2e-6 in float32, each × scale) biases d(gᵀx)/db, and 3 refinement passes remove it.
+
+    Measured (exact solution, ∞-norm relative error): float64 1.5e-2 unrefined, 4.8e-8 refined; float32 6.6e-2,
+    2.0e-5 (each pass multiplies the bias by ε/σ_min² ≈ 0.015 and 0.067).
+    """
+    P, q = np.eye(2), np.array([-3.0, -1.0])
+    A = np.array([[1.0, 0.0], [1.0, tilt]])
+    b = np.array([1.0, 1.0 + 0.5 * tilt])
+    x = np.linalg.solve(A, b)  # both rows active: l = u = b
+    y = -np.linalg.solve(A.T, P @ x + q)  # P x + q + Aᵀ y = 0
+    g = np.array([0.7, -0.4])
+    exact = np.linalg.solve(A.T, g)  # d(gᵀx)/db, x = A⁻¹ b
+    c = lambda v: jnp.asarray(v, dtype)  # noqa: E731
+    vjp = jax.jit(diff.kkt_vjp, static_argnums=(11, 12))
+    errors = []
+    for steps in (0, 3):
+        _, _, _, dl, du = vjp(c(P), c(A), c(b), c(b), c(x), c(y), c(A @ x), jnp.int32(qp.Status.SOLVED),
+                            c(g), c(np.zeros(2)), c(np.zeros(2)), 1e-10, steps)
+        errors.append(np.max(np.abs(np.asarray(dl + du, float) - exact)) / np.max(np.abs(exact)))
+    assert errors[0] > biased and errors[1] < refined, errors

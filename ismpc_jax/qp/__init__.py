@@ -161,7 +161,7 @@ def _bwd(res, g: Solution):
     dtype = sol.x.dtype
     lc, uc = _clean_bounds(jnp.asarray(l, dtype), jnp.asarray(u, dtype))
     grads = diff.kkt_vjp(jnp.asarray(P, dtype), jnp.asarray(A, dtype), lc, uc, sol.x, sol.y, sol.z, sol.status,
-                         g.x, g.y, g.z, settings.diff_regularization)
+                         g.x, g.y, g.z, settings.diff_regularization, settings.diff_refinement_steps)
     grads = tuple(gr.astype(jnp.result_type(v)) for gr, v in zip(grads, (P, q, A, l, u)))
     zeros = jax.tree.map(jnp.zeros_like, (settings, warm))
     return grads + zeros
@@ -226,7 +226,7 @@ def _fbwd(res, g: Solution):
     dtype = sol.x.dtype
     lc, uc = _clean_bounds(jnp.asarray(l, dtype), jnp.asarray(u, dtype))
     dP, dq, dA, dl, du = diff.kkt_vjp(P, A, lc, uc, sol.x, sol.y, sol.z, sol.status, g.x, g.y, g.z,
-                                      settings.diff_regularization)
+                                      settings.diff_regularization, settings.diff_refinement_steps)
     # the operator's cotangent through its dense (P, A): what enters the rows or the cost (e.g. the two-mass
     # scheme's footstep columns, which depend on the mass fraction) is differentiated too, not only q, l, u
     (d_op,) = dense_vjp((dP.astype(P.dtype), dA.astype(A.dtype)))

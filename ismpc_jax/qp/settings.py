@@ -133,6 +133,10 @@ class Settings:
     linear_solver: str = _setting("cholesky", _choice("cholesky", "inverse"), "K⁻¹r by Cholesky solves, or by an explicit inverse (mat-vec)")
     refinement_steps: int = _setting(-1, _integer(-1), "iterative-refinement passes of each dense K⁻¹r; -1: one for a float32 explicit inverse, else none")
     diff_regularization: float = _setting(1e-10, _positive, "relative regularization of the active-set KKT system in implicit differentiation")
+    diff_refinement_steps: int = _setting(4, _integer(0), "iterative-refinement passes of that regularized KKT solve against "
+                                          "the unregularized system, which remove the regularization's bias on "
+                                          "ill-conditioned active sets, as OSQP's polishing refines its own solve ("
+                                          "docs/deviations.md#kkt-refinement); 0: none")
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
