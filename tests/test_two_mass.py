@@ -176,10 +176,11 @@ def test_the_whole_body_com_is_smooth_across_double_support_and_lift_off():
 
 
 def test_gradient_in_the_mass_fraction_matches_central_differences():
-    """d loss / d f through the loop (implicit differentiation of each QP in its bounds), float64.
+    """d loss / d f through the loop (implicit differentiation of each QP in its bounds), float64, default KKT solve.
 
-    The active-set KKT systems of this QP are ill-conditioned (condition ~1e10 at t = 0): the default
-    solver.diff_regularization = 1e-10 biases d/df by 2 %, 1e-15 by ~1e-5 (measured).
+    The active-set KKT systems are ill-conditioned: diff_regularization 1e-10 alone biased d/df by 1.3e-4 (1e-8:
+    2.3 %, 1e-12: 1.2e-6, 1e-15: 3.5e-7); its refinement passes remove that bias (1, 2, 3 passes: 3.9e-5, 6.0e-6,
+    5.4e-7; docs/deviations.md#kkt-refinement). Without them this check (rel 3e-6) fails.
     """
     check_fraction_gradient(config.cast(_cfg(**ACCURATE)))
 

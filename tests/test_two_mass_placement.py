@@ -146,5 +146,7 @@ def test_reduces_to_the_placement_scheme_at_zero_secondary_mass(loop):
 
 
 def test_gradient_in_the_mass_fraction_matches_central_differences():
-    """d loss / d f through the placement loop (implicit differentiation of each QP in its bounds), float64."""
+    """d loss / d f through the placement loop (implicit differentiation of each QP in its bounds and in the rows,
+    whose footstep columns depend on f), float64, default KKT solve: unrefined 1.4e-4 off, refined (4 passes) 6.6e-7
+    (docs/deviations.md#kkt-refinement)."""
     check_fraction_gradient(_cfg(**ACCURATE))

@@ -10,13 +10,16 @@ import pytest
 from ismpc_jax import ismpc
 from ismpc_jax._pytree import replace
 
-# accurate QPs and a tiny KKT regularization: the active-set KKT systems are ill-conditioned (tests/test_two_mass.py)
-ACCURATE = {"simulation.duration": 0.2, "solver.eps_abs": 1e-11, "solver.eps_rel": 1e-11, "solver.max_iter": 40000,
-            "solver.diff_regularization": 1e-15}
+# accurate QPs; the KKT solve of the implicit differentiation at its defaults (diff_regularization 1e-10, refined)
+ACCURATE = {"simulation.duration": 0.2, "solver.eps_abs": 1e-11, "solver.eps_rel": 1e-11, "solver.max_iter": 40000}
 
 
-def check_fraction_gradient(cfg, f0: float = 0.3, h: float = 1e-5, rel: float = 1e-4) -> float:
+def check_fraction_gradient(cfg, f0: float = 0.3, h: float = 1e-5, rel: float = 3e-6) -> float:
     """Assert d loss/d f at ``f0`` (implicit differentiation of each QP) = central differences; returns the gradient.
+
+    ``rel``: the measured error of the refined KKT solve is ≤ 7e-7 (fixed footsteps and placement, 4 passes); the
+    central difference itself moves by 3e-7 between h = 1e-5 and 1e-4. Unrefined (the solve before
+    ``solver.diff_refinement_steps``) it was 1.3e-4 and 1.4e-4 (docs/deviations.md#kkt-refinement).
 
     The loss: Σ‖whole-body CoM (x, y)‖² + Σ‖total ZMP‖² + ‖final primary velocity‖² over the run of ``cfg`` (float64).
     """
