@@ -179,8 +179,8 @@ def test_gradient_in_the_mass_fraction_matches_central_differences():
     """d loss / d f through the loop (implicit differentiation of each QP in its bounds), float64, default KKT solve.
 
     The active-set KKT systems are ill-conditioned: diff_regularization 1e-10 alone biased d/df by 1.3e-4 (1e-8:
-    2.3 %, 1e-12: 1.2e-6, 1e-15: 3.5e-7); its refinement passes remove that bias (1, 2, 3 passes: 3.9e-5, 6.0e-6,
-    5.4e-7; docs/deviations.md#kkt-refinement). Without them this check (rel 3e-6) fails.
+    2.3 %, 1e-12: 1.2e-6, 1e-15: 3.5e-7); its refinement passes remove that bias (1, 2, 3, 4 = the default: 3.9e-5, 6.0e-6,
+    5.4e-7, 2.3e-7; docs/deviations.md#kkt-refinement). Without them this check (rel 3e-6) fails (run on the old code).
     """
     check_fraction_gradient(config.cast(_cfg(**ACCURATE)))
 
