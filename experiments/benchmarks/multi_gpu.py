@@ -90,7 +90,8 @@ def _env(args: argparse.Namespace, delay: float = 0.0) -> dict:
     env["ISMPC_SWEEP_CHUNK_DELAY"] = str(delay)
     if args.quick:
         env["JAX_PLATFORMS"] = "cpu"
-        env["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={args.devices}"
+        # the caller's XLA flags (e.g. the test session's optimization level) and the emulated devices
+        env["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={args.devices}".strip()
     return env
 
 
