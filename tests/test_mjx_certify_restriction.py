@@ -164,3 +164,26 @@ def test_record_and_summary_report_both_bounds_the_gap_and_the_failing_draws(tmp
     assert "**MJX verdict: CERTIFIED IN MJX**" in text and "p̂_MJX − p̂_LIP = +0.1200" in text
     assert "| 7 | 3.60 | 270 | 2.20 | MPC failed at 3.40 s |" in text and "REDUCED" not in text
     json.dumps(rec)  # writable as result.json
+
+
+def test_persistent_push_draws_are_fig_7_4_forces_from_a_random_onset():
+    """physics.push_draws(persistent=True): a constant force of |F| ≤ F_max at a uniform azimuth from an onset in the
+    range, the pulse off; the same keys give the same pushes as the pulse form (no MJX compile: options only)."""
+    import numpy as np
+
+    pytest.importorskip("mujoco")
+    from ismpc_jax.sim import options
+    from ismpc_jax.tune import physics
+
+    _, opts = options.load(mcr.CONFIG)
+    keys = tune.indexed_keys(0, mcr.FIRST_DRAW, 64)
+    held = physics.push_draws(opts, keys, 3.77, 2.0, 3.0, persistent=True)
+    pulse = physics.push_draws(opts, keys, 3.77, 2.0, 3.0)
+    f = np.asarray(held.force_constant)
+    assert f.shape == (64, 2) and np.all(np.asarray(held.push_force) == 0)
+    np.testing.assert_allclose(np.linalg.norm(f, axis=1), np.asarray(pulse.push_force), rtol=1e-6)
+    np.testing.assert_allclose(np.mod(np.arctan2(f[:, 1], f[:, 0]), 2 * np.pi), np.asarray(pulse.push_direction),
+                               rtol=1e-5, atol=1e-6)
+    onset = np.asarray(held.force_onset)
+    assert np.all((onset >= 2.0) & (onset <= 3.0)) and np.allclose(onset, np.asarray(pulse.push_start))
+    assert np.linalg.norm(f, axis=1).max() <= 3.77 and np.linalg.norm(f, axis=1).max() > 3.0
