@@ -16,7 +16,8 @@ rule r ← max(margin_factor · r, r_max/10) after a round that does not certify
 Writes OUT/mjx_certify_restriction/{result.json, summary.md, config.toml, lip_result.json} and prints the summary:
 the LIP bound, the MJX bound, each verdict, the LIP-to-MJX gap (the difference of the measured failure rates, with
 both two-sided 95 % Clopper–Pearson intervals), and, when MJX does not certify, why: every failing draw's force,
-azimuth, onset and what ended it.
+azimuth, onset and what ended it. While it runs, OUT/mjx_certify_restriction/rounds_partial.json holds the rounds
+finished so far (a run stopped by a time cap keeps them).
 
     python experiments/mjx_certify_restriction.py [LIP_RESULT] [--out results] [--draws N] [--rounds R] [--seed S]
     python experiments/mjx_certify_restriction.py --reduced --draws 2 --rounds 1 --duration 2 --start 0.5 1.0
@@ -44,6 +45,7 @@ FIRST_DRAW = 2**30  # key indices of the MJX draws: disjoint from the LIP's trai
 # Fig. 7.4 (Sect. 7.6) and its MJX script's choices (experiments/mjx_fig7_4_push.py, docs/deviations.md#mjx-ch7)
 THESIS = {"force": 3.2, "azimuth_deg": 90.0, "onset": 2.5, "ramp": 0.5, "told": 0.9, "dmax": 0.08, "duration": 6.0}
 START = (2.0, 3.0)  # [s] onset range of the family: two steps (0.5 s each) of gait phases around the thesis's 2.5 s
+SHOW_ALL = 20  # summary.md lists every draw of a run this small (a reduced one)
 REQUIRED = ("verdict", "params", "certified", "target_failure", "confidence", "certification")
 
 
@@ -234,6 +236,13 @@ def summary_markdown(rec: Mapping[str, Any]) -> str:
         lines += [f"| {d['draw']} | {d['force']:.2f} | {d['azimuth_deg']:.0f} | {d['start']:.2f} | {d['outcome']} |"
                   for d in why["failing_draws"]]
         lines.append("")
+    every = [row for rnd in mjx["rounds"] for row in rnd["draws_detail"]]
+    if len(every) <= SHOW_ALL:
+        lines += ["Every MJX draw:", "", "| round | draw | force [N] | azimuth [deg] | onset [s] | outcome |",
+                  "|---:|---:|---:|---:|---:|---|"]
+        lines += [f"| {d['round']} | {d['draw']} | {d['force']:.2f} | {d['azimuth_deg']:.0f} | {d['start']:.2f} | "
+                  f"{d['outcome']} |" for d in every]
+        lines.append("")
     lines += ["Setting (this run's value beside the thesis's / the LIP certificate's):", "",
               "| parameter | this run | thesis / LIP | note |", "|---|---|---|---|"]
     for name, s in rec["setting"].items():
@@ -298,6 +307,15 @@ def lip_resolve_period(lip_path: Path) -> float:
     return float(tomllib.loads(toml.read_text()).get("mpc", {}).get("resolve_period", float("nan")))
 
 
+def shown(path: str | Path) -> str:
+    """``path`` relative to the repository when inside it (results name no machine's folders), else as given."""
+    path = Path(path)
+    try:
+        return str(path.resolve().relative_to(ROOT))
+    except ValueError:
+        return str(path)
+
+
 def build_record(lip: Mapping[str, Any], cert, tables: Sequence[Sequence[Mapping[str, Any]]], *, args, params,
                  seed: int, family: Mapping[str, Any], setting: Mapping[str, Any], margin: tuple[float, float],
                  device: str, wall: float, command: str) -> dict[str, Any]:
@@ -315,7 +333,8 @@ def build_record(lip: Mapping[str, Any], cert, tables: Sequence[Sequence[Mapping
     f = family
     unknown = (1 - f["told"]) * f["force_max"] / f["mass"]  # [m/s²] the part of w the MPC is not told, at most
     return {
-        "lip_result": str(args.lip_result), "config": str(args.config), "params": list(params), "reduced": args.reduced,
+        "lip_result": shown(args.lip_result), "config": shown(args.config), "params": list(params),
+        "reduced": args.reduced,
         "lip": lb,
         "mjx": {"verdict": cert.verdict, "headline": verdict_line(cert.certified, args.reduced, need, draws),
                 "target_failure": eps, "confidence": conf, "rounds_max": rounds, "draws_per_round": draws,
@@ -409,9 +428,15 @@ def main(argv=None) -> int:
           f"ε = {eps:g} at {conf:g}; pushes U[0, {fmax:.2f}] N, azimuth U[0, 2π), onset U[{args.start[0]:g}, "
           f"{args.start[1]:g}] s, {args.duration:g} s walks", flush=True)
 
+    done: list[dict[str, Any]] = []
+
     def progress(rnd):
         print(f"  round {rnd.index}: r = {rnd.r:.5f}, {rnd.failures}/{rnd.draws} fail, upper {rnd.upper:.4g} at "
               f"{rnd.confidence:.4g} ({rnd.seconds:.0f} s)", flush=True)
+        # each round as it ends, with its failing draws: a run cut off by a time cap keeps what finished
+        keys = tune.indexed_keys(seed, rnd.first_draw, rnd.draws)
+        done.append({**rnd.as_dict(), "reasons": failure_reasons(draw_table(log, [keys])[0])})
+        (out / "rounds_partial.json").write_text(json.dumps(done, indent=2, default=float) + "\n")
 
     cert = tune.certify(failure, theta0, target_failure=eps, confidence=conf, draws=draws, rounds=rounds, seed=seed,
                         start=args.first_draw, chunk=chunk, raise_margin=tune.margin_rule(spec, floor),
@@ -432,6 +457,7 @@ def main(argv=None) -> int:
     text = summary_markdown(rec)
     (out / "summary.md").write_text(text)
     print(text)
+    (out / "rounds_partial.json").unlink(missing_ok=True)  # result.json holds every round
     print(f"wrote {out}/{{result.json, summary.md, config.toml, lip_result.json}}")
     return 0 if rec["mjx"]["verdict"] == "certified" else 1
 
