@@ -255,7 +255,7 @@ def summary_markdown(rec: Mapping[str, Any]) -> str:
 def setting_table(args, r_lip: float, scale: float, resolve_lip: float, resolve_mjx: float, gain: float,
                   lip: Mapping[str, Any], mjx_rounds_max: int, draws: int) -> dict[str, dict[str, Any]]:
     """Every parameter that differs from (or is chosen beside) the thesis's Fig. 7.4 or the LIP certificate."""
-    fmax = THESIS["force"] * scale
+    fmax = THESIS["force"] * scale * args.force_fraction
 
     def row(value, reference, note=""):
         return {"value": value, "reference": reference, "note": note}
@@ -264,7 +264,8 @@ def setting_table(args, r_lip: float, scale: float, resolve_lip: float, resolve_
         "r": row(f"{r_lip:.5f} m/s (the LIP-certified)", "Fig. 7.4: 0.071 m/s ((7.11)); LIP: the same r",
                  "the object certified"),
         "push force": row(f"U[0, {fmax:.2f}] N", f"{THESIS['force']} N (thesis, 4.5 kg)",
-                          f"× {scale:.3f} = m_model/4.5 kg: the same w ≤ 0.71 m/s² (docs/deviations.md#mjx-ch7)"),
+                          f"× {scale:.3f} = m_model/4.5 kg: the same w ≤ 0.71 m/s² (docs/deviations.md#mjx-ch7)"
+                          + ("" if args.force_fraction == 1 else f"; CHANGED: × {args.force_fraction:g} of it")),
         "push azimuth": row("U[0°, 360°)", "90° (+y, lateral)", "the family"),
         "push onset": row(f"U[{args.start[0]:g}, {args.start[1]:g}] s", f"{THESIS['onset']} s", "the family"),
         "push ramp": row(f"{args.ramp:g} s", f"{THESIS['ramp']} s (docs/deviations.md#fig-7-4-push)", ""),
@@ -364,6 +365,8 @@ def main(argv=None) -> int:
     p.add_argument("--duration", type=float, default=THESIS["duration"], help="walk [s] (thesis 6)")
     p.add_argument("--start", type=float, nargs=2, default=START, metavar=("MIN", "MAX"), help="push onset range [s]")
     p.add_argument("--ramp", type=float, default=THESIS["ramp"], help="push fade-in [s] (thesis setting 0.5)")
+    p.add_argument("--force-fraction", type=float, default=1.0,
+                   help="largest force as a share of the thesis's (1; 0: an undisturbed control run)")
     p.add_argument("--told", type=float, default=THESIS["told"], help="share of w the MPC is told (thesis 0.9)")
     p.add_argument("--chunk", type=int, default=None, help="rollouts per compiled call (default: a round's draws)")
     p.add_argument("--dtype", choices=("float32", "float64"), default="float64")
@@ -378,8 +381,9 @@ def main(argv=None) -> int:
         if not 0 <= args.start[0] <= args.start[1] < args.duration:
             raise CertifyError(f"--start {args.start[0]:g} {args.start[1]:g}: need 0 <= MIN <= MAX < --duration "
                                f"{args.duration:g} s (the push must begin inside the walk)")
-        if not 0 <= args.told <= 1 or args.ramp < 0:
-            raise CertifyError(f"--told {args.told:g} must be in [0, 1] and --ramp {args.ramp:g} >= 0")
+        if not 0 <= args.told <= 1 or args.ramp < 0 or args.force_fraction < 0:
+            raise CertifyError(f"--told {args.told:g} must be in [0, 1], --ramp {args.ramp:g} and --force-fraction "
+                               f"{args.force_fraction:g} >= 0")
     except CertifyError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -417,7 +421,7 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.toml").write_text(options.to_toml(cfg, opts))
     (out / "lip_result.json").write_text(json.dumps(lip, indent=2) + "\n")
-    fmax = THESIS["force"] * scale
+    fmax = THESIS["force"] * scale * args.force_fraction
     log: list[dict[str, Any]] = []
     failure = physics.mjx_failure(cfg, opts, params, fmax, args.start[0], args.start[1], persistent=True, log=log)
     floor = 0.1 * float(robust.max_restriction_slope(min(float(cfg.robot.zmp_box_x), float(cfg.robot.zmp_box_y)),
