@@ -23,27 +23,33 @@ from ismpc_jax._pytree import replace
 from ismpc_jax.config import Config
 from ismpc_jax.tune.spec import with_params
 
-__all__ = ["OUTCOME_FIELDS", "push_draws", "push_outcomes", "push_failures", "mjx_failure"]
+__all__ = ["OUTCOME_FIELDS", "push_parameters", "push_draws", "push_outcomes", "push_failures", "mjx_failure"]
 
 # what push_outcomes reports per draw: the rollout's outcome and the push it drew
 OUTCOME_FIELDS = ("survived", "fallen", "fall_time", "mpc_failed", "mpc_failed_time", "force", "azimuth", "start")
 
 
-def push_draws(opts, keys, force_max: float, start_min: float, start_max: float, persistent: bool = False):
-    """Mjx options (n,) with one random push each from ``keys`` (n, 2): force, azimuth and start uniform; a pulse
-    (``push_*``), or with ``persistent`` a force from the start on (``force_constant``, ``force_onset``)."""
+def push_parameters(keys, force_max: float, start_min: float, start_max: float):
+    """(force [N], azimuth [rad], start [s]), each (n,), of the pushes drawn from ``keys`` (n, 2), all uniform."""
     def one(key):
         kf, kd, ks = jax.random.split(key, 3)
         dtype = jnp.result_type(float)
-        force = jax.random.uniform(kf, (), dtype, 0.0, force_max)
-        direction = jax.random.uniform(kd, (), dtype, 0.0, 2 * jnp.pi)
-        start = jax.random.uniform(ks, (), dtype, start_min, start_max)
+        return (jax.random.uniform(kf, (), dtype, 0.0, force_max), jax.random.uniform(kd, (), dtype, 0.0, 2 * jnp.pi),
+                jax.random.uniform(ks, (), dtype, start_min, start_max))
+
+    return jax.vmap(one)(keys)
+
+
+def push_draws(opts, keys, force_max: float, start_min: float, start_max: float, persistent: bool = False):
+    """Mjx options (n,) with one random push each from ``keys`` (n, 2) (:func:`push_parameters`): a pulse
+    (``push_*``), or with ``persistent`` a force from the start on (``force_constant``, ``force_onset``)."""
+    def one(force, direction, start):
         if persistent:
             return replace(opts, force_constant=force * jnp.stack([jnp.cos(direction), jnp.sin(direction)]),
                            force_onset=start)
         return replace(opts, push_force=force, push_direction=direction, push_start=start)
 
-    return jax.vmap(one)(keys)
+    return jax.vmap(one)(*push_parameters(keys, force_max, start_min, start_max))
 
 
 @functools.partial(jax.jit, static_argnames=("params", "persistent"))
@@ -55,12 +61,7 @@ def push_outcomes(rb, cfg: Config, opts, theta, keys, family, params: tuple[str,
     c = with_params(cfg, params, theta)
     batch = push_draws(opts, keys, family[0], family[1], family[2], persistent)
     s = jax.vmap(lambda o: rollout.rollout(rb, c, o).summary)(batch)
-    if persistent:
-        force = jnp.linalg.norm(batch.force_constant, axis=-1)
-        azimuth = jnp.mod(jnp.arctan2(batch.force_constant[:, 1], batch.force_constant[:, 0]), 2 * jnp.pi)
-        start = batch.force_onset
-    else:
-        force, azimuth, start = batch.push_force, batch.push_direction, batch.push_start
+    force, azimuth, start = push_parameters(keys, family[0], family[1], family[2])
     return {"survived": s.survived, "fallen": s.fallen, "fall_time": s.fall_time, "mpc_failed": s.mpc_failed,
             "mpc_failed_time": s.mpc_failed_time, "force": force, "azimuth": azimuth, "start": start}
 
