@@ -187,6 +187,14 @@ def failure_reasons(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
             "failing_draws": [{k: r[k] for k in ("draw", "force", "azimuth_deg", "start", "outcome")} for r in failing]}
 
 
+def exceeds(failures: int, draws: int, confidence: float, target_failure: float) -> float | None:
+    """The one-sided Clopper–Pearson lower bound on the failure rate at ``confidence`` when it exceeds ε, else None."""
+    from ismpc_jax import stats
+
+    lower = stats.clopper_pearson(failures, draws, confidence, "lower")[0]
+    return lower if lower > target_failure else None
+
+
 def verdict_line(certified: bool, reduced: bool, need: int, draws: int) -> str:
     """The MJX verdict's headline (REDUCED when the size could never certify)."""
     if certified:
@@ -218,7 +226,14 @@ def summary_markdown(rec: Mapping[str, Any]) -> str:
                      f"{rnd['rate']:.4f} [{ci[0]:.4f}, {ci[1]:.4f}] | {rnd['upper']:.4g} ({rnd['confidence']:.4g}) | "
                      f"{'certified' if rnd['certified'] else 'not certified'} |")
     lines += ["", f"**MJX verdict: {mjx['headline']}** (confidence {conf:g} over at most {mjx['rounds_max']} rounds, "
-              "Bonferroni).", "",
+              "Bonferroni).", ""]
+    for rnd in mjx["rounds"]:
+        lower = exceeds(rnd["failures"], rnd["draws"], rnd["confidence"], eps)
+        if lower is not None:
+            lines += [f"Round {rnd['index']} refutes ε at r = {rnd['r']:.5f}: its one-sided Clopper–Pearson lower bound "
+                      f"{lower:.4g} at {rnd['confidence']:.4g} exceeds ε = {eps:g}, so the MJX failure probability on "
+                      "this family is above ε at that confidence (a lower bound needs no minimum number of draws).", ""]
+    lines += [
               f"LIP-to-MJX gap at the LIP's r = {lip['r']:.5f} (MJX round 1 against the LIP's last round): "
               f"p̂_MJX − p̂_LIP = {g['difference']:+.4f}, {g['difference_ci_confidence']:.0%} interval "
               f"[{g['difference_ci'][0]:+.4f}, {g['difference_ci'][1]:+.4f}] ({g['difference_ci_method']}). The two "
@@ -371,7 +386,14 @@ def main(argv=None) -> int:
     p.add_argument("--chunk", type=int, default=None, help="rollouts per compiled call (default: a round's draws)")
     p.add_argument("--dtype", choices=("float32", "float64"), default="float64")
     p.add_argument("--reduced", action="store_true", help="allow too few draws to certify (a labelled smoke run)")
+    p.add_argument("--summary-from", type=Path, default=None, metavar="RESULT_JSON",
+                   help="only rewrite summary.md beside a result.json this script wrote (no MJX)")
     args = p.parse_args(argv)
+    if args.summary_from is not None:
+        rec = json.loads(args.summary_from.read_text())
+        (args.summary_from.parent / "summary.md").write_text(summary_markdown(rec))
+        print(summary_markdown(rec))
+        return 0 if rec["mjx"]["verdict"] == "certified" else 1
     try:
         lip = load_lip_result(args.lip_result)
         c = lip["certification"]

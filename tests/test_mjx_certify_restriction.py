@@ -187,3 +187,24 @@ def test_persistent_push_draws_are_fig_7_4_forces_from_a_random_onset():
     onset = np.asarray(held.force_onset)
     assert np.all((onset >= 2.0) & (onset <= 3.0)) and np.allclose(onset, np.asarray(pulse.push_start))
     assert np.linalg.norm(f, axis=1).max() <= 3.77 and np.linalg.norm(f, axis=1).max() > 3.0
+
+
+def test_a_round_whose_lower_bound_exceeds_eps_refutes_it_at_any_size():
+    """2/2 failures: the one-sided lower bound at 95 % is 0.05^(1/2) = 0.224 > ε = 0.05; 0/2 and 1/200 refute nothing."""
+    assert mcr.exceeds(2, 2, 0.95, 0.05) == pytest.approx(0.05 ** 0.5)
+    assert mcr.exceeds(0, 2, 0.95, 0.05) is None and mcr.exceeds(1, 200, 0.95, 0.05) is None
+    assert mcr.exceeds(30, 200, 1 - 0.05 / 3, 0.05) == pytest.approx(stats.clopper_pearson(30, 200, 1 - 0.05 / 3,
+                                                                                            "lower")[0])
+
+
+def test_summary_from_rewrites_the_committed_reduced_summaries(tmp_path):
+    """--summary-from on the committed reduced runs' result.json: the tables, the REDUCED label, the refutation."""
+    import shutil
+
+    for name, refuted in (("reduced_cpu", False), ("reduced_cpu_6s", True)):
+        src = ROOT / "experiments" / "results" / "mjx_certify_restriction" / f"{name}.json"
+        shutil.copy(src, tmp_path / "result.json")
+        assert mcr.main(["--summary-from", str(tmp_path / "result.json")]) == 1  # not certified
+        text = (tmp_path / "summary.md").read_text()
+        assert "(REDUCED)" in text and "NOT CERTIFIED IN MJX (REDUCED" in text
+        assert ("refutes ε" in text) is refuted
