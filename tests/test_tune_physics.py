@@ -24,10 +24,15 @@ def test_mjx_certification_smoke_at_tiny_size():
     batch = physics.push_draws(opts, keys, 5.0, 0.0, 0.05)
     assert np.all((np.asarray(batch.push_force) >= 0) & (np.asarray(batch.push_force) <= 5.0))
     assert np.asarray(batch.push_direction).shape == (2,) and len(set(np.asarray(batch.push_direction))) == 2
-    gentle = physics.mjx_failure(cfg, opts, ("robust.restriction_slope",), 5.0, 0.0, 0.05)
+    log = []
+    gentle = physics.mjx_failure(cfg, opts, ("robust.restriction_slope",), 5.0, 0.0, 0.05, log=log)
     c = tune.certify(gentle, np.array([0.0]), target_failure=0.9, confidence=0.8, draws=2, rounds=1, seed=0, start=0,
                      chunk=2, raise_margin=lambda th: th)
     assert c.rounds[0].failures == 0 and c.rounds[0].upper == pytest.approx(stats.upper_bound(0, 2, 0.8))
+    # the log holds each call's draws: the same pushes push_draws made, and their outcomes
+    (entry,) = log
+    np.testing.assert_allclose(entry["force"], np.asarray(batch.push_force))
+    assert entry["survived"].all() and not entry["fallen"].any() and np.all(entry["fall_time"] == -1)
     assert c.verdict == "certified"
     brutal = physics.mjx_failure(cfg, opts, ("robust.restriction_slope",), 1e4, 0.0, 0.0)
     assert np.all(np.asarray(brutal(np.array([0.0]), tune.indexed_keys(0, 10, 2))))

@@ -7,7 +7,8 @@ its start on, faded in over the options' ``force_ramp`` (``persistent=True``: ``
 ``force_onset``). What the MPC is told of it is the config's (``robust.compensation``, ``disturbance.seen``). A
 failure is an instance that did not survive (``Summary.survived`` false: it fell, or an MPC step failed;
 ``ismpc_jax.sim.rollout``). The tuned θ enters the MJX config through ``spec.with_params``, so the LIP-tuned r
-is certified on the same Clopper–Pearson rounds in MJX. Imports mujoco (``ismpc_jax.sim``) only when called.
+is certified on the same Clopper–Pearson rounds in MJX (experiments/mjx_certify_restriction.py,
+docs/deviations.md#tune-mjx-certification). Imports mujoco (``ismpc_jax.sim``) only when called.
 """
 
 from __future__ import annotations
