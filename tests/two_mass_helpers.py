@@ -10,8 +10,11 @@ import pytest
 from ismpc_jax import ismpc
 from ismpc_jax._pytree import replace
 
-# accurate QPs; the KKT solve of the implicit differentiation at its defaults (diff_regularization 1e-10, refined)
-ACCURATE = {"simulation.duration": 0.2, "solver.eps_abs": 1e-11, "solver.eps_rel": 1e-11, "solver.max_iter": 40000}
+# accurate QPs; the KKT solve of the implicit differentiation at its defaults (diff_regularization 1e-10, refined).
+# 0.1 s: 10 steps of the initial double support from t = 0, where the KKT systems are worst conditioned; the
+# unrefined solve (diff_regularization 1e-10) is still 5.9e-4 off there (fixed footsteps, measured), and 0.2 s ran
+# 2.5 times the ADMM iterations (at eps 1e-11) for no other check
+ACCURATE = {"simulation.duration": 0.1, "solver.eps_abs": 1e-11, "solver.eps_rel": 1e-11, "solver.max_iter": 40000}
 
 
 def check_fraction_gradient(cfg, f0: float = 0.3, h: float = 1e-5, rel: float = 3e-6) -> float:
