@@ -180,19 +180,18 @@ def test_closed_loop_gradient_in_r_matches_central_differences():
         traj = ismpc.simulate(c, sc, differentiable=True)
         return jnp.sum(traj.steps.com[:, :2] ** 2) + jnp.sum(traj.final.lip[:, 0] ** 2), traj.steps.status
 
-    value = jax.jit(loss)
-    grad = jax.jit(jax.grad(lambda r: loss(r)[0]))
+    value_and_grad = jax.jit(jax.value_and_grad(loss, has_aux=True))  # one compile for the values and the gradient
     r0, h = 0.02, 1e-5
-    _, status = value(r0)
+    (value, status), g = value_and_grad(r0)
     assert np.all(np.asarray(status) == 1)
-    g = float(grad(r0))
-    fd = float((value(r0 + h)[0] - value(r0 - h)[0]) / (2 * h))
+    g = float(g)
+    fd = float((value_and_grad(r0 + h)[0][0] - value_and_grad(r0 - h)[0][0]) / (2 * h))
     assert abs(g) > 1e-3  # the restriction is active: r matters
     assert g == pytest.approx(fd, rel=1e-5)
     # the differentiable path solves the same QPs as the default one
     plain = SIM(replace(cfg, robust=replace(cfg.robust, restriction_slope=jnp.asarray(r0))), sc)
     plain_loss = jnp.sum(plain.steps.com[:, :2] ** 2) + jnp.sum(plain.final.lip[:, 0] ** 2)
-    assert float(plain_loss) == pytest.approx(float(value(r0)[0]), rel=1e-8)
+    assert float(plain_loss) == pytest.approx(float(value), rel=1e-8)
 
 
 def test_a_second_config_does_not_recompile():
