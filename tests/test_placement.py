@@ -10,6 +10,9 @@ from ismpc_jax.timeline import timeline, wrap_angle
 
 SIMULATE = jax.jit(ismpc.simulate, static_argnames=("steps",))
 STEP = jax.jit(lambda c, m, s: ismpc.mpc_step(c, m, s)[0])
+# the run length (static: one compile of SIMULATE per length and scheme) of the NAO walks with automatic placement,
+# shared by the tests below so that they share that compile
+AFP_DURATION = 4.0
 
 
 @jax.jit
@@ -59,7 +62,7 @@ def test_bordered_operator_is_consistent_with_its_dense_form(orientations):
 
 
 def test_chosen_footsteps_satisfy_the_kinematic_constraint():
-    cfg = _nao_afp(**{"simulation.duration": 4.0, "reference.vx": [0.15, 0.15], "reference.omega": [0.0, 0.3]})
+    cfg = _nao_afp(**{"simulation.duration": AFP_DURATION, "reference.vx": [0.15, 0.15], "reference.omega": [0.0, 0.3]})
     traj = SIMULATE(cfg)
     assert int(traj.final.failed_step) == -1
     sup, side = _supports(traj)
@@ -79,10 +82,10 @@ def test_chosen_footsteps_satisfy_the_kinematic_constraint():
 def test_without_disturbance_footsteps_converge_to_the_candidates_as_beta_grows():
     """The deviation from the candidates is set by β: a hundred times β, about a hundredth of the deviation."""
     deviations = []
+    fixed = SIMULATE(_nao_afp(**{"footstep_placement.automatic": False, "simulation.duration": AFP_DURATION}))
     for beta in (1e4, 1e6):
-        traj = SIMULATE(_nao_afp(**{"footstep_placement.weight": beta, "simulation.duration": 3.0}))
+        traj = SIMULATE(_nao_afp(**{"footstep_placement.weight": beta, "simulation.duration": AFP_DURATION}))
         assert int(traj.final.failed_step) == -1
-        fixed = SIMULATE(_nao_afp(**{"footstep_placement.automatic": False, "simulation.duration": 3.0}))
         a, _ = _supports(traj)
         b, _ = _supports(fixed)
         n = min(len(a), len(b))
@@ -119,7 +122,7 @@ def test_nao_walks_to_the_goal_within_the_configured_time():
 
 
 def test_afp_vmaps_over_differently_parameterized_instances():
-    base = _nao_afp(**{"simulation.duration": 1.5})
+    base = _nao_afp(**{"simulation.duration": AFP_DURATION})
     cfgs = [base, config.override(base, {"footstep_placement.weight": 1e5, "reference.vx": [0.05, 0.12]}),
             config.override(base, {"robot.com_height": 0.26, "gait.coronal_distance": 0.11})]
     trajs = jax.jit(jax.vmap(ismpc.simulate))(config.stack(cfgs))
