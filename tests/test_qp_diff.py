@@ -10,11 +10,23 @@ from ismpc_jax.qp import diff, families, structured
 from qp_helpers import ACCURATE
 
 
+# one compile of the accurate dense solve (and one of its gradient) for every draw and every parametrization below
+_SOLVE = jax.jit(lambda P, q, A, l, u: qp.solve(P, q, A, l, u, ACCURATE))
+
+
+def _loss(P, q, A, l, u, weights, dual_weights):
+    sol = _SOLVE(P, q, A, l, u)
+    return weights @ sol.x + 0.1 * dual_weights @ sol.y
+
+
+_GRAD = jax.jit(jax.grad(_loss, argnums=(0, 1, 2, 3, 4)))
+
+
 def _strictly_complementary(rng, n=6, m=9):
     """A random QP solved accurately whose active rows have |y| > 1e-3 and inactive rows slack > 1e-3."""
     while True:
         prob = families.dense(rng, n, m)
-        sol = qp.solve(*(prob[k] for k in "PqAlu"), ACCURATE)
+        sol = _SOLVE(*(prob[k] for k in "PqAlu"))
         slack = np.minimum(np.asarray(sol.z) - prob["l"], prob["u"] - np.asarray(sol.z))
         active = np.abs(np.asarray(sol.y)) > 1e-3
         if np.all(active | (slack > 1e-3)) and np.all(~active | (slack < 1e-8)) and active.any():
@@ -28,14 +40,12 @@ def test_gradients_match_central_finite_differences(wrt):
     weights = rng.normal(size=6)
     dual_weights = rng.normal(size=9)
 
-    @jax.jit
     def loss(value):
         args = dict(prob)
         args[wrt] = value
-        sol = qp.solve(*(args[k] for k in "PqAlu"), ACCURATE)
-        return weights @ sol.x + 0.1 * dual_weights @ sol.y
+        return _loss(*(jnp.asarray(args[k]) for k in "PqAlu"), weights, dual_weights)
 
-    grad = np.asarray(jax.grad(loss)(jnp.asarray(prob[wrt])))
+    grad = np.asarray(_GRAD(*(jnp.asarray(prob[k]) for k in "PqAlu"), weights, dual_weights)["PqAlu".index(wrt)])
     base = np.asarray(prob[wrt], dtype=float)
     eps = 1e-6
     fd = np.zeros_like(base)
