@@ -87,8 +87,8 @@ def test_exactly_one_holder_at_a_time_for_fresh_and_stale_locks(tmp_path):
         victim.join()
     for f in stale:  # the killed process left its lock files, naming it
         assert json.loads((Path(f) / "lock.json").read_text())["pid"] == victim.pid
-    fresh_peaks = _race(fresh)
-    stale_peaks = _race(stale)
+    peaks = _race(fresh + stale)  # one set of spawned workers for both (each spawn imports jax)
+    fresh_peaks, stale_peaks = peaks[:TRIALS], peaks[TRIALS:]
     # exactly one: at most one holder at any time, and someone always gets a lock that nobody holds
     assert fresh_peaks == [1] * TRIALS, fresh_peaks
     assert stale_peaks == [1] * TRIALS, stale_peaks
