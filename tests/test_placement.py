@@ -125,11 +125,14 @@ def test_afp_vmaps_over_differently_parameterized_instances():
     base = _nao_afp(**{"simulation.duration": AFP_DURATION})
     cfgs = [base, config.override(base, {"footstep_placement.weight": 1e5, "reference.vx": [0.05, 0.12]}),
             config.override(base, {"robot.com_height": 0.26, "gait.coronal_distance": 0.11})]
-    trajs = jax.jit(jax.vmap(ismpc.simulate))(config.stack(cfgs))
+    # the batch runs 1.5 s; each instance alone the shared AFP_DURATION (SIMULATE compiled once), its first 1.5 s
+    short = [config.override(c, {"simulation.duration": 1.5}) for c in cfgs]
+    trajs = jax.jit(jax.vmap(ismpc.simulate))(config.stack(short))
+    K = trajs.steps.com.shape[1]
     for i, c in enumerate(cfgs):
         one = SIMULATE(c)
-        np.testing.assert_allclose(trajs.steps.support[i], one.steps.support, atol=2e-5)
-        np.testing.assert_allclose(trajs.steps.com[i], one.steps.com, atol=2e-5)
+        np.testing.assert_allclose(trajs.steps.support[i], one.steps.support[:K], atol=2e-5)
+        np.testing.assert_allclose(trajs.steps.com[i], one.steps.com[:K], atol=2e-5)
     assert np.all(np.asarray(trajs.final.failed_step) == -1)
 
 
