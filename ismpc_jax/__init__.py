@@ -7,6 +7,14 @@ import os as _os
 # unless the user chose otherwise (effective only if OpenBLAS is not loaded yet).
 _os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+# XLA's CPU backend compiles each fused kernel through its MLIR fusion emitters by default; its LLVM-IR
+# emitters compile the nao closed loop in about half the time, results equal to rounding
+# (docs/architecture.md#compile-time). Used unless XLA_FLAGS names the option (effective only if JAX has
+# not started its CPU backend yet: import ismpc_jax first).
+CPU_FUSION_EMITTERS_FLAG = "--xla_cpu_use_fusion_emitters=false"
+if "xla_cpu_use_fusion_emitters" not in _os.environ.get("XLA_FLAGS", ""):
+    _os.environ["XLA_FLAGS"] = (_os.environ.get("XLA_FLAGS", "") + " " + CPU_FUSION_EMITTERS_FLAG).strip()
+
 from ismpc_jax import config, lip, qp  # noqa: E402
 
 __version__ = "0.1.0"

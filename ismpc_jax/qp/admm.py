@@ -57,6 +57,12 @@ def _inf_norm(v: Array) -> Array:
     return jnp.max(jnp.abs(v), initial=0.0)
 
 
+def _inf_norms(*vectors: Array) -> tuple[Array, ...]:
+    """∞-norms of equal-length vectors in one reduction (the CPU backend compiles each reduction to two kernels)."""
+    norms = jnp.max(jnp.abs(jnp.stack(vectors)), axis=-1, initial=0.0)
+    return tuple(norms[i] for i in range(len(vectors)))
+
+
 def _step(op, q, l, u, x, z, y, alpha: float):
     sigma = op.sigma
     rhs = sigma * x - q + op.rmatvec(op.rho * z - y)
@@ -75,16 +81,18 @@ def _residuals(op, q, x, z, y, s: Settings):
     Px = op.pmatvec(x)
     ATy = op.rmatvec(y)
     einv, dinv, cinv = 1.0 / op.E, 1.0 / op.D, 1.0 / op.c
-    prim = _inf_norm(einv * (Ax - z))
-    dual = cinv * _inf_norm(dinv * (Px + q + ATy))
-    prim_scale = jnp.maximum(_inf_norm(einv * Ax), _inf_norm(einv * z))
-    dual_scale = cinv * jnp.maximum(jnp.maximum(_inf_norm(dinv * Px), _inf_norm(dinv * ATy)), _inf_norm(dinv * q))
+    r, g = Ax - z, Px + q + ATy
+    # unscaled norms, then the scaled-space ones for the ρ update (as OSQP); ∞-norms are exact, so grouping them is too
+    prim, n_Ax, n_z, s_r, s_Ax, s_z = _inf_norms(einv * r, einv * Ax, einv * z, r, Ax, z)
+    n_g, n_Px, n_ATy, n_q, s_g, s_Px, s_ATy, s_q = _inf_norms(dinv * g, dinv * Px, dinv * ATy, dinv * q, g, Px, ATy, q)
+    dual = cinv * n_g
+    prim_scale = jnp.maximum(n_Ax, n_z)
+    dual_scale = cinv * jnp.maximum(jnp.maximum(n_Px, n_ATy), n_q)
     eps_prim = s.eps_abs + s.eps_rel * prim_scale
     eps_dual = s.eps_abs + s.eps_rel * dual_scale
-    # scaled-space norms for the ρ update, as OSQP
     rho_ratio = jnp.sqrt(
-        (_inf_norm(Ax - z) / (jnp.maximum(_inf_norm(Ax), _inf_norm(z)) + 1e-30))
-        / (_inf_norm(Px + q + ATy) / (jnp.maximum(jnp.maximum(_inf_norm(Px), _inf_norm(ATy)), _inf_norm(q)) + 1e-30) + 1e-30)
+        (s_r / (jnp.maximum(s_Ax, s_z) + 1e-30))
+        / (s_g / (jnp.maximum(jnp.maximum(s_Px, s_ATy), s_q) + 1e-30) + 1e-30)
     )
     return prim, dual, eps_prim, eps_dual, rho_ratio
 
@@ -109,9 +117,8 @@ def _primal_infeasible(certificate, eps: float) -> Array:
 
 def _dual_certificate(op, q, l, u, dx):
     """OSQP's dual infeasibility quantities: ‖δx‖, c·qᵀδx, c‖Pδx‖ (c the cost scale) and the worst recession-cone violation of Aδx."""
-    norm = _inf_norm(op.D * dx)
+    norm, pdx = _inf_norms(op.D * dx, op.pmatvec(dx) / op.D)
     cost = jnp.dot(q, dx)
-    pdx = _inf_norm(op.pmatvec(dx) / op.D)
     adx = op.matvec(dx) / op.E
     upper_inf, lower_inf = u >= INFINITY, l <= -INFINITY
     # how far Aδx leaves the recession cone of [l, u]: 0 on free rows, its wrong-signed part on one-sided rows
@@ -127,7 +134,7 @@ def _dual_infeasible(certificate, c: Array, eps: float) -> Array:
 
 
 def _finite(*arrays) -> Array:
-    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in arrays]))
+    return jnp.all(jnp.isfinite(jnp.concatenate([jnp.ravel(a) for a in arrays])))  # one reduction
 
 
 def undecided(it: Iterate, s: Settings) -> Array:
@@ -141,13 +148,15 @@ def _body(q: Array, l: Array, u: Array, s: Settings):
 
     def body(carry):
         it, op_c = carry
+        # the solve's ρ-dependent factors once per pass (ρ changes only at the pass's end)
+        op_i = op_c.iterating() if hasattr(op_c, "iterating") else op_c
 
         def inner(_, xzy):
-            return _step(op_c, q, l, u, *xzy, s.alpha)
+            return _step(op_i, q, l, u, *xzy, s.alpha)
 
-        # unrolled: the k − 1 steps between checks become one straight-line block (fewer loop launches on GPUs)
-        x, z, y = jax.lax.fori_loop(0, k - 1, inner, (it.x, it.z, it.y), unroll=True)
-        x_new, z_new, y_new = _step(op_c, q, l, u, x, z, y, s.alpha)
+        # unrolled: the k steps between checks become one straight-line block (fewer loop launches on GPUs; on the
+        # CPU a rolled loop compiled 25 % faster but ran the nao closed loop 14 % slower, docs/architecture.md#compile-time)
+        x_new, z_new, y_new = jax.lax.fori_loop(0, k, inner, (it.x, it.z, it.y), unroll=True)
         prim, dual, eps_p, eps_d, ratio = _residuals(op_c, q, x_new, z_new, y_new, s)
         finite = _finite(x_new, z_new, y_new, prim, dual)
         solved = (prim <= eps_p) & (dual <= eps_d)

@@ -126,6 +126,10 @@ class BorderedZmpOperator:
         pad = jnp.zeros((b.k - 2, b.C), corr.dtype)
         return jnp.concatenate([x_u0 - jnp.concatenate([corr, pad]).reshape(-1), x_v])
 
+    def iterating(self) -> "BorderedZmpOperator":
+        """The base's solve factors computed once (``ZmpOperator.iterating``), for the iterations between two ρ updates."""
+        return replace(self, base=self.base.iterating()) if hasattr(self.base, "iterating") else self
+
     def with_rho(self, rho: Array) -> "BorderedZmpOperator":
         base = self.base.with_rho(rho[: self.m_base])
         return _factor(replace(self, base=base))

@@ -185,17 +185,32 @@ class ZmpOperator(_ZmpRows):
             out = out + self.cost1[:, None] * _rcumsum(_cumsum(U))
         return (self.c * out).reshape(-1)
 
-    def kkt_solve(self, rhs: Array) -> Array:
-        R = rhs.reshape(self.k, self.C)
+    def solve_factors(self) -> tuple[Array, Array | None, Array | None]:
+        """The ρ-dependent parts of K⁻¹: eigen-diagonal d (k, C) and, with stability rows, Sherman–Morrison's dv (k, C), γ (k,)."""
         d = self._diag()
+        if not self.stability:
+            return d, None, None
+        rho_eq = self.step * self.rho_eq_scale
+        dv = d * self.weights_v
+        gamma = rho_eq / (1.0 + rho_eq * jnp.sum(dv * self.weights_v, axis=-1))
+        return d, dv, gamma
+
+    def solve_with(self, rhs: Array, factors: tuple[Array, Array | None, Array | None]) -> Array:
+        """K⁻¹ rhs from ``solve_factors()``."""
+        d, dv, gamma = factors
+        R = rhs.reshape(self.k, self.C)
         S = R @ self.V  # rows: Vᵀ r_c
         T = d * S
         if self.stability:  # Sherman–Morrison for the stability row of each coordinate
-            rho_eq = self.step * self.rho_eq_scale
-            dv = d * self.weights_v
-            gamma = rho_eq / (1.0 + rho_eq * jnp.sum(dv * self.weights_v, axis=-1))
             T = T - (gamma * jnp.sum(dv * S, axis=-1))[:, None] * dv
         return (T @ self.VT).reshape(-1)
+
+    def kkt_solve(self, rhs: Array) -> Array:
+        return self.solve_with(rhs, self.solve_factors())
+
+    def iterating(self) -> "FactoredZmpOperator":
+        """This operator with its ρ-dependent solve factors computed once, for the iterations between two ρ updates."""
+        return FactoredZmpOperator(self, self.solve_factors())
 
     def with_rho(self, rho: Array) -> "ZmpOperator":
         """New per-row ρ: the ZMP-row value is taken (rows keep their ρ_eq/ρ ratio); O(kC)."""
@@ -212,6 +227,23 @@ class ZmpOperator(_ZmpRows):
         for c in range(k):
             P = P.at[c * C:(c + 1) * C, c * C:(c + 1) * C].set(self.cost0[c] * jnp.eye(C, dtype=dtype) + self.cost1[c] * LtL)
         return P, self._dense_rows()
+
+
+@pytree_dataclass
+class FactoredZmpOperator:
+    """A ``ZmpOperator`` and its ``solve_factors()``: ``kkt_solve`` does not recompute them (one copy per ADMM pass,
+    not one per iteration: on the CPU every copy is more kernels to compile). Everything else is the operator's."""
+
+    op: ZmpOperator
+    factors: tuple
+
+    def __getattr__(self, name):
+        if name in ("op", "factors"):  # not set yet (during unflattening)
+            raise AttributeError(name)
+        return getattr(self.op, name)
+
+    def kkt_solve(self, rhs: Array) -> Array:
+        return self.op.solve_with(rhs, self.factors)
 
 
 @pytree_dataclass
