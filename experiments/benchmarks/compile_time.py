@@ -1,8 +1,8 @@
 """Compile-time benchmark (issue 16): trace, XLA compile and steady run of the nao closed loop.
 
-Cases: ``jax.jit(ismpc.summary-of-simulate)`` of the nao preset, basic scheme and automatic footstep placement
-(``footstep_placement.automatic = true``), and a ``jax.vmap`` over B = 4 distinct instances (``closed_loop.batch_config``)
-of the basic scheme. For each: **lower** (tracing to StableHLO), **compile** (XLA: optimisation and one LLVM kernel per
+Cases, on JAX's default device: ``jax.jit`` of ``closed_loop.summary`` (``ismpc.simulate`` reduced) on the nao preset,
+basic scheme and automatic footstep placement (``footstep_placement.automatic = true``), and a ``jax.vmap`` over B = 4
+distinct instances (``closed_loop.batch_config``) of the basic scheme. For each: **lower** (tracing to StableHLO), **compile** (XLA: optimisation and one LLVM kernel per
 fusion on the CPU), the optimised HLO's **fusion** and **while-loop** counts, and the **run** time of one call (median of
 ``--repeats`` after a warm-up). Times are process CPU seconds (``time.process_time``, all threads; on a shared machine the
 less noisy clock), ``--clock wall`` for wall time. The CoM of instance 0 is kept in the .json, so two runs (two trees)
@@ -102,7 +102,7 @@ def main(argv=None) -> None:
         jax.config.update("jax_enable_x64", True)
     dtype = jnp.float64 if args.x64 else jnp.float32
     out = args.out or Path("results/benchmarks") / f"compile_time_{np.dtype(dtype).name}.md"
-    info = common.machine_info(jax.devices("cpu")[0], dtype, {"clock": args.clock})
+    info = common.machine_info(jax.devices()[0], dtype, {"clock": args.clock})  # the default device runs the cases
     rows = [measure(case, args.duration, args.repeats) for case in args.cases]
     info["load average at end (1, 5, 15 min)"] = ", ".join(f"{v:.2f}" for v in os.getloadavg())
     table = common.markdown_table(
