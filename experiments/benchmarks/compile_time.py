@@ -4,7 +4,7 @@ Cases, on JAX's default device: ``jax.jit`` of ``closed_loop.summary`` (``ismpc.
 basic scheme and automatic footstep placement (``footstep_placement.automatic = true``), and a ``jax.vmap`` over B = 4
 distinct instances (``closed_loop.batch_config``) of the basic scheme. For each: **lower** (tracing to StableHLO), **compile** (XLA: optimisation and one LLVM kernel per
 fusion on the CPU), the optimised HLO's **fusion** and **while-loop** counts, and the **run** time of one call (median of
-``--repeats`` after a warm-up). Times are process CPU seconds (``time.process_time``, all threads; on a shared machine the
+``--repeats`` after a warm-up); the compile is the median of ``--compile-repeats``. Times are process CPU seconds (``time.process_time``, all threads; on a shared machine the
 less noisy clock), ``--clock wall`` for wall time. The CoM of instance 0 is kept in the .json, so two runs (two trees)
 can be compared for equal results (``--compare OTHER.json``: max |ΔCoM| per case).
 
@@ -48,8 +48,8 @@ def hlo_counts(text: str) -> dict:
     return {"fusions": ops.count("fusion"), "while_loops": ops.count("while")}
 
 
-def measure(case: str, duration: float, repeats: int) -> dict:
-    """Lower, compile and run one case; seconds on ``common.now``'s clock."""
+def measure(case: str, duration: float, repeats: int, compile_repeats: int) -> dict:
+    """Lower, compile (median of ``compile_repeats``) and run one case; seconds on ``common.now``'s clock."""
     scheme = "afp" if case.startswith("afp") else "basic"
     cfg = closed_loop.scheme_config("nao", scheme, duration)
     if case.endswith("_b4"):
@@ -58,10 +58,14 @@ def measure(case: str, duration: float, repeats: int) -> dict:
         arg, fn = cfg, closed_loop.summary
     start = common.now()
     lowered = jax.jit(fn).lower(arg)
-    lowered_at = common.now()
-    compiled = lowered.compile()
-    compiled_at = common.now()
-    row = dict(case=case, lower=lowered_at - start, compile=compiled_at - lowered_at, **hlo_counts(compiled.as_text()))
+    lower_s = common.now() - start
+    compiles = []
+    for _ in range(compile_repeats):  # each call compiles anew (no persistent cache here)
+        start = common.now()
+        compiled = lowered.compile()
+        compiles.append(common.now() - start)
+    row = dict(case=case, lower=lower_s, compile=float(np.median(compiles)), compile_samples=compiles,
+               **hlo_counts(compiled.as_text()))
     seconds, samples, out = common.median_time(compiled, arg, repeats=repeats)
     out = jax.device_get(out)
     row.update(run=seconds, run_samples=samples, K=int(np.shape(out["status"])[-1]),
@@ -88,7 +92,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--x64", action="store_true", help="float64 (default float32)")
     p.add_argument("--cases", nargs="+", default=list(CASES), choices=CASES)
     p.add_argument("--duration", type=float, default=1.0, help="walk length, s (nao: 100 MPC steps per second)")
-    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--repeats", type=int, default=5, help="timed calls (median) after one warm-up")
+    p.add_argument("--compile-repeats", type=int, default=3, help="XLA compiles of each case (median)")
     p.add_argument("--clock", default="process", choices=tuple(common.CLOCKS))
     p.add_argument("--out", type=Path, default=None)
     p.add_argument("--compare", type=Path, default=None, help="another run's .json: report max |ΔCoM| against it")
@@ -103,10 +108,10 @@ def main(argv=None) -> None:
     dtype = jnp.float64 if args.x64 else jnp.float32
     out = args.out or Path("results/benchmarks") / f"compile_time_{np.dtype(dtype).name}.md"
     info = common.machine_info(jax.devices()[0], dtype, {"clock": args.clock})  # the default device runs the cases
-    rows = [measure(case, args.duration, args.repeats) for case in args.cases]
+    rows = [measure(case, args.duration, args.repeats, args.compile_repeats) for case in args.cases]
     info["load average at end (1, 5, 15 min)"] = ", ".join(f"{v:.2f}" for v in os.getloadavg())
     table = common.markdown_table(
-        ["case", "K", "lower", "XLA compile", "fusions", "while loops", "run (one call)", "ADMM iters mean"],
+        ["case", "K", "lower", "XLA compile (median)", "fusions", "while loops", "run (one call)", "ADMM iters mean"],
         [[r["case"], r["K"], common.format_time(r["lower"]), common.format_time(r["compile"]), r["fusions"],
           r["while_loops"], common.format_time(r["run"]), f"{r['iterations_mean']:.1f}"] for r in rows])
     lines = ["# Compile time of the nao closed loop (issue 16)", "", *common.header_lines(info), "", table, ""]

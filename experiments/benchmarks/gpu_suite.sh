@@ -4,6 +4,7 @@
 #   bash experiments/benchmarks/gpu_suite.sh a   # prop7_sweep --gpu, qp_solvers --gpu, closed_loop --gpu
 #   bash experiments/benchmarks/gpu_suite.sh b   # sweep --gpu, mjx_coupled --gpu
 #   bash experiments/benchmarks/gpu_suite.sh c   # stragglers --gpu (solver.inaccurate_after at B = 16384)
+#   bash experiments/benchmarks/gpu_suite.sh compile  # issue 16: compile_time.py, main (.base/) then this tree
 #   bash experiments/benchmarks/gpu_suite.sh perf  # issue 16: main (.base/, a git archive of main) against this
 #        tree, same call: branch_compare.py (closed loop nao basic/AFP at B = 1024, 16384; cold QP C = 100, B = 32768)
 #
@@ -12,7 +13,7 @@
 # $OUT/<phase>.log. WHEELS (default .whl) holds wheels for osqp, mujoco, mjx, …, installed into /tmp/site.
 # BUDGET (seconds, default 540) caps the whole phase: each step gets min(its cap, what is left - 15 s).
 set -u
-phase=${1:?phase a, b, c or perf}
+phase=${1:?phase a, b, c, compile or perf}
 OUT=${OUT:-results/gpu}
 WHEELS=${WHEELS:-.whl}
 BUDGET=${BUDGET:-540}
@@ -89,6 +90,13 @@ perf)
   python3 experiments/benchmarks/branch_compare.py report "$dir/main.json" "$dir/branch.json" "$dir/branch_levels2.json" \
     --out "$dir/perf.md" \
     >>"$log" 2>&1
+  ;;
+compile)
+  # issue 16's compile time: compile_time.py (nao basic, AFP, vmapped B = 4; float32), main (.base/) then this tree
+  step compile_main 200 env PYTHONPATH=/tmp/site:$PWD/.base python3 experiments/benchmarks/compile_time.py --clock wall \
+    --out "$dir/compile_main.md"
+  step compile_branch 200 env PYTHONPATH=/tmp/site:$PWD python3 experiments/benchmarks/compile_time.py --clock wall \
+    --out "$dir/compile_branch.md" --compare "$dir/compile_main.json"
   ;;
 *) echo "unknown phase $phase" >&2; exit 2 ;;
 esac
