@@ -56,15 +56,16 @@ def measure(case: str, duration: float, repeats: int, compile_repeats: int) -> d
         arg, fn = closed_loop.batch_config(cfg, 4, seed=0), closed_loop.batched_summary
     else:
         arg, fn = cfg, closed_loop.summary
-    start = common.now()
-    lowered = jax.jit(fn).lower(arg)
-    lower_s = common.now() - start
-    compiles = []
-    for _ in range(compile_repeats):  # each call compiles anew (no persistent cache here)
+    lowers, compiles = [], []
+    for _ in range(compile_repeats):
+        jax.clear_caches()  # a lowering keeps its executable: trace and compile anew each time
         start = common.now()
+        lowered = jax.jit(fn).lower(arg)
+        lowered_at = common.now()
         compiled = lowered.compile()
-        compiles.append(common.now() - start)
-    row = dict(case=case, lower=lower_s, compile=float(np.median(compiles)), compile_samples=compiles,
+        lowers.append(lowered_at - start)
+        compiles.append(common.now() - lowered_at)
+    row = dict(case=case, lower=float(np.median(lowers)), compile=float(np.median(compiles)), compile_samples=compiles,
                **hlo_counts(compiled.as_text()))
     seconds, samples, out = common.median_time(compiled, arg, repeats=repeats)
     out = jax.device_get(out)
@@ -93,7 +94,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--cases", nargs="+", default=list(CASES), choices=CASES)
     p.add_argument("--duration", type=float, default=1.0, help="walk length, s (nao: 100 MPC steps per second)")
     p.add_argument("--repeats", type=int, default=5, help="timed calls (median) after one warm-up")
-    p.add_argument("--compile-repeats", type=int, default=3, help="XLA compiles of each case (median)")
+    p.add_argument("--compile-repeats", type=int, default=3, help="traces and XLA compiles of each case (medians)")
     p.add_argument("--clock", default="process", choices=tuple(common.CLOCKS))
     p.add_argument("--out", type=Path, default=None)
     p.add_argument("--compare", type=Path, default=None, help="another run's .json: report max |ΔCoM| against it")
