@@ -149,13 +149,11 @@ def gap(lip_failures: int, lip_draws: int, mjx_failures: int, mjx_draws: int, co
 
 
 def outcome_text(d: Mapping[str, Any]) -> str:
-    """What ended a draw: 'fell at t s', 'MPC failed at t s', both, or 'survived'."""
-    parts = []
-    if bool(d["fallen"]):
-        parts.append(f"fell at {float(d['fall_time']):.2f} s")
-    if bool(d["mpc_failed"]):
-        parts.append(f"MPC failed at {float(d['mpc_failed_time']):.2f} s")
-    return ", ".join(parts) if parts else "survived"
+    """What ended a draw: 'fell at t s', 'MPC failed at t s', both, or 'survived' (the Ch. 7 figures' wording)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from mjx_fig7_common import outcome
+
+    return outcome(d)
 
 
 def draw_table(log: Sequence[Mapping[str, Any]], keys_of_round: Sequence[Any]) -> list[list[dict[str, Any]]]:
