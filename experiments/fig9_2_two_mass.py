@@ -64,16 +64,21 @@ def parameter_lines(cfg) -> list[str]:
     return lines
 
 
+def change(drop: float) -> str:
+    """``drop`` (1 − new/old) in words: "a 35.0 % reduction", or "a 37.4 % rise" when the error grew."""
+    return f"a {100 * abs(drop):.1f} % {'reduction' if drop >= 0 else 'rise'}"
+
+
 def verdict(lip: dict, two: dict) -> tuple[bool, str]:
     """CONFIRMED when the single-support error (measured CoP − predicted ZMP) falls by about 35 % (±10 points)."""
     drop = 1 - two["zmp_error_ss_rms"] / lip["zmp_error_ss_rms"]
     model_drop = 1 - two["model_error_ss_rms"] / lip["model_error_ss_rms"]
     ok = abs(drop - CLAIM) <= CLOSE or drop > CLAIM
     why = (f"single-support rms error (measured CoP - predicted ZMP) {1e3 * lip['zmp_error_ss_rms']:.2f} mm (LIP) -> "
-           f"{1e3 * two['zmp_error_ss_rms']:.2f} mm (two-mass), a {100 * drop:.1f} % reduction (thesis: about "
-           f"{100 * CLAIM:.0f} %); model error (ideal multibody ZMP - "
+           f"{1e3 * two['zmp_error_ss_rms']:.2f} mm (two-mass), {change(drop)} (thesis: about a "
+           f"{100 * CLAIM:.0f} % reduction); model error (ideal multibody ZMP - "
            f"predicted) {1e3 * lip['model_error_ss_rms']:.2f} -> {1e3 * two['model_error_ss_rms']:.2f} mm "
-           f"({100 * model_drop:.1f} % reduction)")
+           f"({change(model_drop)})")
     return ok, why
 
 
@@ -174,7 +179,7 @@ def main(argv=None) -> int:
     ok, why = verdict(summaries["lip"], summaries["two_mass"])
     drop = 1 - first["two_mass"][0] / first["lip"][0]
     why += (f"; over the first single support alone (before the first relabelling of the legs at lift-off) "
-            f"{1e3 * first['lip'][0]:.2f} -> {1e3 * first['two_mass'][0]:.2f} mm, a {100 * drop:.1f} % reduction")
+            f"{1e3 * first['lip'][0]:.2f} -> {1e3 * first['two_mass'][0]:.2f} mm, {change(drop)}")
     print(("CONFIRMED: " if ok else "NOT CONFIRMED: ") + why)
     (out / "summary.json").write_text(json.dumps({"runs": summaries, "verdict": "CONFIRMED" if ok else "NOT CONFIRMED",
                                                   "reason": why}, indent=2) + "\n")
