@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "mjx_nao_two_mass.toml"
 FRACTIONS = tuple(round(0.05 * i, 2) for i in range(10))  # 0, 5, …, 45 %
 THESIS_BEST = 0.30
-NEAR = 0.05  # the best fraction "agrees" with the leg's within one sweep step either side (the grid's 5 %)
+NEAR = 0.05  # the best fraction "agrees" with a value within one sweep step either side (the grid's 5 %)
 LEG_BODIES = ("hip_yaw_link", "hip_roll_link", "thigh", "shank", "ankle_link", "foot")
 
 
@@ -76,15 +76,17 @@ def foot_equivalent_fraction(mj_model, qpos, support_side, double_support) -> fl
 
 
 def verdict(fractions, errors, leg: float) -> tuple[bool, str, float]:
-    """CONFIRMED when the fraction of least single-support error lies within ``NEAR`` of the swing leg's."""
+    """CONFIRMED when the fraction of least single-support error lies within ``NEAR`` of the thesis's best fit (30 %,
+    Sect. 9.3); the swing leg's mass share is reported beside it, not judged."""
     import numpy as np
 
     best = float(fractions[int(np.argmin(errors))])
-    ok = abs(best - leg) <= NEAR + 1e-9
+    ok = abs(best - THESIS_BEST) <= NEAR + 1e-9
+    near_leg = abs(best - leg) <= NEAR + 1e-9
     why = (f"least single-support rms error (measured CoP - total ZMP) {1e3 * float(np.min(errors)):.2f} mm at "
-           f"{100 * best:.0f} % secondary mass (at 0 %: {1e3 * float(errors[0]):.2f} mm); the model's swing leg is "
-           f"{100 * leg:.1f} % of its mass (within {100 * NEAR:.0f} points: {'yes' if ok else 'no'}); the thesis's "
-           f"best fit: {100 * THESIS_BEST:.0f} %")
+           f"{100 * best:.0f} % secondary mass (at 0 %: {1e3 * float(errors[0]):.2f} mm); the thesis's best fit "
+           f"{100 * THESIS_BEST:.0f} % (within {100 * NEAR:.0f} points: {'yes' if ok else 'no'}); the model's swing "
+           f"leg is {100 * leg:.1f} % of its mass (within {100 * NEAR:.0f} points: {'yes' if near_leg else 'no'})")
     return ok, why, best
 
 

@@ -27,12 +27,15 @@ def test_fig9_2_the_thesis_reduction_is_confirmed_and_worded_as_one():
     assert not fig2.verdict(_run(0.010, 0.010), _run(0.0076, 0.007))[0]  # 24 %: beyond 35 ± 10 points
 
 
-def test_fig9_3_the_best_fraction_and_its_check_against_the_leg():
+def test_fig9_3_the_best_fraction_is_judged_against_the_thesis_and_reported_against_the_leg():
     # experiments/results/fig9_3_mass_fraction_full.md: least single-support error at 10 %, the leg 22.5 %
     fractions = [round(0.05 * i, 2) for i in range(10)]
     errors = 1e-3 * np.array([11.22, 9.79, 8.77, 9.07, 10.66, 13.00, 15.79, 18.65, 21.30, 24.09])
     ok, why, best = fig3.verdict(fractions, errors, 0.2245)
     assert (ok, best) == (False, 0.1) and "8.77 mm at 10 %" in why
-    assert fig3.verdict(fractions, errors[::-1], 0.2245)[0] is False  # best at 35 %: beyond 5 points
-    ok, _, best = fig3.verdict(fractions, np.roll(errors, 2), 0.2245)
-    assert (ok, best) == (True, 0.2)
+    assert "thesis's best fit 30 % (within 5 points: no)" in why and "22.4 % of its mass (within 5 points: no)" in why
+    ok, why, best = fig3.verdict(fractions, np.roll(errors, 2), 0.2245)  # best at 20 %: near the leg, not the thesis
+    assert (ok, best) == (False, 0.2) and "22.4 % of its mass (within 5 points: yes)" in why
+    ok, _, best = fig3.verdict(fractions, np.roll(errors, 4), 0.2245)  # best at 30 %
+    assert (ok, best) == (True, 0.3)
+    assert fig3.verdict(fractions, errors[::-1], 0.2245)[0] is True  # best at 35 %: within one step of 30 %
