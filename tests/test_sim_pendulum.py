@@ -131,3 +131,27 @@ def test_robot_for_builds_the_world_of_stairs_with_or_without_a_pendulum():
     rb = rollout.robot_for(cfg, options.from_dict({"pendulum_mass": 0.3}, base=opts))
     assert rb.carried == (0.3, 0.1) and rb.model.ngeom == rb.bare.ngeom + 2  # the boxes in both, the rod and bob
     assert rb.bare.ngeom == rollout.scene_robot(cfg.robot.name, boxes).model.ngeom
+
+
+def test_the_diagnosis_reads_the_figures_npz_and_recovers_a_lips_w(tmp_path):
+    """experiments/mjx_fig7_8_diagnose.py: its loader inverts common.save, and on an exact LIP trajectory with a
+    constant w (x_c = x_z − w/η² + a cosh ηt) the w that the measured state implies is that w."""
+    import mjx_fig7_8_diagnose as diagnose
+
+    eta2, w, x_z, a = 9.81 / 0.33, (0.3, -0.15), (0.01, -0.02), 1e-3
+    t = np.arange(0.0, 0.5, 0.01)
+    eta = np.sqrt(eta2)
+    state = np.zeros((len(t), 2, 3))
+    for i in range(2):
+        state[:, i] = np.stack([x_z[i] - w[i] / eta2 + a * np.cosh(eta * t), a * eta * np.sinh(eta * t),
+                                np.full_like(t, x_z[i])], axis=1)
+    run = {"record_time": t, "record_measured_state": state, "record_qpos": np.zeros((len(t), 25)),
+           "mpc_failed_time": np.asarray(-1.0), "config": "x = 1\n"}
+    common.save(tmp_path, "fig", {"pendulum_0kg_observer_slow/com": run, "pendulum_observer/open": run}, "text")
+    runs = diagnose.load(tmp_path / "fig.npz")
+    assert set(runs) == {"pendulum_0kg_observer_slow/com", "pendulum_observer/open"}
+    np.testing.assert_array_equal(runs["pendulum_observer/open"]["record_measured_state"], state)
+    implied = diagnose.implied_w(runs["pendulum_observer/open"], eta2)
+    np.testing.assert_allclose(implied[1:-1], np.broadcast_to(w, implied[1:-1].shape), atol=2e-3)
+    assert not diagnose.carries_pendulum(run)
+    assert diagnose.carries_pendulum({"record_qpos": np.zeros((1, 27))})
