@@ -42,7 +42,7 @@ def load(path: Path) -> dict[str, dict[str, np.ndarray]]:
 
 
 def implied_w(d, eta2: float) -> np.ndarray:
-    """(K, 2) [m/s²] the w of (7.4) that the measured state implies: ẍ_c − η² (x_c − x_z), ẍ_c by central differences."""
+    """(K, 2) [m/s²] the w of (7.4) that the measured state implies, ẍ_c − η² (x_c − x_z) (ẍ_c: central differences)."""
     t = np.asarray(d["record_time"])
     s = np.asarray(d["record_measured_state"])  # (K, 2, 3) per axis (x_c, ẋ_c, x_z)
     accel = np.gradient(s[:, :, 1], t, axis=0)
@@ -92,8 +92,8 @@ def table(name: str, d, eta2: float) -> list[str]:
     lines = [f"**{name}** (first single support from {start:.2f} s; "
              f"{'MPC failed at %.2f s' % failed if failed >= 0 else 'MPC feasible'}; "
              f"{'with' if carries_pendulum(d) else 'without'} the pendulum)", "",
-             "| t [s] | MPC's box x [mm] | CoP x measured [mm] | MPC's x_z [mm] | CoP error x [mm] | ŵ_x | ŵ_y | implied w_x | implied w_y "
-             "| true w_x | true w_y | ŵ_x/η² [mm] |",
+             "| t [s] | MPC's box x [mm] | CoP x measured [mm] | MPC's x_z [mm] | CoP error x [mm] | ŵ_x | ŵ_y "
+             "| implied w_x | implied w_y | true w_x | true w_y | ŵ_x/η² [mm] |",
              "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         lines.append(f"| {r['t']:.2f}{' (failed)' if r['failed'] else ''} | {r['box'][0] * 1e3:.0f} ± "
