@@ -23,6 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 MIN_INSIDE = 0.95  # measured ZMP inside the support polygon, fraction of the time (the MJX walks' criterion)
 KINEMATIC_TOL = 2e-4  # [m] (5.3) to the QP solver's tolerance
 ROTATION_TOL = 5e-4  # [rad] θ_max likewise
+ZMP_BOX_TOL = 2e-4  # [m] a ZMP on the MPC's box edge counts as inside
 # the thesis's parameters of the Ch. 6 sets (docs/parameters.md#hrp4-afp, #nao-walkto): dotted config keys
 THESIS_KEYS = ("robot.com_height", "robot.zmp_box_x", "robot.zmp_box_y", "mpc.sampling_time", "mpc.control_horizon",
                "mpc.preview_horizon", "mpc.tail", "gait.timing", "gait.cruise_velocity", "gait.cruise_step_duration",
@@ -130,6 +131,22 @@ def rotation_max(sup) -> float:
     return float(np.max(np.abs(wrap_angle(np.diff(sup[1:, 2]))))) if len(sup) > 2 else 0.0
 
 
+def zmp_in_mpc_box(flat: dict, key: str = "record_zmp") -> tuple[float, float]:
+    """(fraction of the time, of single support) that ``flat[key]``'s ZMP lies inside the MPC's ZMP box (rotated).
+
+    A stricter reading than the support polygon of :func:`common_checks`: the box is d_z wide around the MPC's
+    support (the constraint the MPC imposed on its nominal ZMP); printed beside the verdict, not part of it."""
+    import numpy as np
+
+    valid = flat["record_valid"].astype(bool)
+    r = flat[key][valid, :2] - flat["record_box_center"][valid]
+    a, half = flat["record_box_angle"][valid], flat["record_box_half"][valid]
+    local = np.stack([np.cos(a) * r[:, 0] + np.sin(a) * r[:, 1], -np.sin(a) * r[:, 0] + np.cos(a) * r[:, 1]], -1)
+    inside = np.all(np.abs(local) <= half + ZMP_BOX_TOL, axis=1)
+    single = ~flat["record_double_support"][valid].astype(bool)
+    return float(inside.mean()) if inside.size else 0.0, float(inside[single].mean()) if single.any() else 0.0
+
+
 def common_checks(flat: dict, cfg) -> tuple[list[str], list[str]]:
     """(summary lines, failures) of the checks every Ch. 6 walk must pass: feasible, balanced, (5.3), θ_max."""
     sup, side, _ = supports(flat)
@@ -146,6 +163,9 @@ def common_checks(flat: dict, cfg) -> tuple[list[str], list[str]]:
              f"ZMP error ss rms {float(flat['zmp_error_ss_rms']) * 1e3:.1f} mm (tracking {float(flat['tracking_error_ss_rms']) * 1e3:.1f}, "
              f"model {float(flat['model_error_ss_rms']) * 1e3:.1f}); CoM tracking rms {float(flat['com_error_rms']) * 1e3:.2f} mm; "
              f"largest torque {float(flat['torque_max'].max()):.1f} N m, saturated fraction {float(flat['torque_saturated_fraction']):.4f}"]
+    box_all, box_ss = zmp_in_mpc_box(flat)
+    lines.append(f"measured ZMP inside the MPC's ZMP box (d_z, not part of the verdict) {box_all:.1%} of the time, "
+                 f"{box_ss:.1%} of single support")
     failures = []
     if bool(flat["mpc_failed"]):
         failures.append(f"the MPC lost feasibility at t = {float(flat['mpc_failed_time']):.2f} s")

@@ -84,3 +84,13 @@ def test_a_reduced_run_is_never_labelled_reproduced(walkto, capsys, tmp_path):
         _mjx_ch6.finish("reduced walk-to", lines, ["the goal was not reached"], changed)
     assert done.value.code == 1
     assert capsys.readouterr().out.strip().splitlines()[-1] == "NOT REPRODUCED: the goal was not reached"
+
+
+def test_the_zmp_box_fraction_counts_a_zmp_outside_the_rotated_box():
+    # four samples on one support rotated by π/2: box 0.02 × 0.01 half-sizes, so the local x axis is the world's y
+    flat = {"record_valid": np.array([1, 1, 1, 0]), "record_double_support": np.array([0, 0, 1, 0]),
+            "record_box_center": np.ones((4, 2)), "record_box_angle": np.full(4, np.pi / 2),
+            "record_box_half": np.tile([0.02, 0.01], (4, 1)),
+            # inside; 0.015 off in world x = local y (outside 0.01); inside in double support; invalid sample
+            "record_zmp": np.array([[1.0, 1.019, 0.0], [1.015, 1.0, 0.0], [1.0, 1.0, 0.0], [9.0, 9.0, 0.0]])}
+    assert _mjx_ch6.zmp_in_mpc_box(flat) == pytest.approx((2 / 3, 1 / 2))
