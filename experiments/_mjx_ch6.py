@@ -4,7 +4,9 @@ humanoid, check the thesis's outcome on the physics, and label the run.
 Each figure's MJX config extends the LIP config of the thesis's parameter set (configs/hrp4_afp*.toml,
 configs/nao_walkto.toml) and adds an ``[mjx]`` table. :func:`changed_parameters` compares the two at the thesis's
 parameters, so that a run is labelled REPRODUCED only at the thesis's values and full duration; any other run
-prints its changed values beside the thesis's and is never labelled REPRODUCED.
+prints its changed values beside the thesis's and is never labelled REPRODUCED. A few of the compared values are
+the set's config's, not printed in the thesis (the durations, Fig. 6.4's speed-change time, Fig. 6.6's goal:
+docs/deviations.md#hrp4-afp-timing, #nao-walkto), hence the label "thesis set".
 
 The checks (:func:`common_checks`): the walk stays feasible (every QP solved) and balanced (no fall, the measured
 ZMP inside the support polygon at least ``MIN_INSIDE`` of the time), and the footsteps the MPC chose satisfy the
@@ -203,7 +205,7 @@ def finish(title: str, lines: list[str], failures: list[str], changed: list[tupl
     for line in lines:
         print("  " + line)
     for key, thesis, ours in changed:
-        print(f"  changed: {key} = {ours} (thesis {thesis})")
+        print(f"  changed: {key} = {ours} (thesis set {thesis})")
     if failures:
         print("NOT REPRODUCED: " + "; ".join(failures))
         sys.exit(1)

@@ -78,7 +78,7 @@ def test_a_reduced_run_is_never_labelled_reproduced(walkto, capsys, tmp_path):
         _mjx_ch6.finish("reduced walk-to", lines, failures, changed)
     assert done.value.code == 0
     text = capsys.readouterr().out
-    assert "changed: simulation.duration = 1.5 (thesis 20.0)" in text
+    assert "changed: simulation.duration = 1.5 (thesis set 20.0)" in text
     assert "REPRODUCED" not in text.replace("not labelled REPRODUCED", "")
     with pytest.raises(SystemExit) as done:
         _mjx_ch6.finish("reduced walk-to", lines, ["the goal was not reached"], changed)
