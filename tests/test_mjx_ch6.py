@@ -94,3 +94,22 @@ def test_the_zmp_box_fraction_counts_a_zmp_outside_the_rotated_box():
             # inside; 0.015 off in world x = local y (outside 0.01); inside in double support; invalid sample
             "record_zmp": np.array([[1.0, 1.019, 0.0], [1.015, 1.0, 0.0], [1.0, 1.0, 0.0], [9.0, 9.0, 0.0]])}
     assert _mjx_ch6.zmp_in_mpc_box(flat) == pytest.approx((2 / 3, 1 / 2))
+
+
+def test_the_cusp_quarter_turns_count_from_the_first_step():
+    # the footsteps turn from the end of the initial double support (one cruise step): the config's switch times
+    # must give the robot π/2 at the reversal of v_x and π when ω is zeroed (docs/deviations.md#cusp-quarter-turns)
+    import math
+
+    import mjx_fig6_5_cusp
+    from ismpc_jax import config
+
+    cfg = config.load(ROOT / "configs" / "hrp4_afp_cusp.toml")
+    g, ref = cfg.gait, cfg.reference
+    assert float(g.initial_double_support) == 0.0 and g.timing != "fixed"  # the first step: after T̄_s
+    first = float(g.cruise_step_duration)
+    times, omega = np.asarray(ref.times), np.asarray(ref.omega)
+    assert mjx_fig6_5_cusp.reference_turn(times, omega, first, times[1]) == pytest.approx(math.pi / 2)
+    assert mjx_fig6_5_cusp.reference_turn(times, omega, first, 1e9) == pytest.approx(math.pi)
+    # from t = 0 the reference would turn ω × T̄_s more, a turn the footsteps never take
+    assert mjx_fig6_5_cusp.reference_turn(times, omega, 0.0, 1e9) == pytest.approx(math.pi + 0.2 * first)
