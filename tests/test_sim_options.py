@@ -59,6 +59,8 @@ def test_the_mjx_table_is_parsed_here_and_the_rest_by_config(tmp_path):
     ("feedback_gain = 2.0", r"must be in \[0, 1\]"),
     ("ik_iterations = 0", "must be an integer >= 1"),
     ("force_constant = [1.0]", "exactly 2 entries"),
+    ("swing_landing_speed = 0.8", r"mjx.swing_landing_speed = 0.8: must be in \[0, 0.5\] m/s"),
+    ("swing_landing_speed = -0.01", r"must be in \[0, 0.5\] m/s"),
 ])
 def test_bad_mjx_values_name_the_field_and_the_rule(table, match):
     with pytest.raises(ConfigError, match=match):
@@ -88,3 +90,9 @@ def test_override_reaches_both_parts_and_stack_batches_traced_fields():
     assert batch.feedback == opts.feedback
     with pytest.raises(ConfigError, match="static field"):
         options.stack([opts, options.from_dict({"feedback": "com"}, base=opts)])
+
+
+def test_a_swing_landing_speed_is_refused_on_a_world_of_stairs():
+    cfg, opts = options.load(Path("configs") / "mjx_hrp4_stairs.toml")
+    with pytest.raises(ConfigError, match="mjx.swing_landing_speed = 0.05: with terrain.enabled"):
+        options.override(cfg, opts, {"mjx.swing_landing_speed": 0.05})

@@ -56,6 +56,7 @@ FORCE_POINTS = ("torso", "com")
 
 _quarter_turn = config.numeric_rule(lambda a: np.abs(a) < math.pi / 4, "in (-pi/4, pi/4) rad", 1.0)
 _ratio = config.numeric_rule(lambda a: (a > 0) & (a < 1), "in (0, 1)", 1.0)
+_landing_speed = config.numeric_rule(lambda a: (a >= 0) & (a <= 0.5), "in [0, 0.5] m/s", 1.0)
 
 
 @pytree_dataclass
@@ -112,6 +113,13 @@ class Mjx(Section):
                                    "false: those summary entries read -1")
     # --- controller (traced)
     feedback_gain: float = traced_param(1.0, unit_closed, "blend of the measurement into the MPC state, 0 (model) … 1 (measured)")
+    # the swing sole's vertical profile (the thesis leaves it open for the MJX plant): the bump h·64τ³(1−τ)³ with
+    # zero touchdown speed (0), or the bump plus swing.landing_term, which lands at this downward speed at the
+    # planned touchdown; the bump creeps within 0.03 mm of the floor over its last 10 ms, so a small downward error
+    # of the sole touched down early with an impact (docs/mjx_models.md#swing-landing)
+    swing_landing_speed: float = traced_param(0.0, _landing_speed,
+                                              "downward speed [m/s] of the swing sole at the planned touchdown; 0: the "
+                                              "bump profile, zero speed (swing.swing_height)")
     reference_lead: float = traced_param(0.0, nonnegative,
                                     "the joint targets are the IK of the references this far ahead [s]; kv/kp cancels "
                                     "the position servos' ramp lag")
@@ -170,6 +178,10 @@ def validate(cfg: Config, opts: Mjx) -> None:
         raise ConfigError("disturbance.seen = 'midrange' with robust.compensation = 'known': the MJX rollout has no "
                           "disturbance range to take the mid-range of; use 'true', 'affine' (gain 0, bias w_m: a fixed "
                           "assumed value) or 'none'")
+    if cfg.terrain.enabled and np.any(np.asarray(opts.swing_landing_speed) != 0):
+        # on a world of stairs the swing follows the planner's polynomial (swing.terrain_swing_pose), the path R3 checked
+        raise ConfigError(f"mjx.swing_landing_speed = {np.asarray(opts.swing_landing_speed).tolist()}: with "
+                          "terrain.enabled = true the swing follows the planner's checked path; use 0")
     if cfg.two_mass.enabled and (opts.feedback != "none" or cfg.robust.compensation == "observer"):
         # the measured CoM and CoP are the whole body's, not the primary mass's state that the two-mass MPC runs on
         raise ConfigError(f"two_mass.enabled = true with mjx.feedback = {opts.feedback!r}, robust.compensation = "

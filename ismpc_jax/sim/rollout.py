@@ -409,7 +409,7 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
 
     tick0 = controller.Tick(jnp.zeros((), dtype), state0.lip, jnp.zeros(state0.lip.shape[0], dtype), jnp.asarray(False), gait0,
                             gait0.first_foot, jnp.asarray(jnp.inf, dtype), jnp.asarray(jnp.inf, dtype), eta, height,
-                            cfg.gait.step_height, terrain_tick(gait0))
+                            cfg.gait.step_height, terrain_tick(gait0), landing_speed=opts.swing_landing_speed)
     if cfg.two_mass.enabled:  # the whole-body CoM (3.28) from the start (docs/mjx_models.md#two-mass)
         inf = jnp.asarray(jnp.inf, dtype)
         tick0 = replace(tick0, body=two_mass_scheme.body_tick(cfg, gait0, gait0.first_foot, inf, inf))
@@ -459,7 +459,8 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
         nxt = replace(nxt, lip=jnp.where(nxt.failed, nxt.lip, out.prediction),
                       failed=jnp.where(c.fallen, state.failed, nxt.failed),
                       failed_step=jnp.where(c.fallen, state.failed_step, nxt.failed_step))
-        tk = controller.tick(state, out, plan, eta, height, cfg.gait.step_height, terrain_tick(state.gait))
+        tk = controller.tick(state, out, plan, eta, height, cfg.gait.step_height, terrain_tick(state.gait),
+                             landing_speed=opts.swing_landing_speed)
         kicked = c.kick
         if kick is not None:
             # (7.9): the region moves with the w the MPC compensates (as the sweep's closed_loop task draws it)
