@@ -1,17 +1,17 @@
-"""Where the MJX walks' touchdown spike comes from, and the swing landing profile (issue 12): one robot, open loop and
-feedback "com", one vmapped batch over ``mjx.swing_landing_speed`` values.
+"""Where the MJX walks' touchdown spike comes from, and what the touchdown options do (issue 12): one robot, open
+loop and feedback "com", one vmapped batch over ``mjx.feedback_hold`` and ``mjx.swing_landing_delay`` values.
 
-Runs configs/mjx_<robot>_walk.toml with ``mjx.feedback = "com"``: feedback gain 0 (open loop) and the config's gain
-(0.1, docs/deviations.md#mjx-feedback-filter), each with every landing speed v given (0: the bump h·64τ³(1−τ)³ that
-lands with zero speed; v > 0: swing.swing_height's landing term, docs/mjx_models.md#swing-landing). Per planned
-touchdown (the double support's start ds_start, rollout.step_schedule) it reads the per-MPC-step record: when the
+Runs configs/mjx_<robot>_walk.toml with ``mjx.feedback = "com"``, one instance per ``--case MODE,HOLD,DELAY``: MODE
+``ol`` (feedback gain 0: open loop) or ``fb`` (the config's gain, 0.1, docs/deviations.md#mjx-feedback-filter), HOLD
+``mjx.feedback_hold`` [s] and DELAY ``mjx.swing_landing_delay`` [s] (docs/mjx_models.md#swing-landing). The config's
+own values of both are what a case leaves at ``-``. Per planned touchdown (the double support's start ds_start, rollout.step_schedule) it reads the per-MPC-step record: when the
 landing sole is first loaded (> mjx.min_foot_force) against the plan, its largest force in the 10 ms after that
 (the impact), the landing sole's measured height minus the commanded one and the stance sole's height at the last
 samples before touchdown, and the largest sampled tracking error (measured CoP − ideal ZMP) around it. Writes
 touchdown_<robot>.json and touchdown_<robot>.md; issue 12's targets per instance (mjx_walks_10s.targets). Exits 1
 when a target is missed.
 
-    python experiments/mjx_touchdown.py --robot hrp4 --duration 2 --speeds 0 0.05 [--out results]
+    python experiments/mjx_touchdown.py --robot hrp4 --duration 1.3 --case ol,0,0 --case fb,0,0 --case fb,0.05,0
 """
 
 from __future__ import annotations
@@ -30,17 +30,16 @@ WINDOW = 0.06  # [s] either side of a planned touchdown where the landing sole's
 IMPACT = 0.010  # [s] after the first load: the impact's window
 
 
-def commanded_height(t, t0, t1, height, speed):
-    """Commanded swing sole height [m] at times t (numpy) of the swing over [t0, t1] (swing.swing_height)."""
+def commanded_height(t, t0, t1, height, delay):
+    """Commanded swing sole height [m] at times t (numpy) of the swing from t0 planned to land at t1 (swing.swing_height)."""
     import numpy as np
 
     from ismpc_jax import swing
 
-    tau = np.clip((np.asarray(t, float) - t0) / (t1 - t0), 0.0, 1.0)
-    return np.asarray(swing.swing_height(tau, t1 - t0, height, speed)[0], float)
+    return np.asarray(swing.swing_height(np.asarray(t, float), t0, t1, height, delay)[0], float)
 
 
-def touchdowns(rec: dict, i: int, schedule: dict, period: float, height: float, speed: float, weight: float,
+def touchdowns(rec: dict, i: int, schedule: dict, period: float, height: float, delay: float, weight: float,
                min_force: float) -> list[dict]:
     """One row per planned touchdown inside the record of instance ``i``: timing, impact, sole heights, tracking."""
     import numpy as np
@@ -63,7 +62,7 @@ def touchdowns(rec: dict, i: int, schedule: dict, period: float, height: float, 
             row["impact_N"] = float(force[after, land].max())
             row["impact_weight"] = row["impact_N"] / weight
         before = np.flatnonzero((time_ < t_td - 1e-6) & (time_ >= t_td - 3 * period - 1e-6))
-        cmd = commanded_height(time_[before], t0, t_td, height, speed)
+        cmd = commanded_height(time_[before], t0, t_td, height, delay)
         row["before_ms"] = [float((time_[k] - t_td) * 1e3) for k in before]
         row["commanded_mm"] = [float(c * 1e3) for c in cmd]
         row["sole_error_mm"] = [float((soles[k, land, 2] - c) * 1e3) for k, c in zip(before, cmd)]
@@ -79,9 +78,8 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--robot", choices=tuple(walks.CONFIGS), default="hrp4")
     p.add_argument("--duration", type=float, default=2.0, help="simulated time [s]")
-    p.add_argument("--speeds", type=float, nargs="+", default=[0.0, 0.05], help="mjx.swing_landing_speed values [m/s]")
-    p.add_argument("--modes", nargs="+", choices=walks.MODES, default=list(walks.MODES),
-                   help="open loop (feedback gain 0) and/or feedback com (the config's gain)")
+    p.add_argument("--case", action="append", default=None,
+                   help="MODE,HOLD,DELAY: ol|fb, mjx.feedback_hold [s] or -, mjx.swing_landing_delay [s] or - (repeat)")
     p.add_argument("--dtype", choices=("float32", "float64"), default="float32")
     p.add_argument("--out", type=Path, default=ROOT / "results")
     args = p.parse_args(argv)
@@ -98,8 +96,16 @@ def main(argv=None) -> int:
     cfg, opts = options.load(ROOT / walks.CONFIGS[robot])
     gain = float(opts.feedback_gain)
     cfg, opts = options.override(cfg, opts, {"simulation.duration": args.duration, "mjx.feedback": "com"})
-    cases = [(m, g, v) for v in args.speeds for m, g in zip(walks.MODES, (0.0, gain)) if m in args.modes]
-    batch = options.stack([options.from_dict({"feedback_gain": g, "swing_landing_speed": v}, base=opts) for _, g, v in cases])
+    cases = []
+    for text in args.case or ["ol,-,-", "fb,-,-"]:
+        mode, hold, delay = text.split(",")
+        if mode not in ("ol", "fb"):
+            p.error(f"--case {text!r}: MODE must be ol or fb")
+        hold = float(opts.feedback_hold) if hold == "-" else float(hold)
+        delay = float(opts.swing_landing_delay) if delay == "-" else float(delay)
+        cases.append((walks.MODES[mode == "fb"], 0.0 if mode == "ol" else gain, hold, delay))
+    batch = options.stack([options.from_dict({"feedback_gain": g, "feedback_hold": h, "swing_landing_delay": d}, base=opts)
+                           for _, g, h, d in cases])
     mj = model.load_mj_model(robot)
     names = [mujoco.mj_id2name(mj, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(mj.nu)]
     limits = [float(abs(mj.actuator_forcerange[i, 1])) if mj.actuator_forcelimited[i] else float("inf") for i in range(mj.nu)]
@@ -118,14 +124,15 @@ def main(argv=None) -> int:
              f"weight {weight:.1f} N; step height {float(cfg.gait.step_height):g} m; touchdown = the planned double "
              f"support's start; records sampled every {float(cfg.mpc.period) * 1e3:g} ms", ""]
     records, missed = [], []
-    for i, (mode, g, v) in enumerate(cases):
+    for i, (mode, g, hold, delay) in enumerate(cases):
         s = {k: np.asarray(val[i]).tolist() for k, val in flat.items() if not k.startswith("record_")}
-        rows = touchdowns(flat, i, schedule, float(cfg.mpc.period), float(cfg.gait.step_height), v, weight,
+        rows = touchdowns(flat, i, schedule, float(cfg.mpc.period), float(cfg.gait.step_height), delay, weight,
                           float(opts.min_foot_force))
         tq = np.asarray(s["torque_max"])
         top = int(np.argmax(tq / np.asarray(limits)))
-        records.append(dict(mode=mode, feedback_gain=g, swing_landing_speed=v, summary=s, touchdowns=rows))
-        lines += [f"## {mode}, swing_landing_speed {v:g} m/s", "",
+        records.append(dict(mode=mode, feedback_gain=g, feedback_hold=hold, swing_landing_delay=delay, summary=s,
+                            touchdowns=rows))
+        lines += [f"## {mode}, feedback_hold {hold:g} s, swing_landing_delay {delay * 1e3:g} ms", "",
                   "| touchdown (planned) | first load vs plan | impact (10 ms) | landing sole − commanded, last samples | "
                   "stance sole z | tracking max near it |", "|---|---|---|---|---|---|"]
         for r in rows:
@@ -140,7 +147,7 @@ def main(argv=None) -> int:
         for name, measured, met in walks.targets(robot, s):
             lines.append(f"| {name} | {measured}, **{'MET' if met else 'MISSED'}** |")
             if not met:
-                missed.append(f"{mode} v={v:g}: {name} ({measured})")
+                missed.append(f"{mode} hold {hold:g} delay {delay:g}: {name} ({measured})")
         lines += [f"| largest torque / limit | {names[top]} {tq[top]:.2f} / {limits[top]:g} N m |", ""]
         print("\n".join(lines[-(len(rows) + 14):]), flush=True)
     record = dict(robot=robot, config=walks.CONFIGS[robot], duration_s=args.duration, dtype=args.dtype, weight_N=weight,

@@ -11,7 +11,7 @@ from ismpc_jax.footsteps import GaitState, Plan
 from ismpc_jax.planner.swing import swing_trajectory
 from ismpc_jax.timeline import wrap_angle
 
-__all__ = ["quintic", "landing_term", "swing_height", "swing_pose", "swing_foot", "terrain_swing_pose", "terrain_swing_foot"]
+__all__ = ["quintic", "swing_height", "swing_pose", "swing_foot", "terrain_swing_pose", "terrain_swing_foot"]
 
 
 def quintic(tau: Array) -> tuple[Array, Array]:
@@ -20,38 +20,28 @@ def quintic(tau: Array) -> tuple[Array, Array]:
     return tau**3 * (10 - 15 * tau + 6 * tau**2), 30 * tau**2 * (1 - tau) ** 2
 
 
-def landing_term(tau: Array) -> tuple[Array, Array]:
-    """p(τ) = τ³(1−τ)(4−3τ) = 4τ³ − 7τ⁴ + 3τ⁵ and dp/dτ on τ ∈ [0, 1]: p = p' = p'' = 0 at τ = 0, p(1) = 0,
-    p'(1) = −1, p''(1) = 0; p ≥ 0 with its maximum 0.185 at τ ≈ 0.77 (docs/mjx_models.md#swing-landing)."""
-    tau = jnp.clip(tau, 0.0, 1.0)
-    return tau**3 * (1 - tau) * (4 - 3 * tau), tau**2 * (12 - 28 * tau + 15 * tau**2)
+def swing_height(t: Array, t0: Array, t1: Array, height: Array, delay: Array = 0.0) -> tuple[Array, Array]:
+    """Swing sole height z [m] above the floor and ż [m/s] at t, lifting off at t0 with the touchdown planned at t1.
 
-
-def swing_height(tau: Array, duration: Array, height: Array, landing_speed: Array = 0.0) -> tuple[Array, Array]:
-    """Swing sole height z [m] above the floor and ż [m/s] at phase τ ∈ [0, 1] of a single support ``duration`` [s].
-
-    z = h·64 τ³(1−τ)³ + v T p(τ) (``landing_term``): with v = ``landing_speed`` = 0 the bump of apex h with zero
-    vertical velocity at lift-off and touchdown; with v > 0 the sole comes down the last millimetres at v T p(τ)
-    ≈ v (t1 − t) and touches the floor at the planned touchdown with downward speed v and zero acceleration, so a
-    small downward error of the sole (e) touches down e / v early instead of at the bump's creeping approach
-    (docs/mjx_models.md#swing-landing). Lift-off is unchanged to second order. After touchdown (τ = 1) ż = 0.
+    z = h·64 τ³(1−τ)³, τ = (t − t0)/(t1 + Δ − t0) clipped to [0, 1]: apex h, zero vertical velocity and acceleration
+    at lift-off and landing. With Δ = ``delay`` = 0 it lands at the planned touchdown t1; with Δ > 0 [s] it lands Δ
+    into the double support, 64 h τ₁³(1−τ₁)³ ≈ 64 h (Δ/(t1 + Δ − t0))³ above the floor at t1, τ₁ = (t1 − t0)/(t1 + Δ − t0)
+    (docs/mjx_models.md#swing-landing).
     """
-    tau = jnp.clip(tau, 0.0, 1.0)
-    # ds_start is +inf before the first swing is planned (a resting foot): no landing term then (0·inf)
-    span = jnp.where(jnp.isfinite(duration), duration, 0.0)
-    p, dp = landing_term(tau)
-    z = height * 64 * tau**3 * (1 - tau) ** 3 + landing_speed * span * p
-    dz = height * 64 * 3 * tau**2 * (1 - tau) ** 2 * (1 - 2 * tau) / jnp.maximum(duration, 1e-9)
-    dz = dz + jnp.where((tau > 0) & (tau < 1), landing_speed * dp, 0.0)
+    span = t1 + delay - t0
+    duration = jnp.maximum(span, 1e-9)
+    tau = jnp.clip((t - t0) / duration, 0.0, 1.0)
+    z = height * 64 * tau**3 * (1 - tau) ** 3
+    dz = height * 64 * 3 * tau**2 * (1 - tau) ** 2 * (1 - 2 * tau) / duration
     return z, dz
 
 
 def swing_pose(origin: Array, target: Array, t0: Array, t1: Array, t: Array, height: Array,
-               landing_speed: Array = 0.0) -> tuple[Array, Array]:
+               landing_delay: Array = 0.0) -> tuple[Array, Array]:
     """Swing foot (x, y, z, θ) and its velocity (4,) at t, moving from origin to target (poses (3,)) over [t0, t1].
 
-    The height is ``swing_height``: h·64 τ³(1−τ)³ (apex h at mid-swing, zero vertical velocity at lift-off and
-    touchdown) plus, with ``landing_speed`` v > 0 [m/s], a landing term that touches down at speed v.
+    The height is ``swing_height``: h·64 τ³(1−τ)³, apex h at mid-swing, zero vertical velocity at lift-off and
+    touchdown; the touchdown ``landing_delay`` [s] after t1 (0: at t1, the plane's motion's end).
     """
     duration = jnp.maximum(t1 - t0, 1e-9)
     tau = jnp.clip((t - t0) / duration, 0.0, 1.0)
@@ -59,7 +49,7 @@ def swing_pose(origin: Array, target: Array, t0: Array, t1: Array, t: Array, hei
     dtheta = wrap_angle(target[2] - origin[2])
     xy = origin[:2] + s * (target[:2] - origin[:2])
     theta = origin[2] + s * dtheta
-    z, dz = swing_height(tau, t1 - t0, height, landing_speed)
+    z, dz = swing_height(t, t0, t1, height, landing_delay)
     pos = jnp.concatenate([xy, z[None], theta[None]])
     vel = jnp.concatenate([(target[:2] - origin[:2]) * ds / duration, dz[None], (dtheta * ds / duration)[None]])
     return pos, vel

@@ -59,8 +59,8 @@ def test_the_mjx_table_is_parsed_here_and_the_rest_by_config(tmp_path):
     ("feedback_gain = 2.0", r"must be in \[0, 1\]"),
     ("ik_iterations = 0", "must be an integer >= 1"),
     ("force_constant = [1.0]", "exactly 2 entries"),
-    ("swing_landing_speed = 0.8", r"mjx.swing_landing_speed = 0.8: must be in \[0, 0.5\] m/s"),
-    ("swing_landing_speed = -0.01", r"must be in \[0, 0.5\] m/s"),
+    ("swing_landing_delay = 0.08", r"mjx.swing_landing_delay = 0.08: must be in \[0, 0.05\] s"),
+    ("feedback_hold = -0.01", r"mjx.feedback_hold = -0.01: must be in \[0, 0.2\] s"),
 ])
 def test_bad_mjx_values_name_the_field_and_the_rule(table, match):
     with pytest.raises(ConfigError, match=match):
@@ -92,7 +92,21 @@ def test_override_reaches_both_parts_and_stack_batches_traced_fields():
         options.stack([opts, options.from_dict({"feedback": "com"}, base=opts)])
 
 
-def test_a_swing_landing_speed_is_refused_on_a_world_of_stairs():
+def test_a_swing_landing_delay_is_refused_on_a_world_of_stairs():
     cfg, opts = options.load(Path("configs") / "mjx_hrp4_stairs.toml")
-    with pytest.raises(ConfigError, match="mjx.swing_landing_speed = 0.05: with terrain.enabled"):
-        options.override(cfg, opts, {"mjx.swing_landing_speed": 0.05})
+    with pytest.raises(ConfigError, match="mjx.swing_landing_delay = 0.01: with terrain.enabled"):
+        options.override(cfg, opts, {"mjx.swing_landing_delay": 0.01})
+
+
+def test_the_feedback_hold_zeroes_the_blend_near_a_planned_touchdown_only():
+    import jax
+    import jax.numpy as jnp
+
+    from ismpc_jax.sim import rollout
+
+    columns = jnp.array([0.1, 0.1, 0.0])
+    times = jnp.array([1.10, 1.16, 1.2, 1.24, 1.30])
+    gains = jax.jit(jax.vmap(lambda t: rollout.held_feedback(columns, t, 1.2, 0.05)))(times)
+    np.testing.assert_array_equal(gains[:, 0], [0.1, 0.0, 0.0, 0.0, 0.1])
+    np.testing.assert_array_equal(rollout.held_feedback(columns, 1.2, 1.2, 0.0), columns)  # 0: never held
+    np.testing.assert_array_equal(rollout.held_feedback(columns, 1.2, jnp.inf, 0.2), columns)  # no touchdown yet

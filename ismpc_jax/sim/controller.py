@@ -5,8 +5,8 @@ Between two MPC samples t_k and t_k + period the references are evaluated at any
 - the CoM p_c*(t) = (x_c(t), y_c(t), z̄_c) is the LIP (5.7) integrated exactly from the MPC's state at
   t_k with the applied ZMP velocity ẋ_z^k (step 3 of the algorithm in Sect. 5.5);
 - the swing foot follows ``swing.swing_pose`` from its origin to the next footstep (``out.next_footstep``,
-  so that automatic footstep placement moves it), its height landing at ``Tick.landing_speed``
-  (``mjx.swing_landing_speed``, docs/mjx_models.md#swing-landing); the support foot stays;
+  so that automatic footstep placement moves it), landing ``Tick.landing_delay`` after the planned
+  touchdown (``mjx.swing_landing_delay``, docs/mjx_models.md#swing-landing); the support foot stays;
 - the torso is upright, with the mean yaw of the two feet.
 
 :func:`joint_targets` turns them into joint targets with the whole-body IK (closed-form legs plus a few
@@ -96,14 +96,14 @@ class Tick:
     # the two-mass scheme's secondary mass (schemes.two_mass.BodyTick): the CoM reference is then the whole-body
     # CoM (3.28) and the nominal ZMP the total ZMP (3.32); None: the LIP's
     body: object = None
-    landing_speed: Array = 0.0  # () the swing sole's downward speed at touchdown [m/s] (swing.swing_height; mjx.swing_landing_speed)
+    landing_delay: Array = 0.0  # () the swing sole lands this long after ds_start [s] (swing.swing_height; mjx.swing_landing_delay)
 
 
 def tick(state: MpcState, out: StepOutput, plan: Plan, eta: Array, com_height: Array, step_height: Array,
-         terrain: TerrainTick | None = None, landing_speed: Array = 0.0) -> Tick:
+         terrain: TerrainTick | None = None, landing_delay: Array = 0.0) -> Tick:
     """The :class:`Tick` of an MPC step from its input ``state`` and its outputs ``out``, ``plan``."""
     return Tick(out.time, state.lip, out.zmp_velocity, out.failed, state.gait, out.next_footstep, plan.ds_start[0], plan.ds_end[0],
-                eta, com_height, step_height, terrain, landing_speed=landing_speed)
+                eta, com_height, step_height, terrain, landing_delay=landing_delay)
 
 
 @pytree_dataclass
@@ -122,9 +122,9 @@ class References:
 
 
 def _feet(gait: GaitState, target: Array, ds_start: Array, t: Array, height: Array,
-          landing_speed: Array) -> tuple[Array, Array, Array]:
+          landing_delay: Array) -> tuple[Array, Array, Array]:
     """(xy θ) of the left and right soles (2, 3), and the swing height above the floor, at t."""
-    swing, _ = swing_pose(gait.swing_origin, target, gait.step_start, ds_start, t, height, landing_speed)
+    swing, _ = swing_pose(gait.swing_origin, target, gait.step_start, ds_start, t, height, landing_delay)
     resting = gait.support_side == 0
     left_first = gait.first_side > 0
     # initial double support: the first support foot and the other initial foot, both resting
@@ -168,7 +168,7 @@ def references(k: Tick, t: Array, floor: Floor) -> References:
     double_after = t >= k.ds_start
     transfer = jnp.clip((t - k.ds_start) / jnp.maximum(k.ds_end - k.ds_start, 1e-9), 0.0, 1.0)
     if k.terrain is None:
-        feet, lifts, resting = _feet(k.gait, k.next_footstep, k.ds_start, t, k.step_height, k.landing_speed)
+        feet, lifts, resting = _feet(k.gait, k.next_footstep, k.ds_start, t, k.step_height, k.landing_delay)
         soles = jnp.concatenate([feet[:, :2], (floor.height(feet[:, :2]) + lifts)[:, None]], axis=1)
         com = jnp.concatenate([state[:, 0], (k.com_height + floor.height(state[:, 0]))[None]])
         yaws = feet[:, 2]

@@ -56,7 +56,9 @@ FORCE_POINTS = ("torso", "com")
 
 _quarter_turn = config.numeric_rule(lambda a: np.abs(a) < math.pi / 4, "in (-pi/4, pi/4) rad", 1.0)
 _ratio = config.numeric_rule(lambda a: (a > 0) & (a < 1), "in (0, 1)", 1.0)
-_landing_speed = config.numeric_rule(lambda a: (a >= 0) & (a <= 0.5), "in [0, 0.5] m/s", 1.0)
+_hold = config.numeric_rule(lambda a: (a >= 0) & (a <= 0.2), "in [0, 0.2] s", 1.0)
+# shorter than every shipped double support (0.2 s NAO-like, 0.265 s HRP-4-like): the landing ends inside it
+_delay = config.numeric_rule(lambda a: (a >= 0) & (a <= 0.05), "in [0, 0.05] s", 1.0)
 
 
 @pytree_dataclass
@@ -113,13 +115,18 @@ class Mjx(Section):
                                    "false: those summary entries read -1")
     # --- controller (traced)
     feedback_gain: float = traced_param(1.0, unit_closed, "blend of the measurement into the MPC state, 0 (model) … 1 (measured)")
-    # the swing sole's vertical profile (the thesis leaves it open for the MJX plant): the bump h·64τ³(1−τ)³ with
-    # zero touchdown speed (0), or the bump plus swing.landing_term, which lands at this downward speed at the
-    # planned touchdown; the bump creeps within 0.03 mm of the floor over its last 10 ms, so a small downward error
-    # of the sole touched down early with an impact (docs/mjx_models.md#swing-landing)
-    swing_landing_speed: float = traced_param(0.0, _landing_speed,
-                                              "downward speed [m/s] of the swing sole at the planned touchdown; 0: the "
-                                              "bump profile, zero speed (swing.swing_height)")
+    # around touchdown (docs/mjx_models.md#swing-landing): the swing sole's height h·64τ³(1−τ)³ creeps within 0.03 mm
+    # of the floor over its last 10 ms, so a few hundredths of a millimetre of error in the landing sole's lowest
+    # corner decide whether it is loaded 5–10 ms before the planned touchdown (in single support, against the ideal
+    # ZMP) or after it. feedback_hold holds the feedback's correction out of the MPC state for the MPC steps within
+    # this long of a planned touchdown (its blend gain is 0 there); swing_landing_delay moves the sole's vertical
+    # landing this long into the double support (the plane's motion still ends at the planned touchdown)
+    feedback_hold: float = traced_param(0.0, _hold,
+                                        "with mjx.feedback: no correction at MPC steps t_k with |t_k − planned touchdown| "
+                                        "< this [s]; 0: every step")
+    swing_landing_delay: float = traced_param(0.0, _delay,
+                                              "the swing sole's vertical profile lands this long [s] after the planned "
+                                              "touchdown (swing.swing_height); 0: at it")
     reference_lead: float = traced_param(0.0, nonnegative,
                                     "the joint targets are the IK of the references this far ahead [s]; kv/kp cancels "
                                     "the position servos' ramp lag")
@@ -178,9 +185,9 @@ def validate(cfg: Config, opts: Mjx) -> None:
         raise ConfigError("disturbance.seen = 'midrange' with robust.compensation = 'known': the MJX rollout has no "
                           "disturbance range to take the mid-range of; use 'true', 'affine' (gain 0, bias w_m: a fixed "
                           "assumed value) or 'none'")
-    if cfg.terrain.enabled and np.any(np.asarray(opts.swing_landing_speed) != 0):
+    if cfg.terrain.enabled and np.any(np.asarray(opts.swing_landing_delay) != 0):
         # on a world of stairs the swing follows the planner's polynomial (swing.terrain_swing_pose), the path R3 checked
-        raise ConfigError(f"mjx.swing_landing_speed = {np.asarray(opts.swing_landing_speed).tolist()}: with "
+        raise ConfigError(f"mjx.swing_landing_delay = {np.asarray(opts.swing_landing_delay).tolist()}: with "
                           "terrain.enabled = true the swing follows the planner's checked path; use 0")
     if cfg.two_mass.enabled and (opts.feedback != "none" or cfg.robust.compensation == "observer"):
         # the measured CoM and CoP are the whole body's, not the primary mass's state that the two-mass MPC runs on

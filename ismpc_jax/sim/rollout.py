@@ -44,7 +44,7 @@ from ismpc_jax.sim import controller, dynamics, feedforward, measure, mjcf, mode
 from ismpc_jax.sim.model import LegGeometry, SensorLayout
 from ismpc_jax.sim.options import Mjx, substeps, validate
 
-__all__ = ["FELL", "MPC_FAILED", "IK_UNREACHABLE", "TORQUE_SATURATED", "STATUS_BITS", "Robot", "robot", "scene_robot", "robot_for", "from_mj_model", "instance_model", "disturbance_force", "Stats", "Summary", "Record",
+__all__ = ["held_feedback", "FELL", "MPC_FAILED", "IK_UNREACHABLE", "TORQUE_SATURATED", "STATUS_BITS", "Robot", "robot", "scene_robot", "robot_for", "from_mj_model", "instance_model", "disturbance_force", "Stats", "Summary", "Record",
            "Rollout", "rollout", "simulate", "step_schedule", "push_time", "to_numpy", "terrain_reference"]
 
 
@@ -297,6 +297,7 @@ class _Carry:
     fall_time: Array
     stats: Stats
     kick: Array | None = None  # (2, 5) see Rollout.kick
+    touchdown: Array | None = None  # () the last MPC step's planned touchdown (its ds_start) [s]; +inf before the first swing
 
 
 def _measured_lip(rb: Robot, m: mjx.Model, data: mjx.Data, fallback: Array, own: Array | None = None) -> Array:
@@ -321,6 +322,12 @@ INTEGRATORS = {"euler": mjx.IntegratorType.EULER, "implicitfast": mjx.Integrator
 INITIAL_DEPTH = 1e-4  # [m], below the static contact penetration of both robots (about 0.2 mm)
 
 _FEEDBACK_COLUMNS = {"none": (0.0, 0.0, 0.0), "com": (1.0, 1.0, 0.0), "com_zmp": (1.0, 1.0, 1.0)}
+
+
+def held_feedback(columns: Array, t: Array, touchdown: Array, hold: Array) -> Array:
+    """The feedback blend gains (3,) at the MPC step t [s]: ``columns``, or 0 within ``hold`` [s] of the planned
+    ``touchdown`` [s] (``mjx.feedback_hold``; +inf: no touchdown planned yet)."""
+    return jnp.where(jnp.abs(t - touchdown) < hold, jnp.zeros_like(columns), columns)
 
 
 def terrain_reference(cfg: Config, gait: footsteps.GaitState, com_offset) -> controller.TerrainTick:
@@ -409,7 +416,7 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
 
     tick0 = controller.Tick(jnp.zeros((), dtype), state0.lip, jnp.zeros(state0.lip.shape[0], dtype), jnp.asarray(False), gait0,
                             gait0.first_foot, jnp.asarray(jnp.inf, dtype), jnp.asarray(jnp.inf, dtype), eta, height,
-                            cfg.gait.step_height, terrain_tick(gait0), landing_speed=opts.swing_landing_speed)
+                            cfg.gait.step_height, terrain_tick(gait0), landing_delay=opts.swing_landing_delay)
     if cfg.two_mass.enabled:  # the whole-body CoM (3.28) from the start (docs/mjx_models.md#two-mass)
         inf = jnp.asarray(jnp.inf, dtype)
         tick0 = replace(tick0, body=two_mass_scheme.body_tick(cfg, gait0, gait0.first_foot, inf, inf))
@@ -448,8 +455,12 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
         # at t_0 nothing has been measured yet (the robot stands at the MPC's initial state)
         planar = c.mpc.lip[:2]  # x, y: what is measured (a 3-D LIP's z row is not)
         measured = jnp.where(k == 0, planar, _measured_lip(rb, m, c.data, planar, own))
+        # mjx.feedback_hold: no correction near a planned touchdown (the last step's plan's; the same support's, since
+        # every single support outlasts the hold), where a correction's transient reaches the landing sole
+        # (docs/mjx_models.md#swing-landing)
+        gain = held_feedback(columns, t_k, c.touchdown, opts.feedback_hold)
         # x and y rows (a 3-D LIP's z row has no measurement: it runs on its own model)
-        state = replace(c.mpc, lip=c.mpc.lip.at[:2].add(columns * (measured - c.mpc.lip[:2])))
+        state = replace(c.mpc, lip=c.mpc.lip.at[:2].add(gain * (measured - c.mpc.lip[:2])))
         # "known": the true w of the force and the gravity slope; "observer": mpc_step's observer supplies ŵ
         w_known = known_disturbance(t_k) if compensation == "known" else None
         # a fallen instance skips its QP (the batch does not wait on it) and keeps its MPC state
@@ -460,14 +471,14 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
                       failed=jnp.where(c.fallen, state.failed, nxt.failed),
                       failed_step=jnp.where(c.fallen, state.failed_step, nxt.failed_step))
         tk = controller.tick(state, out, plan, eta, height, cfg.gait.step_height, terrain_tick(state.gait),
-                             landing_speed=opts.swing_landing_speed)
+                             landing_delay=opts.swing_landing_delay)
         kicked = c.kick
         if kick is not None:
             # (7.9): the region moves with the w the MPC compensates (as the sweep's closed_loop task draws it)
             w_comp = out.compensation if compensation != "none" else None
             lo, hi, _ = feasibility.region_at(cfg, eta, state.time, state.lip[:, 2], plan, w_comp)
             # not told: the told MPC's state is model + Δv + g (measured − model − Δv) = this state + (1 − g) Δv
-            told = state.lip if kick_known else state.lip.at[:2, 1].add((1 - columns[1]) * dv)
+            told = state.lip if kick_known else state.lip.at[:2, 1].add((1 - gain[1]) * dv)
             kicked = jnp.where(hit, jnp.concatenate([told, lo[:, None], hi[:, None]], axis=1), c.kick)
         if cfg.two_mass.enabled:
             tk = replace(tk, body=two_mass_scheme.body_tick(cfg, state.gait, out.next_footstep, plan.ds_start[0],
@@ -564,11 +575,13 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
                 mpc_status=out.status, mpc_failed=nxt.failed, compensation=out.compensation, mpc_state=state.lip,
                 measured_state=measured, **first,
             )
-        nc = _Carry(nxt, data, pelvis, fallen, fall_time, stats, kicked)
+        touchdown = jnp.where(state.gait.support_side == 0, jnp.inf, plan.ds_start[0]).astype(dtype)
+        nc = _Carry(nxt, data, pelvis, fallen, fall_time, stats, kicked, touchdown)
         return nc, record
 
     carry0 = _Carry(state0, data0, posture0.pelvis_position, jnp.asarray(False), jnp.asarray(-1.0, dtype),
-                    Stats.zeros(dtype, m.nu), None if kick is None else jnp.zeros((2, 5), dtype))
+                    Stats.zeros(dtype, m.nu), None if kick is None else jnp.zeros((2, 5), dtype),
+                    jnp.asarray(jnp.inf, dtype))
     final, record = jax.lax.scan(period_step, carry0, jnp.arange(K))
     s = final.stats
     ss_n, ds_n = jnp.maximum(s.ss[0], 1.0), jnp.maximum(s.ds[0], 1.0)
