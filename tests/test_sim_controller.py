@@ -220,3 +220,38 @@ def test_the_commanded_motion_moves_the_com_with_the_lip_reference(mid_swing):
     acceleration = np.asarray(force) / mj.body_mass.sum() + mj.opt.gravity
     expected = float(k.eta) ** 2 * np.asarray(state[:, 0] - state[:, 2])  # (4.5) of the LIP reference
     np.testing.assert_allclose(acceleration, np.r_[expected, 0.0], atol=2e-3 * np.abs(expected).max())
+
+
+def test_the_swing_leg_correction_places_the_swing_sole_from_the_measured_pelvis(mid_swing):
+    _, _, t, k = mid_swing
+    rb = rollout.robot("nao")
+    floor = controller.flat_floor()
+    ref = controller.references(k, jnp.asarray(t), floor)
+    posture = controller.joint_targets(rb.geometry, ref, floor, None, 8)
+    # a pelvis tilted by a few tenths of a milliradian and moved by a tenth of a millimetre (what the servos leave)
+    rot = posture.pelvis_rotation @ ik.rotation_from_euler(2e-4, 3e-4, -4e-4)
+    pos = posture.pelvis_position + jnp.array([1e-4, -5e-5, -8e-5])
+    np.testing.assert_allclose(ik.quaternion_to_rotation(ik.rotation_to_quaternion(rot)), rot, atol=1e-12)
+    correction = jax.jit(controller.swing_leg_correction, static_argnums=0)(
+        rb.geometry, ref, floor, posture.pelvis_position, posture.pelvis_rotation, pos, rot)
+    joints = posture.joints + correction
+    assert np.all(np.asarray(correction[:6]) == 0.0) and np.abs(np.asarray(correction[6:])).max() > 1e-4  # left supports
+    swing, sole_rot = ik.leg_fk(rb.geometry, "right", pos, rot, joints[6:])
+    np.testing.assert_allclose(swing, ref.soles[1], atol=1e-9)  # where the references put it, in the world
+    np.testing.assert_allclose(sole_rot, ik.rotation_z(ref.sole_yaws[1]), atol=1e-9)
+    uncorrected, _ = ik.leg_fk(rb.geometry, "right", pos, rot, posture.joints[6:])
+    assert np.abs(np.asarray(uncorrected - ref.soles[1])).max() > 1e-4
+    # no error, no correction
+    zero = controller.swing_leg_correction(rb.geometry, ref, floor, posture.pelvis_position, posture.pelvis_rotation,
+                                           posture.pelvis_position, posture.pelvis_rotation)
+    np.testing.assert_allclose(zero, 0.0, atol=1e-12)
+
+
+def test_the_swing_weight_fades_in_after_lift_off_and_out_over_the_double_support(mid_swing):
+    _, _, t, k = mid_swing
+    floor = controller.flat_floor()
+    start, ds_start, ds_end = float(k.gait.step_start), float(k.ds_start), float(k.ds_end)
+    ss = ds_start - start
+    times = [start, start + 0.1 * ss, t, ds_start, ds_start + 0.5 * (ds_end - ds_start)]
+    w = [float(controller.swing_weight(k, jnp.asarray(s), controller.references(k, jnp.asarray(s), floor))) for s in times]
+    assert w[0] == 0.0 and w[1] == pytest.approx(0.5) and w[2] == 1.0 and w[3] == 1.0 and w[4] == pytest.approx(0.5)

@@ -30,12 +30,13 @@ from ismpc_jax.footsteps import GaitState, Plan
 from ismpc_jax.ismpc import MpcState, StepOutput
 from ismpc_jax.schemes import two_mass as two_mass_scheme
 from ismpc_jax.sim import ik
+from ismpc_jax.sim.mjcf import SIDES
 from ismpc_jax.sim.model import LegGeometry
-from ismpc_jax.swing import swing_pose, terrain_swing_pose
+from ismpc_jax.swing import quintic, swing_pose, terrain_swing_pose
 from ismpc_jax.timeline import wrap_angle
 
 __all__ = ["Floor", "flat_floor", "tilted_floor", "TerrainTick", "Tick", "References", "tick", "references", "joint_targets",
-           "commanded_motion"]
+           "commanded_motion", "swing_weight", "swing_leg_correction"]
 
 
 @pytree_dataclass
@@ -248,3 +249,35 @@ def commanded_motion(geometry: LegGeometry, k: Tick, t: Array, floor: Floor, pel
     arms = jnp.asarray(geometry.arm_posture, x.dtype)
     spin = lambda y: jnp.concatenate([y[:3], jnp.zeros(2, y.dtype), y[3:], jnp.zeros_like(arms)])  # noqa: E731
     return jnp.concatenate([x[:3], quaternion, x[4:], arms]), spin(v), spin(a)
+
+
+LIFT_OFF_FADE = 0.2  # fraction of the single support over which swing_weight fades in from lift-off
+
+
+def swing_weight(k: Tick, t: Array, ref: References) -> Array:
+    """Weight in [0, 1] of the swing leg's base correction at t: the quintic from 0 at lift-off to 1 after
+    ``LIFT_OFF_FADE`` of the single support (the sole leaves the floor without a step in its targets), 1 − the
+    double support's transfer once it has landed (it fades out as the sole takes the load), 0 while both feet rest."""
+    phase = (t - k.gait.step_start) / jnp.maximum(k.ds_start - k.gait.step_start, 1e-9)
+    lift, _ = quintic(phase / LIFT_OFF_FADE)
+    weight = jnp.where(ref.double_support, 1.0 - ref.transfer, lift)
+    return jnp.where(ref.support_side == 0, 0.0, weight)
+
+
+def swing_leg_correction(geometry: LegGeometry, ref: References, floor: Floor, pelvis_position: Array,
+                         pelvis_rotation: Array, measured_position: Array, measured_rotation: Array) -> Array:
+    """Joint target corrections (12,) (left leg, then right leg): the swing leg's IK of its sole target from the
+    measured pelvis pose minus that from the commanded one, the support leg's zero (docs/mjx_models.md#swing-landing).
+
+    The position servos track the swing leg's joints relative to the pelvis, so a tilt of the free-floating pelvis
+    that the stance leg's servos leave (a few tenths of a milliradian) tilts the swing sole by as much; placed from
+    the measured pelvis, the swing sole is where the references put it in the world.
+    """
+    rot = jax.vmap(lambda yaw: floor.rotation @ ik.rotation_z(yaw))(ref.sole_yaws)
+    legs = []
+    for i, side in enumerate(SIDES):
+        commanded, _ = ik.leg_ik(geometry, side, pelvis_position, pelvis_rotation, ref.soles[i], rot[i])
+        measured, _ = ik.leg_ik(geometry, side, measured_position, measured_rotation, ref.soles[i], rot[i])
+        swinging = jnp.where(i == 0, ref.support_side < 0, ref.support_side > 0)  # +1: the left supports
+        legs.append(jnp.where(swinging, measured - commanded, 0.0))
+    return jnp.concatenate(legs)

@@ -24,6 +24,7 @@ __all__ = [
     "rotation_z",
     "rotation_from_euler",
     "rotation_to_quaternion",
+    "quaternion_to_rotation",
     "leg_link_frames",
     "leg_fk",
     "leg_ik",
@@ -236,6 +237,16 @@ def whole_body_ik(
         rotation_z(yaw),
         iterations,
     )
+
+
+def quaternion_to_rotation(quaternion: ArrayLike) -> Array:
+    """Rotation matrix (3, 3) of a unit quaternion (w, x, y, z) (MuJoCo's order)."""
+    w, x, y, z = _check(quaternion, (4,), "quaternion")
+    return jnp.stack([
+        jnp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)]),
+        jnp.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)]),
+        jnp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]),
+    ])
 
 
 def rotation_to_quaternion(rot: ArrayLike) -> Array:

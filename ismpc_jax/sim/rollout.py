@@ -40,7 +40,7 @@ from ismpc_jax import config, feasibility, footsteps, ismpc, lip
 from ismpc_jax._pytree import pytree_dataclass, replace, static_field
 from ismpc_jax.config import Config
 from ismpc_jax.schemes import two_mass as two_mass_scheme
-from ismpc_jax.sim import controller, dynamics, feedforward, measure, mjcf, model, variations, zmp
+from ismpc_jax.sim import controller, dynamics, feedforward, ik, measure, mjcf, model, variations, zmp
 from ismpc_jax.sim.model import LegGeometry, SensorLayout
 from ismpc_jax.sim.options import Mjx, substeps, validate
 
@@ -487,10 +487,15 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
         def substep(s, i):
             data, pelvis, fallen, fall_time, stats = s
             t = t_k + i.astype(dtype) * dt
-            posture = controller.joint_targets(geometry, controller.references(tk, t + opts.reference_lead, floor), floor,
-                                               pelvis, opts.ik_iterations)
+            lead = controller.references(tk, t + opts.reference_lead, floor)
+            posture = controller.joint_targets(geometry, lead, floor, pelvis, opts.ik_iterations)
             ref = controller.references(tk, t, floor)
             ctrl = posture.qpos[7:]  # the legs' IK and the held arms
+            # mjx.swing_base_feedback: the swing leg's targets from the measured pelvis pose (the state at the step's
+            # start), faded in after lift-off and out over the double support (docs/mjx_models.md#swing-landing)
+            base = opts.swing_base_feedback * controller.swing_weight(tk, t, ref) * controller.swing_leg_correction(
+                geometry, lead, floor, posture.pelvis_position, posture.pelvis_rotation, data.qpos[:3],
+                ik.quaternion_to_rotation(data.qpos[3:7]))
             ideal = jnp.zeros(3, dtype)
             if opts.ideal_zmp or feedforward_on:
                 motion = controller.commanded_motion(geometry, tk, t, floor, posture.pelvis_position, opts.ik_iterations)
@@ -500,6 +505,7 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
                                                    ids.soles, floor.rotation[:, 2], ref.support_side,
                                                    ref.double_support, ref.transfer)
                 ctrl = feedforward.servo_targets(motion[0][7:], motion[1][6:], tau, kp, kv)
+            ctrl = ctrl.at[:12].add(base.astype(ctrl.dtype))
             if opts.ideal_zmp:
                 ideal = dynamics.ideal_zmp(m_bare, data if buffers is None else buffers, *motion, floor.rotation[:, 2],
                                            ref.plane)
