@@ -1,18 +1,18 @@
 """Where the MJX walks' touchdown spike comes from, and what the touchdown options do (issue 12): one robot, open
-loop and feedback "com", one vmapped batch over ``mjx.feedback_hold``, ``mjx.swing_landing_delay`` and
-``mjx.swing_base_feedback`` values.
+loop and feedback "com", one vmapped batch over the touchdown options ``mjx.feedback_hold``, ``mjx.swing_landing_delay``,
+``mjx.swing_attitude_feedback`` and ``mjx.swing_position_feedback``.
 
-Runs configs/mjx_<robot>_walk.toml with ``mjx.feedback = "com"``, one instance per ``--case MODE,HOLD,DELAY,BASE``:
+Runs configs/mjx_<robot>_walk.toml with ``mjx.feedback = "com"``, one instance per ``--case MODE,HOLD,DELAY,ATT,POS``:
 MODE ``ol`` (feedback gain 0: open loop) or ``fb`` (the config's gain, 0.1, docs/deviations.md#mjx-feedback-filter),
-HOLD ``mjx.feedback_hold`` [s], DELAY ``mjx.swing_landing_delay`` [s] and BASE ``mjx.swing_base_feedback``
-(docs/mjx_models.md#swing-landing); ``-`` (or a missing BASE) keeps the config's value. Per planned touchdown (the double support's start ds_start, rollout.step_schedule) it reads the per-MPC-step record: when the
+HOLD ``mjx.feedback_hold`` [s], DELAY ``mjx.swing_landing_delay`` [s], ATT ``mjx.swing_attitude_feedback`` and POS
+``mjx.swing_position_feedback`` (docs/mjx_models.md#swing-landing); ``-`` or a missing field keeps the config's value. Per planned touchdown (the double support's start ds_start, rollout.step_schedule) it reads the per-MPC-step record: when the
 landing sole is first loaded (> mjx.min_foot_force) against the plan, its largest force in the 10 ms after that
 (the impact), the landing sole's measured height minus the commanded one and the stance sole's height at the last
 samples before touchdown, and the largest sampled tracking error (measured CoP − ideal ZMP) around it. Writes
 touchdown_<robot>.json and touchdown_<robot>.md; issue 12's targets per instance (mjx_walks_10s.targets). Exits 1
 when a target is missed.
 
-    python experiments/mjx_touchdown.py --robot hrp4 --duration 1.3 --case ol,0,0,0 --case fb,0,0,1
+    python experiments/mjx_touchdown.py --robot hrp4 --duration 1.3 --case ol,0,0,0,0 --case fb,0,0,1,0
 """
 
 from __future__ import annotations
@@ -80,8 +80,8 @@ def main(argv=None) -> int:
     p.add_argument("--robot", choices=tuple(walks.CONFIGS), default="hrp4")
     p.add_argument("--duration", type=float, default=2.0, help="simulated time [s]")
     p.add_argument("--case", action="append", default=None,
-                   help="MODE,HOLD,DELAY[,BASE]: ol|fb, mjx.feedback_hold [s], mjx.swing_landing_delay [s], "
-                        "mjx.swing_base_feedback; - keeps the config's (repeat)")
+                   help="MODE,HOLD,DELAY,ATT,POS: ol|fb, mjx.feedback_hold [s], mjx.swing_landing_delay [s], "
+                        "mjx.swing_attitude_feedback, mjx.swing_position_feedback; - keeps the config's (repeat)")
     p.add_argument("--dtype", choices=("float32", "float64"), default="float32")
     p.add_argument("--out", type=Path, default=ROOT / "results")
     args = p.parse_args(argv)
@@ -99,16 +99,14 @@ def main(argv=None) -> int:
     gain = float(opts.feedback_gain)
     cfg, opts = options.override(cfg, opts, {"simulation.duration": args.duration, "mjx.feedback": "com"})
     cases = []
-    for text in args.case or ["ol,-,-,-", "fb,-,-,-"]:
-        mode, hold, delay, base = (text.split(",") + ["-"])[:4]
+    fields = ("feedback_hold", "swing_landing_delay", "swing_attitude_feedback", "swing_position_feedback")
+    for text in args.case or ["ol", "fb"]:
+        mode, *values = (text.split(",") + ["-"] * 4)[:5]
         if mode not in ("ol", "fb"):
             p.error(f"--case {text!r}: MODE must be ol or fb")
-        hold = float(opts.feedback_hold) if hold == "-" else float(hold)
-        delay = float(opts.swing_landing_delay) if delay == "-" else float(delay)
-        base = float(opts.swing_base_feedback) if base == "-" else float(base)
-        cases.append((walks.MODES[mode == "fb"], 0.0 if mode == "ol" else gain, hold, delay, base))
-    batch = options.stack([options.from_dict({"feedback_gain": g, "feedback_hold": h, "swing_landing_delay": d,
-                                              "swing_base_feedback": b}, base=opts) for _, g, h, d, b in cases])
+        values = {n: float(getattr(opts, n)) if v == "-" else float(v) for n, v in zip(fields, values)}
+        cases.append((walks.MODES[mode == "fb"], 0.0 if mode == "ol" else gain, values))
+    batch = options.stack([options.from_dict({"feedback_gain": g, **v}, base=opts) for _, g, v in cases])
     mj = model.load_mj_model(robot)
     names = [mujoco.mj_id2name(mj, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(mj.nu)]
     limits = [float(abs(mj.actuator_forcerange[i, 1])) if mj.actuator_forcelimited[i] else float("inf") for i in range(mj.nu)]
@@ -127,15 +125,16 @@ def main(argv=None) -> int:
              f"weight {weight:.1f} N; step height {float(cfg.gait.step_height):g} m; touchdown = the planned double "
              f"support's start; records sampled every {float(cfg.mpc.period) * 1e3:g} ms", ""]
     records, missed = [], []
-    for i, (mode, g, hold, delay, base) in enumerate(cases):
+    for i, (mode, g, values) in enumerate(cases):
+        delay = values["swing_landing_delay"]
         s = {k: np.asarray(val[i]).tolist() for k, val in flat.items() if not k.startswith("record_")}
         rows = touchdowns(flat, i, schedule, float(cfg.mpc.period), float(cfg.gait.step_height), delay, weight,
                           float(opts.min_foot_force))
         tq = np.asarray(s["torque_max"])
         top = int(np.argmax(tq / np.asarray(limits)))
-        records.append(dict(mode=mode, feedback_gain=g, feedback_hold=hold, swing_landing_delay=delay,
-                            swing_base_feedback=base, summary=s, touchdowns=rows))
-        lines += [f"## {mode}, feedback_hold {hold:g} s, swing_landing_delay {delay * 1e3:g} ms, swing_base_feedback {base:g}", "",
+        records.append(dict(mode=mode, feedback_gain=g, **values, summary=s, touchdowns=rows))
+        label_case = ", ".join(f"{n} {v:g}" for n, v in values.items())
+        lines += [f"## {mode}: {label_case}", "",
                   "| touchdown (planned) | first load vs plan | impact (10 ms) | landing sole − commanded, last samples | "
                   "stance sole z | tracking max near it |", "|---|---|---|---|---|---|"]
         for r in rows:
@@ -150,7 +149,7 @@ def main(argv=None) -> int:
         for name, measured, met in walks.targets(robot, s):
             lines.append(f"| {name} | {measured}, **{'MET' if met else 'MISSED'}** |")
             if not met:
-                missed.append(f"{mode} hold {hold:g} delay {delay:g} base {base:g}: {name} ({measured})")
+                missed.append(f"{mode} ({label_case}): {name} ({measured})")
         lines += [f"| largest torque / limit | {names[top]} {tq[top]:.2f} / {limits[top]:g} N m |", ""]
         print("\n".join(lines[-(len(rows) + 14):]), flush=True)
     record = dict(robot=robot, config=walks.CONFIGS[robot], duration_s=args.duration, dtype=args.dtype, weight_N=weight,

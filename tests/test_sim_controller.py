@@ -232,6 +232,12 @@ def test_the_swing_leg_correction_places_the_swing_sole_from_the_measured_pelvis
     rot = posture.pelvis_rotation @ ik.rotation_from_euler(2e-4, 3e-4, -4e-4)
     pos = posture.pelvis_position + jnp.array([1e-4, -5e-5, -8e-5])
     np.testing.assert_allclose(ik.quaternion_to_rotation(ik.rotation_to_quaternion(rot)), rot, atol=1e-12)
+    # the blend of the commanded and the measured pose: the commanded at gains 0, the measured at 1, attitude apart
+    for gains, expect in (((0.0, 0.0), (posture.pelvis_position, posture.pelvis_rotation)), ((1.0, 1.0), (pos, rot)),
+                          ((1.0, 0.0), (posture.pelvis_position, rot))):
+        blended = controller.blended_pelvis(posture.pelvis_position, posture.pelvis_rotation, pos, rot, *gains)
+        np.testing.assert_allclose(blended[0], expect[0], atol=1e-12)
+        np.testing.assert_allclose(blended[1], expect[1], atol=1e-12)
     correction = jax.jit(controller.swing_leg_correction, static_argnums=0)(
         rb.geometry, ref, floor, posture.pelvis_position, posture.pelvis_rotation, pos, rot)
     joints = posture.joints + correction

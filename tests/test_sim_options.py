@@ -61,7 +61,7 @@ def test_the_mjx_table_is_parsed_here_and_the_rest_by_config(tmp_path):
     ("force_constant = [1.0]", "exactly 2 entries"),
     ("swing_landing_delay = 0.08", r"mjx.swing_landing_delay = 0.08: must be in \[0, 0.05\] s"),
     ("feedback_hold = -0.01", r"mjx.feedback_hold = -0.01: must be in \[0, 0.2\] s"),
-    ("swing_base_feedback = 1.5", r"mjx.swing_base_feedback = 1.5: must be in \[0, 1\]"),
+    ("swing_attitude_feedback = 1.5", r"mjx.swing_attitude_feedback = 1.5: must be in \[0, 1\]"),
 ])
 def test_bad_mjx_values_name_the_field_and_the_rule(table, match):
     with pytest.raises(ConfigError, match=match):
@@ -97,8 +97,9 @@ def test_the_swing_landing_options_are_refused_on_a_world_of_stairs():
     cfg, opts = options.load(Path("configs") / "mjx_hrp4_stairs.toml")
     with pytest.raises(ConfigError, match="mjx.swing_landing_delay = 0.01: with terrain.enabled"):
         options.override(cfg, opts, {"mjx.swing_landing_delay": 0.01})
-    with pytest.raises(ConfigError, match="mjx.swing_base_feedback = 1.0: with terrain.enabled"):
-        options.override(cfg, opts, {"mjx.swing_base_feedback": 1.0})
+    for name in ("swing_attitude_feedback", "swing_position_feedback"):
+        with pytest.raises(ConfigError, match=f"mjx.{name} = 1.0: with terrain.enabled"):
+            options.override(cfg, opts, {f"mjx.{name}": 1.0})
 
 
 def test_the_feedback_hold_zeroes_the_blend_near_a_planned_touchdown_only():

@@ -36,7 +36,7 @@ from ismpc_jax.swing import quintic, swing_pose, terrain_swing_pose
 from ismpc_jax.timeline import wrap_angle
 
 __all__ = ["Floor", "flat_floor", "tilted_floor", "TerrainTick", "Tick", "References", "tick", "references", "joint_targets",
-           "commanded_motion", "swing_weight", "swing_leg_correction"]
+           "commanded_motion", "swing_weight", "blended_pelvis", "swing_leg_correction"]
 
 
 @pytree_dataclass
@@ -262,6 +262,19 @@ def swing_weight(k: Tick, t: Array, ref: References) -> Array:
     lift, _ = quintic(phase / LIFT_OFF_FADE)
     weight = jnp.where(ref.double_support, 1.0 - ref.transfer, lift)
     return jnp.where(ref.support_side == 0, 0.0, weight)
+
+
+def blended_pelvis(pelvis_position: Array, pelvis_rotation: Array, measured_position: Array, measured_rotation: Array,
+                   attitude_gain: Array, position_gain: Array) -> tuple[Array, Array]:
+    """The pelvis pose (position (3,), rotation (3, 3)) moved from the commanded one by ``position_gain`` of the
+    measured position's error and ``attitude_gain`` of the measured rotation's (a normalized quaternion blend: exact at
+    gains 0 and 1, the small angles between them)."""
+    error = ik.rotation_to_quaternion(pelvis_rotation.T @ measured_rotation)
+    error = jnp.where(error[0] < 0, -error, error)
+    identity = jnp.zeros_like(error).at[0].set(1.0)
+    blend = identity + attitude_gain * (error - identity)
+    rotation = pelvis_rotation @ ik.quaternion_to_rotation(blend / jnp.linalg.norm(blend))
+    return pelvis_position + position_gain * (measured_position - pelvis_position), rotation
 
 
 def swing_leg_correction(geometry: LegGeometry, ref: References, floor: Floor, pelvis_position: Array,

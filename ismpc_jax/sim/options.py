@@ -119,16 +119,20 @@ class Mjx(Section):
     # of the floor over its last 10 ms, so a few hundredths of a millimetre of error in the landing sole's lowest
     # corner decide whether it is loaded 5–10 ms before the planned touchdown (in single support, against the ideal
     # ZMP) or after it, and that error is the free-floating pelvis's tilt, which the swing leg's servos carry to the
-    # sole. swing_base_feedback places the swing sole from the measured pelvis pose; feedback_hold holds the feedback's correction out of the MPC state for the MPC steps within
+    # sole. swing_attitude_feedback / swing_position_feedback place the swing sole from the measured pelvis
+    # rotation / position; feedback_hold holds the feedback's correction out of the MPC state for the MPC steps within
     # this long of a planned touchdown (its blend gain is 0 there); swing_landing_delay moves the sole's vertical
     # landing this long into the double support (the plane's motion still ends at the planned touchdown)
     feedback_hold: float = traced_param(0.0, _hold,
                                         "with mjx.feedback: no correction at MPC steps t_k with |t_k − planned touchdown| "
                                         "< this [s]; 0: every step")
-    swing_base_feedback: float = traced_param(0.0, unit_closed,
-                                              "fraction of the measured pelvis pose error the swing leg's joint targets "
-                                              "correct (its sole placed from the measured pelvis; controller."
-                                              "swing_leg_correction); 0: none")
+    swing_attitude_feedback: float = traced_param(0.0, unit_closed,
+                                                  "fraction of the measured pelvis rotation's error (an IMU's attitude) "
+                                                  "the swing leg's joint targets correct (controller.swing_leg_correction); "
+                                                  "0: none")
+    swing_position_feedback: float = traced_param(0.0, unit_closed,
+                                                  "fraction of the measured pelvis position's error the swing leg's joint "
+                                                  "targets correct; 0: none")
     swing_landing_delay: float = traced_param(0.0, _delay,
                                               "the swing sole's vertical profile lands this long [s] after the planned "
                                               "touchdown (swing.swing_height); 0: at it")
@@ -190,7 +194,7 @@ def validate(cfg: Config, opts: Mjx) -> None:
         raise ConfigError("disturbance.seen = 'midrange' with robust.compensation = 'known': the MJX rollout has no "
                           "disturbance range to take the mid-range of; use 'true', 'affine' (gain 0, bias w_m: a fixed "
                           "assumed value) or 'none'")
-    for name in ("swing_landing_delay", "swing_base_feedback"):
+    for name in ("swing_landing_delay", "swing_attitude_feedback", "swing_position_feedback"):
         if cfg.terrain.enabled and np.any(np.asarray(getattr(opts, name)) != 0):
             # on a world of stairs the swing follows the planner's polynomial (swing.terrain_swing_pose), the path R3
             # checked, and the feet stand on the last footsteps at the end (no swing leg there)

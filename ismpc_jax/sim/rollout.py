@@ -491,11 +491,14 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
             posture = controller.joint_targets(geometry, lead, floor, pelvis, opts.ik_iterations)
             ref = controller.references(tk, t, floor)
             ctrl = posture.qpos[7:]  # the legs' IK and the held arms
-            # mjx.swing_base_feedback: the swing leg's targets from the measured pelvis pose (the state at the step's
-            # start), faded in after lift-off and out over the double support (docs/mjx_models.md#swing-landing)
-            base = opts.swing_base_feedback * controller.swing_weight(tk, t, ref) * controller.swing_leg_correction(
-                geometry, lead, floor, posture.pelvis_position, posture.pelvis_rotation, data.qpos[:3],
-                ik.quaternion_to_rotation(data.qpos[3:7]))
+            # mjx.swing_attitude_feedback, swing_position_feedback: the swing leg's targets from the measured pelvis
+            # rotation and position (the state at the step's start), faded in after lift-off and out over the double
+            # support (docs/mjx_models.md#swing-landing)
+            placed = controller.blended_pelvis(posture.pelvis_position, posture.pelvis_rotation, data.qpos[:3],
+                                               ik.quaternion_to_rotation(data.qpos[3:7]), opts.swing_attitude_feedback,
+                                               opts.swing_position_feedback)
+            base = controller.swing_weight(tk, t, ref) * controller.swing_leg_correction(
+                geometry, lead, floor, posture.pelvis_position, posture.pelvis_rotation, *placed)
             ideal = jnp.zeros(3, dtype)
             if opts.ideal_zmp or feedforward_on:
                 motion = controller.commanded_motion(geometry, tk, t, floor, posture.pelvis_position, opts.ik_iterations)
