@@ -1,18 +1,19 @@
 """Where the MJX walks' touchdown spike comes from, and what the touchdown options do (issue 12): one robot, open
-loop and feedback "com", one vmapped batch over the touchdown options ``mjx.feedback_hold``, ``mjx.swing_landing_delay``,
-``mjx.swing_attitude_feedback`` and ``mjx.swing_position_feedback``.
+loop and feedback "com", one vmapped batch over the touchdown options ``mjx.feedback_hold``,
+``mjx.swing_landing_delay``, ``mjx.swing_attitude_feedback`` and ``mjx.swing_position_feedback``.
 
 Runs configs/mjx_<robot>_walk.toml with ``mjx.feedback = "com"``, one instance per ``--case MODE,HOLD,DELAY,ATT,POS``:
 MODE ``ol`` (feedback gain 0: open loop) or ``fb`` (the config's gain, 0.1, docs/deviations.md#mjx-feedback-filter),
 HOLD ``mjx.feedback_hold`` [s], DELAY ``mjx.swing_landing_delay`` [s], ATT ``mjx.swing_attitude_feedback`` and POS
-``mjx.swing_position_feedback`` (docs/mjx_models.md#swing-landing); ``-`` or a missing field keeps the config's value. Per planned touchdown (the double support's start ds_start, rollout.step_schedule) it reads the per-MPC-step record: when the
-landing sole is first loaded (> mjx.min_foot_force) against the plan, its largest force in the 10 ms after that
-(the impact), the landing sole's measured height minus the commanded one and the stance sole's height at the last
-samples before touchdown, and the largest sampled tracking error (measured CoP − ideal ZMP) around it. Writes
-touchdown_<robot>.json and touchdown_<robot>.md; issue 12's targets per instance (mjx_walks_10s.targets). Exits 1
-when a target is missed.
+``mjx.swing_position_feedback`` (docs/mjx_models.md#swing-landing); ``-`` or a missing field keeps the config's
+value. Per planned touchdown (the double support's start, rollout.step_schedule) it reads the per-MPC-step record:
+when the landing sole is first loaded (> mjx.min_foot_force) against the plan, its largest force in the 10 ms after
+that (the impact), the landing sole's measured height minus the commanded one and the stance sole's height at the
+last samples before touchdown, and the largest sampled tracking error (measured CoP − ideal ZMP) around it. Writes
+touchdown_<robot>.json, touchdown_<robot>.md and trace_<robot>.npz; issue 12's targets per instance
+(mjx_walks_10s.targets). Exits 1 when a target is missed.
 
-    python experiments/mjx_touchdown.py --robot hrp4 --duration 1.3 --case ol,0,0,0,0 --case fb,0,0,1,0
+    python experiments/mjx_touchdown.py --robot hrp4 --duration 2 --case ol,0,0,0,0 --case fb,0,0,0,0 --case fb,0,0,1,0.5
 """
 
 from __future__ import annotations

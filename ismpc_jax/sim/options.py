@@ -115,7 +115,7 @@ class Mjx(Section):
                                    "false: those summary entries read -1")
     # --- controller (traced)
     feedback_gain: float = traced_param(1.0, unit_closed, "blend of the measurement into the MPC state, 0 (model) … 1 (measured)")
-    # around touchdown (docs/mjx_models.md#swing-landing): the swing sole's height h·64τ³(1−τ)³ creeps within 0.03 mm
+    # around touchdown (docs/mjx_models.md#swing-landing): the swing sole's height h·64τ³(1−τ)³ creeps within 0.05 mm
     # of the floor over its last 10 ms, so a few hundredths of a millimetre of error in the landing sole's lowest
     # corner decide whether it is loaded 5–10 ms before the planned touchdown (in single support, against the ideal
     # ZMP) or after it, and that error is the free-floating pelvis's tilt, which the swing leg's servos carry to the
