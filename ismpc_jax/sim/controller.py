@@ -5,7 +5,8 @@ Between two MPC samples t_k and t_k + period the references are evaluated at any
 - the CoM p_c*(t) = (x_c(t), y_c(t), z̄_c) is the LIP (5.7) integrated exactly from the MPC's state at
   t_k with the applied ZMP velocity ẋ_z^k (step 3 of the algorithm in Sect. 5.5);
 - the swing foot follows ``swing.swing_pose`` from its origin to the next footstep (``out.next_footstep``,
-  so that automatic footstep placement moves it), the support foot stays;
+  so that automatic footstep placement moves it), landing ``Tick.landing_delay`` after the planned
+  touchdown (``mjx.swing_landing_delay``, docs/mjx_models.md#swing-landing); the support foot stays;
 - the torso is upright, with the mean yaw of the two feet.
 
 :func:`joint_targets` turns them into joint targets with the whole-body IK (closed-form legs plus a few
@@ -29,12 +30,13 @@ from ismpc_jax.footsteps import GaitState, Plan
 from ismpc_jax.ismpc import MpcState, StepOutput
 from ismpc_jax.schemes import two_mass as two_mass_scheme
 from ismpc_jax.sim import ik
+from ismpc_jax.sim.mjcf import SIDES
 from ismpc_jax.sim.model import LegGeometry
-from ismpc_jax.swing import swing_pose, terrain_swing_pose
+from ismpc_jax.swing import quintic, swing_pose, terrain_swing_pose
 from ismpc_jax.timeline import wrap_angle
 
 __all__ = ["Floor", "flat_floor", "tilted_floor", "TerrainTick", "Tick", "References", "tick", "references", "joint_targets",
-           "commanded_motion"]
+           "commanded_motion", "swing_weight", "blended_pelvis", "swing_leg_correction"]
 
 
 @pytree_dataclass
@@ -95,13 +97,14 @@ class Tick:
     # the two-mass scheme's secondary mass (schemes.two_mass.BodyTick): the CoM reference is then the whole-body
     # CoM (3.28) and the nominal ZMP the total ZMP (3.32); None: the LIP's
     body: object = None
+    landing_delay: Array = 0.0  # () the swing sole lands this long after ds_start [s] (swing.swing_height; mjx.swing_landing_delay)
 
 
 def tick(state: MpcState, out: StepOutput, plan: Plan, eta: Array, com_height: Array, step_height: Array,
-         terrain: TerrainTick | None = None) -> Tick:
+         terrain: TerrainTick | None = None, landing_delay: Array = 0.0) -> Tick:
     """The :class:`Tick` of an MPC step from its input ``state`` and its outputs ``out``, ``plan``."""
     return Tick(out.time, state.lip, out.zmp_velocity, out.failed, state.gait, out.next_footstep, plan.ds_start[0], plan.ds_end[0],
-                eta, com_height, step_height, terrain)
+                eta, com_height, step_height, terrain, landing_delay=landing_delay)
 
 
 @pytree_dataclass
@@ -119,9 +122,10 @@ class References:
     plane: Array = 0.0  # () height [m] of the plane the ZMP is taken on: the stance sole's (sliding in double support)
 
 
-def _feet(gait: GaitState, target: Array, ds_start: Array, t: Array, height: Array) -> tuple[Array, Array, Array]:
+def _feet(gait: GaitState, target: Array, ds_start: Array, t: Array, height: Array,
+          landing_delay: Array) -> tuple[Array, Array, Array]:
     """(xy θ) of the left and right soles (2, 3), and the swing height above the floor, at t."""
-    swing, _ = swing_pose(gait.swing_origin, target, gait.step_start, ds_start, t, height)
+    swing, _ = swing_pose(gait.swing_origin, target, gait.step_start, ds_start, t, height, landing_delay)
     resting = gait.support_side == 0
     left_first = gait.first_side > 0
     # initial double support: the first support foot and the other initial foot, both resting
@@ -165,7 +169,7 @@ def references(k: Tick, t: Array, floor: Floor) -> References:
     double_after = t >= k.ds_start
     transfer = jnp.clip((t - k.ds_start) / jnp.maximum(k.ds_end - k.ds_start, 1e-9), 0.0, 1.0)
     if k.terrain is None:
-        feet, lifts, resting = _feet(k.gait, k.next_footstep, k.ds_start, t, k.step_height)
+        feet, lifts, resting = _feet(k.gait, k.next_footstep, k.ds_start, t, k.step_height, k.landing_delay)
         soles = jnp.concatenate([feet[:, :2], (floor.height(feet[:, :2]) + lifts)[:, None]], axis=1)
         com = jnp.concatenate([state[:, 0], (k.com_height + floor.height(state[:, 0]))[None]])
         yaws = feet[:, 2]
@@ -245,3 +249,48 @@ def commanded_motion(geometry: LegGeometry, k: Tick, t: Array, floor: Floor, pel
     arms = jnp.asarray(geometry.arm_posture, x.dtype)
     spin = lambda y: jnp.concatenate([y[:3], jnp.zeros(2, y.dtype), y[3:], jnp.zeros_like(arms)])  # noqa: E731
     return jnp.concatenate([x[:3], quaternion, x[4:], arms]), spin(v), spin(a)
+
+
+LIFT_OFF_FADE = 0.2  # fraction of the single support over which swing_weight fades in from lift-off
+
+
+def swing_weight(k: Tick, t: Array, ref: References) -> Array:
+    """Weight in [0, 1] of the swing leg's base correction at t: the quintic from 0 at lift-off to 1 after
+    ``LIFT_OFF_FADE`` of the single support (the sole leaves the floor without a step in its targets), 1 − the
+    double support's transfer once it has landed (it fades out as the sole takes the load), 0 while both feet rest."""
+    phase = (t - k.gait.step_start) / jnp.maximum(k.ds_start - k.gait.step_start, 1e-9)
+    lift, _ = quintic(phase / LIFT_OFF_FADE)
+    weight = jnp.where(ref.double_support, 1.0 - ref.transfer, lift)
+    return jnp.where(ref.support_side == 0, 0.0, weight)
+
+
+def blended_pelvis(pelvis_position: Array, pelvis_rotation: Array, measured_position: Array, measured_rotation: Array,
+                   attitude_gain: Array, position_gain: Array) -> tuple[Array, Array]:
+    """The pelvis pose (position (3,), rotation (3, 3)) moved from the commanded one by ``position_gain`` of the
+    measured position's error and ``attitude_gain`` of the measured rotation's (a normalized quaternion blend: exact at
+    gains 0 and 1, the small angles between them)."""
+    error = ik.rotation_to_quaternion(pelvis_rotation.T @ measured_rotation)
+    error = jnp.where(error[0] < 0, -error, error)
+    identity = jnp.zeros_like(error).at[0].set(1.0)
+    blend = identity + attitude_gain * (error - identity)
+    rotation = pelvis_rotation @ ik.quaternion_to_rotation(blend / jnp.linalg.norm(blend))
+    return pelvis_position + position_gain * (measured_position - pelvis_position), rotation
+
+
+def swing_leg_correction(geometry: LegGeometry, ref: References, floor: Floor, pelvis_position: Array,
+                         pelvis_rotation: Array, measured_position: Array, measured_rotation: Array) -> Array:
+    """Joint target corrections (12,) (left leg, then right leg): the swing leg's IK of its sole target from the
+    measured pelvis pose minus that from the commanded one, the support leg's zero (docs/mjx_models.md#swing-landing).
+
+    The position servos track the swing leg's joints relative to the pelvis, so a tilt of the free-floating pelvis
+    that the stance leg's servos leave (a few tenths of a milliradian) tilts the swing sole by as much; placed from
+    the measured pelvis, the swing sole is where the references put it in the world.
+    """
+    rot = jax.vmap(lambda yaw: floor.rotation @ ik.rotation_z(yaw))(ref.sole_yaws)
+    legs = []
+    for i, side in enumerate(SIDES):
+        commanded, _ = ik.leg_ik(geometry, side, pelvis_position, pelvis_rotation, ref.soles[i], rot[i])
+        measured, _ = ik.leg_ik(geometry, side, measured_position, measured_rotation, ref.soles[i], rot[i])
+        swinging = jnp.where(i == 0, ref.support_side < 0, ref.support_side > 0)  # +1: the left supports
+        legs.append(jnp.where(swinging, measured - commanded, 0.0))
+    return jnp.concatenate(legs)
