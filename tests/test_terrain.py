@@ -144,3 +144,11 @@ def test_map_is_a_pytree_batch_vmaps():
     np.testing.assert_allclose(np.asarray(h), [0.25, 0.10])
     leaves, treedef = jax.tree.flatten(maps[0])
     assert len(leaves) == 2  # heights and origin are traced; the resolution is static
+
+
+def test_sole_points_of_several_poses_are_each_poses_points_in_order():
+    """The checker samples every swing pose at once (pose-major): bitwise the per-pose grids, concatenated."""
+    poses = np.random.default_rng(4).normal(size=(5, 3))
+    each = np.concatenate([sole_points(p, 0.22, 0.12, 0.01) for p in poses])
+    assert np.array_equal(sole_points(poses, 0.22, 0.12, 0.01), each)
+    assert sole_points(poses[0], 0.22, 0.12, 0.01).shape == (each.shape[0] // 5, 2)

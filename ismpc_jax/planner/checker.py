@@ -29,14 +29,22 @@ def terrain_height(boxes: np.ndarray, xy: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(best), best, 0.0)
 
 
-def sole_points(pose: np.ndarray, length: float, width: float, spacing: float = 0.005) -> np.ndarray:
-    """Points (n, 2) [m] on a grid of the sole at planar pose (x, y, θ), edges included, shrunk by 0.1 mm."""
+def _sole_grid(length: float, width: float, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """Sole-frame coordinates (n,), (n,) [m] of the sampled grid, edges included, shrunk by 0.1 mm."""
     a, b = 0.5 * length - _SHRINK, 0.5 * width - _SHRINK
     u = np.linspace(-a, a, max(2, int(np.ceil(2 * a / spacing)) + 1))
     v = np.linspace(-b, b, max(2, int(np.ceil(2 * b / spacing)) + 1))
-    uu, vv = [g.ravel() for g in np.meshgrid(u, v, indexing="ij")]
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    return np.stack([pose[0] + c * uu - s * vv, pose[1] + s * uu + c * vv], axis=1)
+    return tuple(g.ravel() for g in np.meshgrid(u, v, indexing="ij"))
+
+
+def sole_points(pose: np.ndarray, length: float, width: float, spacing: float = 0.005) -> np.ndarray:
+    """Points (n, 2) [m] on a grid of the sole at planar pose (x, y, θ), edges included, shrunk by 0.1 mm;
+    poses (m, 3) give (m·n, 2), pose-major."""
+    pose = np.asarray(pose, float)
+    uu, vv = _sole_grid(length, width, spacing)
+    x, y, theta = (pose[..., i, None] for i in range(3))  # one pose per row: the grid broadcast over poses
+    c, s = np.cos(theta), np.sin(theta)
+    return np.stack([x + c * uu - s * vv, y + s * uu + c * vv], axis=-1).reshape(-1, 2)
 
 
 def check_plan(boxes, footsteps, apex, count: int, foot_length: float, foot_width: float, max_height_step: float,
@@ -64,7 +72,7 @@ def check_plan(boxes, footsteps, apex, count: int, foot_length: float, foot_widt
     s = np.linspace(0.0, 1.0, swing_samples)[1:-1]
     for j in range(2, count):
         traj = np.asarray(swing_trajectory(steps[j - 2], steps[j], apex[j], s))
-        pts = np.concatenate([sole_points(pose[[0, 1, 3]], foot_length, foot_width, 2 * spacing) for pose in traj])
+        pts = sole_points(traj[:, [0, 1, 3]], foot_length, foot_width, 2 * spacing)  # every sample at once
         top = terrain_height(boxes, pts).reshape(len(traj), -1).max(axis=1)
         bad = np.flatnonzero(top > traj[:, 2] + _TOL)
         if bad.size:
