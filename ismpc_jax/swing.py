@@ -28,8 +28,7 @@ def swing_height(t: Array, t0: Array, t1: Array, height: Array, delay: Array = 0
     into the double support, 64 h τ₁³(1−τ₁)³ ≈ 64 h (Δ/(t1 + Δ − t0))³ above the floor at t1, τ₁ = (t1 − t0)/(t1 + Δ − t0)
     (docs/mjx_models.md#swing-landing).
     """
-    span = t1 + delay - t0
-    duration = jnp.maximum(span, 1e-9)
+    duration = jnp.maximum(t1 + delay - t0, 1e-9)
     tau = jnp.clip((t - t0) / duration, 0.0, 1.0)
     z = height * 64 * tau**3 * (1 - tau) ** 3
     dz = height * 64 * 3 * tau**2 * (1 - tau) ** 2 * (1 - 2 * tau) / duration

@@ -261,3 +261,19 @@ def test_the_swing_weight_fades_in_after_lift_off_and_out_over_the_double_suppor
     times = [start, start + 0.1 * ss, t, ds_start, ds_start + 0.5 * (ds_end - ds_start)]
     w = [float(controller.swing_weight(k, jnp.asarray(s), controller.references(k, jnp.asarray(s), floor))) for s in times]
     assert w[0] == 0.0 and w[1] == pytest.approx(0.5) and w[2] == 1.0 and w[3] == 1.0 and w[4] == pytest.approx(0.5)
+
+
+def test_blended_pelvis_under_jit_and_vmap_over_the_gains():
+    """The blend is exact at gains 0 and 1 for every instance of a batch, and moves monotonically between them."""
+    rot = ik.rotation_from_euler(0.01, -0.02, 0.3)
+    measured = ik.rotation_from_euler(0.012, -0.015, 0.31)
+    pos, mpos = jnp.array([0.0, 0.0, 0.3]), jnp.array([0.002, -0.001, 0.298])
+    gains = jnp.array([0.0, 0.25, 0.5, 1.0])
+    blend = jax.jit(jax.vmap(lambda g: controller.blended_pelvis(pos, rot, mpos, measured, g, g)))
+    p, r = (np.asarray(a) for a in blend(gains))
+    np.testing.assert_array_equal(p[0], pos)
+    np.testing.assert_allclose(r[0], rot, atol=1e-15)
+    np.testing.assert_allclose(p[-1], mpos, atol=1e-15)
+    np.testing.assert_allclose(r[-1], measured, atol=1e-12)
+    angle = [np.arccos(np.clip((np.trace(np.asarray(rot).T @ ri) - 1) / 2, -1, 1)) for ri in r]
+    assert np.all(np.diff(angle) > 0), angle

@@ -229,3 +229,16 @@ def test_whole_body_ik_compiles_once(geometry):
     for k in range(4):
         jax.block_until_ready(solve(jnp.array([0.01 * k, 0.0, 0.25 + 0.01 * k]), jnp.asarray(0.1 * k)))
     assert len(traces) == 1
+
+
+def test_quaternion_to_rotation_matches_mujoco_under_jit_and_vmap():
+    """Against MuJoCo's own mju_quat2Mat (w, x, y, z order), batched and compiled."""
+    import mujoco
+
+    q = np.random.default_rng(11).normal(size=(16, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    got = np.asarray(jax.jit(jax.vmap(ik.quaternion_to_rotation))(jnp.asarray(q)))
+    for qi, r in zip(q, got):
+        want = np.zeros(9)
+        mujoco.mju_quat2Mat(want, qi)
+        np.testing.assert_allclose(r, want.reshape(3, 3), atol=1e-12)
