@@ -206,7 +206,8 @@ def draw(panels: list[tuple[str, list[Margin]]], title: str = ""):
              for p in sorted({m.phase for m in found})]
     cols = min(len(cells), 3)
     rows = -(-len(cells) // cols)
-    fig = plt.figure(figsize=(4.4 * cols, 4.4 * rows + 0.6))
+    fig = plt.figure(figsize=(4.6 * cols, 4.6 * rows + 0.6))
+    legend = {}  # scheme -> line: one legend for the figure (the schemes keep their colour in every panel)
     for i, (label, p, found) in enumerate(cells):
         ax = fig.add_subplot(rows, cols, i + 1, projection="polar")
         for k, s in enumerate(dict.fromkeys(m.scheme for m in found)):
@@ -214,14 +215,25 @@ def draw(panels: list[tuple[str, list[Margin]]], title: str = ""):
             th = np.array([m.direction for m in ms] + [ms[0].direction + 2 * np.pi])
             r = np.array([0.0 if np.isnan(m.largest) else m.largest for m in ms])
             line, = ax.plot(th, np.append(r, r[0]), marker="o", ms=3, label=s, color=f"C{k}")
+            legend.setdefault(s, line)
             lip = np.array([m.lip for m in ms])
             if np.isfinite(lip).any():
                 ax.plot(th, np.append(lip, lip[0]), ls="--", lw=1, color=line.get_color())
-        ax.set_title(f"{label}, phase {p:.2f}\n(solid: MJX, dashed: LIP)", fontsize=9)
-        ax.legend(fontsize=7, loc="lower left", bbox_to_anchor=(-0.15, -0.15))
+        ax.set_title(f"{label}, phase {p:.2f}", fontsize=9, pad=16)
+        ax.tick_params(labelsize=7)
+    handles = list(legend.values()) + [plt.Line2D([], [], color="k", lw=1, ls="--")]
+    labels = list(legend) + ["LIP prediction (dashed,\nin the scheme's colour)"]
+    bottom = 0.0
+    if len(cells) < rows * cols:  # the legend in the first empty panel
+        ax = fig.add_subplot(rows, cols, len(cells) + 1)
+        ax.axis("off")
+        ax.legend(handles, labels, loc="center", fontsize=9, frameon=False)
+    else:
+        fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=8, frameon=False)
+        bottom = 0.12 / rows
     if title:
         import textwrap
 
-        fig.suptitle("\n".join(textwrap.wrap(title, 48 * cols)), fontsize=9)
-    fig.tight_layout()
+        fig.suptitle("\n".join(textwrap.wrap(title, 48 * cols)), fontsize=10)
+    fig.tight_layout(rect=(0, bottom, 1, 1 - 0.5 / (4.6 * rows + 0.6)), h_pad=3.0)
     return fig
