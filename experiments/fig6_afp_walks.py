@@ -11,7 +11,8 @@ and a truncated tail with T_p = T_c = 0.6 s (the thesis names one horizon only).
 Outcomes checked here (exit 1 otherwise): every walk stays feasible; the footsteps the MPC chose
 satisfy the kinematic constraint (5.3) (position variant) or its linearization (6.3) and
 θ_max (orientation variant); the HRP-4 footsteps stay within a few millimetres of the candidates
-(β = 1e4, no disturbance); the straight walk lengthens its steps after the speed change; NAO
+(β = 1e4, no disturbance); the straight walk lengthens its steps after the speed change; the cusp walk's
+footsteps turn π (within 0.1 rad) and its CoM walks backwards between the quarter turns; NAO
 reaches the goal region, with the goal orientation, within ``footstep_placement.goal_time``.
 
 Run: ``python experiments/fig6_afp_walks.py [--dtype float64] [--out results]``.
@@ -27,6 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common  # noqa: E402
 
 NAME = "fig6_afp_walks"
+TURN_TOL = 0.1  # [rad], as experiments/mjx_fig6_5_cusp.py
 RUNS = {"fig6_4_straight": "hrp4_afp", "fig6_5_cusp": "hrp4_afp_cusp", "fig6_6_walkto": "nao_walkto"}
 
 
@@ -49,6 +51,31 @@ def _kinematic_excess(sup, side, cfg) -> float:
         local = np.array([[c, s], [-s, c]]) @ (sup[j, :2] - sup[j - 1, :2])
         worst = max(worst, float(np.max(np.abs(local - np.array([0.0, side[j] * ell])) - box / 2)))
     return worst
+
+
+def _cusp_checks(d, sup, t_land, cfg, failures: list) -> str:
+    """Fig. 6.5's outcome: the footsteps turn π over the two quarter turns and the CoM walks backwards between
+    them (along the support foot's heading); appends to ``failures``, returns the summary's text."""
+    import math
+
+    import numpy as np
+
+    times = np.asarray(cfg.reference.times)
+    heading = float(np.unwrap(sup[:, 2])[-1] - sup[0, 2])
+    text = f", footsteps turned {heading:.3f} rad (two quarter turns: π)"
+    if t_land[-1] < times[-1]:
+        failures.append(f"fig6_5: the last support began ({t_land[-1]:.2f} s) before the second quarter turn ended")
+    elif abs(heading - math.pi) > TURN_TOL:
+        failures.append(f"fig6_5: the footsteps turned {heading:.3f} rad, not π")
+    t = d["time"]
+    back = (t > times[1] + 1.0) & (t < times[2])
+    vel = np.gradient(d["com"][back, :2], t[back], axis=0)
+    th = d["support"][back, 2]
+    along = float(np.mean(vel[:, 0] * np.cos(th) + vel[:, 1] * np.sin(th)))
+    text += f", CoM speed along the heading after the cusp {along:.3f} m/s (reference −0.2)"
+    if not along < -0.1:
+        failures.append(f"fig6_5: the CoM did not walk backwards after the cusp ({along:.3f} m/s along the heading)")
+    return text
 
 
 def main(argv=None) -> None:
@@ -99,6 +126,8 @@ def main(argv=None) -> None:
                 line += f", step length {before.mean():.3f} m before / {after.mean():.3f} m after the speed change"
                 if not after.mean() > before.mean() + 0.03:
                     failures.append("fig6_4: the steps did not lengthen after the speed change")
+            if run == "fig6_5_cusp":
+                line += _cusp_checks(d, sup, t_land, cfg, failures)
         else:
             fp = cfg.footstep_placement
             dist = np.hypot(*(d["com"][:, :2] - np.asarray(fp.goal[:2])).T)
