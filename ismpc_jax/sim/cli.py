@@ -105,14 +105,16 @@ def render(args: argparse.Namespace) -> int:
         if not Path(args.trajectory).is_file():
             raise UsageError(f"--trajectory {args.trajectory}: no such file")
         arrays = np.load(args.trajectory)
-        name = args.robot
-        if name is None:
-            config_file = Path(args.trajectory).with_name("config.toml")
-            if not config_file.exists():
-                raise UsageError(f"--robot is needed: no config.toml beside {args.trajectory}")
-            from ismpc_jax.sim import options
+        name, scene = args.robot, None
+        config_file = Path(args.trajectory).with_name("config.toml")
+        if config_file.exists():  # the world it ran in: stairs, a carried pendulum
+            from ismpc_jax.sim import options, rollout
 
-            name = options.load(config_file)[0].robot.name
+            cfg, opts = options.load(config_file)
+            if name is None or name == cfg.robot.name:
+                name, scene = cfg.robot.name, rollout.scene_mj_model(cfg, opts)
+        elif name is None:
+            raise UsageError(f"--robot is needed: no config.toml beside {args.trajectory}")
         arrays = {k: arrays[k] for k in arrays.files}
         t, qpos = arrays["record_time"], arrays["record_qpos"]
     elif args.config:
@@ -122,6 +124,7 @@ def render(args: argparse.Namespace) -> int:
         opts = options.from_dict({"record": True}, base=opts)
         arrays = rollout.to_numpy(rollout.simulate(cfg, opts))
         name, t, qpos = cfg.robot.name, arrays["record_time"], arrays["record_qpos"]
+        scene = rollout.scene_mj_model(cfg, opts)
     else:
         raise UsageError("give --config (run and render) or --trajectory (render a saved trajectory.npz)")
     # the markers need the footsteps, the ZMPs and the CoM of the record; a bare posture file renders without them
@@ -131,7 +134,8 @@ def render(args: argparse.Namespace) -> int:
               file=sys.stderr)
     try:
         path = render_mod.render_rollout(name, t, qpos, args.out, fps=args.fps, height=args.height, width=args.width,
-                                         view=args.view, record=arrays if drawn else None, strip=args.strip)
+                                         view=args.view, record=arrays if drawn else None, strip=args.strip,
+                                         mj_model=scene)
     except render_mod.RenderError as exc:  # no GL backend: the message names EGL/OSMesa
         raise EnvironmentProblem(str(exc)) from None
     print(f"wrote {path}")

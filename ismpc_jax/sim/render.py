@@ -383,12 +383,14 @@ def write_strip(path: str | Path, images: Iterable[np.ndarray], labels: Iterable
 
 def render_rollout(name: str, time: np.ndarray, qpos: np.ndarray, path: str | Path, *, fps: float = 30.0,
                    height: int = 360, width: int = 480, view: str = "iso", record: Mapping[str, np.ndarray] | None = None,
-                   strip: int = 0, start: float | None = None, end: float | None = None) -> Path:
+                   strip: int = 0, start: float | None = None, end: float | None = None, mj_model=None) -> Path:
     """Render robot ``name``'s recorded postures (``record.time`` (K,), ``record.qpos`` (K, nq)) at ``fps``.
 
     With ``record`` (the ``record_*`` arrays of ``rollout.to_numpy``, or a loaded ``trajectory.npz``) the
     markers are drawn. ``strip`` > 0 writes a PNG of that many frames evenly spaced in time instead of a video.
     ``start`` and ``end`` [s] limit the frames to that window (the markers still use the whole record).
+    ``mj_model``: the world the postures were recorded in (``rollout.scene_mj_model``: stairs, a carried pendulum);
+    None: the shipped robot ``name`` on the flat floor.
     """
     _mujoco()
     from ismpc_jax.config import preset
@@ -410,7 +412,8 @@ def render_rollout(name: str, time: np.ndarray, qpos: np.ndarray, path: str | Pa
         missing = [k for k in MARKER_FIELDS if k not in record]
         raise ValueError(f"the trajectory lacks {', '.join(missing)} (written by an older `ismpc simulate`?)")
     robot = preset(name).robot
-    mj_model = model.load_mj_model(name)
+    if mj_model is None:
+        mj_model = model.load_mj_model(name)
     images = frames(mj_model, qpos[picks], height=height, width=width, view=view, record=record,
                     samples=samples if record is not None else None,
                     foot_size=(float(robot.foot_length), float(robot.foot_width)))

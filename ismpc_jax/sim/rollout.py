@@ -132,9 +132,9 @@ def _carried(opts: Mjx) -> tuple:
     return (float(opts.pendulum_mass), float(opts.pendulum_length)) if float(opts.pendulum_mass) > 0 else ()
 
 
-def robot_for(cfg: Config, opts: Mjx) -> Robot:
-    """The robot an instance of (cfg, opts) runs on (cached): the shipped one, on the ``[terrain]`` world of stairs
-    when terrain.enabled, carrying the pendulum of ``mjx.pendulum_mass`` / ``pendulum_length`` when the mass is > 0."""
+def _scene(cfg: Config, opts: Mjx) -> tuple[str, tuple, tuple]:
+    """(robot name, the ``[terrain]`` boxes as rows (k, 5), the pendulum's (mass, length)) of (cfg, opts): the
+    world an instance runs in; () where there are none."""
     name, carried = cfg.robot.name, _carried(opts)
     if name not in model.ROBOTS:
         raise ValueError(f"unknown robot {name!r}; valid: {', '.join(model.ROBOTS)}")
@@ -144,9 +144,23 @@ def robot_for(cfg: Config, opts: Mjx) -> Robot:
 
         boxes = world_from_config(cfg).boxes
         rows = tuple(tuple(float(v) for v in row) for row in np.asarray(boxes, float).reshape(-1, 5))
+    return name, rows, carried
+
+
+def robot_for(cfg: Config, opts: Mjx) -> Robot:
+    """The robot an instance of (cfg, opts) runs on (cached): the shipped one, on the ``[terrain]`` world of stairs
+    when terrain.enabled, carrying the pendulum of ``mjx.pendulum_mass`` / ``pendulum_length`` when the mass is > 0."""
+    name, rows, carried = _scene(cfg, opts)
     if not carried:
         return scene_robot(name, rows) if rows else robot(name)
     return _load_scene(name, rows, bool(jax.config.jax_enable_x64), carried)
+
+
+def scene_mj_model(cfg: Config, opts: Mjx) -> mujoco.MjModel:
+    """The MuJoCo model of :func:`robot_for`'s world (stairs and a carried pendulum included): what a render of
+    the instance's recorded ``qpos`` (nq of this model) draws."""
+    name, rows, carried = _scene(cfg, opts)
+    return mujoco.MjModel.from_xml_string(mjcf.mjcf(name, rows or None, carried or None))
 
 
 def instance_model(rb: Robot, opts: Mjx) -> mjx.Model:
