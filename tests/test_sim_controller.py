@@ -1,5 +1,7 @@
 """Kinematic controller, measurements and disturbances, without an MJX rollout (fast; MuJoCo C as reference)."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -238,8 +240,7 @@ def test_the_swing_leg_correction_places_the_swing_sole_from_the_measured_pelvis
         blended = controller.blended_pelvis(posture.pelvis_position, posture.pelvis_rotation, pos, rot, *gains)
         np.testing.assert_allclose(blended[0], expect[0], atol=1e-12)
         np.testing.assert_allclose(blended[1], expect[1], atol=1e-12)
-    correction = jax.jit(controller.swing_leg_correction, static_argnums=0)(
-        rb.geometry, ref, floor, posture.pelvis_position, posture.pelvis_rotation, pos, rot)
+    correction = jax.jit(controller.swing_leg_correction, static_argnums=0)(rb.geometry, ref, floor, posture.joints, pos, rot)
     joints = posture.joints + correction
     assert np.all(np.asarray(correction[:6]) == 0.0) and np.abs(np.asarray(correction[6:])).max() > 1e-4  # left supports
     swing, sole_rot = ik.leg_fk(rb.geometry, "right", pos, rot, joints[6:])
@@ -248,9 +249,55 @@ def test_the_swing_leg_correction_places_the_swing_sole_from_the_measured_pelvis
     uncorrected, _ = ik.leg_fk(rb.geometry, "right", pos, rot, posture.joints[6:])
     assert np.abs(np.asarray(uncorrected - ref.soles[1])).max() > 1e-4
     # no error, no correction
-    zero = controller.swing_leg_correction(rb.geometry, ref, floor, posture.pelvis_position, posture.pelvis_rotation,
-                                           posture.pelvis_position, posture.pelvis_rotation)
+    zero = controller.swing_leg_correction(rb.geometry, ref, floor, posture.joints, posture.pelvis_position,
+                                           posture.pelvis_rotation)
     np.testing.assert_allclose(zero, 0.0, atol=1e-12)
+
+
+def _two_pose_correction(geometry, ref, floor, pelvis_position, pelvis_rotation, measured_position, measured_rotation):
+    """The correction as it was computed before it reused joint_targets' IK: both legs' IK from the commanded and
+    from the measured pelvis, the swing leg's difference."""
+    rot = jax.vmap(lambda yaw: floor.rotation @ ik.rotation_z(yaw))(ref.sole_yaws)
+    legs = []
+    for i, side in enumerate(mjcf.SIDES):
+        commanded, _ = ik.leg_ik(geometry, side, pelvis_position, pelvis_rotation, ref.soles[i], rot[i])
+        measured, _ = ik.leg_ik(geometry, side, measured_position, measured_rotation, ref.soles[i], rot[i])
+        swinging = jnp.where(i == 0, ref.support_side < 0, ref.support_side > 0)
+        legs.append(jnp.where(swinging, measured - commanded, 0.0))
+    return jnp.concatenate(legs)
+
+
+def test_the_swing_leg_correction_from_joint_targets_equals_the_two_pose_ik_under_jit_and_vmap(mid_swing):
+    """One leg IK on joint_targets' joints (the rollout's path) equals the four-IK computation on random states:
+    both support sides and the initial double support, tilted floors, perturbed pelvis poses (float64)."""
+    _, opts, t, k = mid_swing
+    dtype = jnp.float64
+    geometry = rollout.robot("nao").geometry
+    rng = np.random.default_rng(12)
+    n = 12
+    base = controller.references(k, jnp.asarray(t), controller.flat_floor())
+    side = jnp.asarray(np.tile([1.0, -1.0, 0.0], n // 3), dtype)
+    soles = jnp.asarray(np.asarray(base.soles) + rng.uniform(-0.01, 0.01, (n, 2, 3)), dtype)
+    yaws = jnp.asarray(rng.uniform(-0.3, 0.3, (n, 2)), dtype)
+    com = jnp.asarray(np.asarray(base.com) + rng.uniform(-0.01, 0.01, (n, 3)), dtype)
+    tilt = jnp.asarray(rng.uniform(-0.05, 0.05, (n, 2)), dtype)
+    pose = jnp.asarray(rng.uniform(-1e-3, 1e-3, (n, 6)), dtype)
+
+    def both(side, soles, yaws, com, tilt, pose):
+        floor = controller.tilted_floor(tilt[0], tilt[1])
+        ref = dataclasses.replace(base, com=com, soles=soles, sole_yaws=yaws, support_side=side)
+        posture = controller.joint_targets(geometry, ref, floor, com - jnp.array([0.0, 0.0, 0.05], dtype),
+                                           opts.ik_iterations)
+        rot = posture.pelvis_rotation @ ik.rotation_from_euler(pose[0], pose[1], pose[2])
+        pos = posture.pelvis_position + pose[3:]
+        new = controller.swing_leg_correction(geometry, ref, floor, posture.joints, pos, rot)
+        old = _two_pose_correction(geometry, ref, floor, posture.pelvis_position, posture.pelvis_rotation, pos, rot)
+        return new, old
+
+    new, old = (np.asarray(a) for a in jax.jit(jax.vmap(both))(side, soles, yaws, com, tilt, pose))
+    assert np.abs(old).max() > 1e-4  # the pelvis errors move the swing leg
+    assert np.all(new[2::3] == 0.0) and np.all(new[0::3, :6] == 0.0) and np.all(new[1::3, 6:] == 0.0)
+    np.testing.assert_allclose(new, old, rtol=0, atol=1e-12)
 
 
 def test_the_swing_weight_fades_in_after_lift_off_and_out_over_the_double_support(mid_swing):

@@ -277,20 +277,22 @@ def blended_pelvis(pelvis_position: Array, pelvis_rotation: Array, measured_posi
     return pelvis_position + position_gain * (measured_position - pelvis_position), rotation
 
 
-def swing_leg_correction(geometry: LegGeometry, ref: References, floor: Floor, pelvis_position: Array,
-                         pelvis_rotation: Array, measured_position: Array, measured_rotation: Array) -> Array:
+def swing_leg_correction(geometry: LegGeometry, ref: References, floor: Floor, commanded_joints: Array,
+                         measured_position: Array, measured_rotation: Array) -> Array:
     """Joint target corrections (12,) (left leg, then right leg): the swing leg's IK of its sole target from the
-    measured pelvis pose minus that from the commanded one, the support leg's zero (docs/mjx_models.md#swing-landing).
+    measured pelvis pose minus ``commanded_joints`` (12,), that leg's IK from the commanded one (:func:`joint_targets`
+    of the same references, ``Posture.joints``), the support leg's zero (docs/mjx_models.md#swing-landing).
 
     The position servos track the swing leg's joints relative to the pelvis, so a tilt of the free-floating pelvis
     that the stance leg's servos leave (a few tenths of a milliradian) tilts the swing sole by as much; placed from
-    the measured pelvis, the swing sole is where the references put it in the world.
+    the measured pelvis, the swing sole is where the references put it in the world. One leg IK: the swing side's
+    (selected by the traced support side; while both feet rest, both corrections are 0).
     """
-    rot = jax.vmap(lambda yaw: floor.rotation @ ik.rotation_z(yaw))(ref.sole_yaws)
-    legs = []
-    for i, side in enumerate(SIDES):
-        commanded, _ = ik.leg_ik(geometry, side, pelvis_position, pelvis_rotation, ref.soles[i], rot[i])
-        measured, _ = ik.leg_ik(geometry, side, measured_position, measured_rotation, ref.soles[i], rot[i])
-        swinging = jnp.where(i == 0, ref.support_side < 0, ref.support_side > 0)  # +1: the left supports
-        legs.append(jnp.where(swinging, measured - commanded, 0.0))
-    return jnp.concatenate(legs)
+    left_swings = ref.support_side < 0  # +1: the left supports, the right swings
+    pick = lambda left, right: jnp.where(left_swings, left, right)  # noqa: E731
+    hip_offset = jnp.asarray(geometry.hip_offset)  # as leg_ik's (the same arithmetic)
+    sole_rotation = floor.rotation @ ik.rotation_z(pick(ref.sole_yaws[0], ref.sole_yaws[1]))
+    measured, _ = ik.leg_ik_at_hip(geometry, pick(hip_offset[0], hip_offset[1]), measured_position, measured_rotation,
+                                   pick(ref.soles[0], ref.soles[1]), sole_rotation)
+    delta = measured - pick(commanded_joints[:6], commanded_joints[6:])
+    return jnp.concatenate([jnp.where(left_swings, delta, 0.0), jnp.where(ref.support_side > 0, delta, 0.0)])

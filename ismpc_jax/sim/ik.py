@@ -28,6 +28,7 @@ __all__ = [
     "leg_link_frames",
     "leg_fk",
     "leg_ik",
+    "leg_ik_at_hip",
     "com_position",
     "Posture",
     "whole_body_ik",
@@ -147,10 +148,27 @@ def leg_ik(
     i = _side(side)
     p = _check(pelvis_position, (3,), "pelvis_position")
     rot = _check(pelvis_rotation, (3, 3), "pelvis_rotation")
+    return leg_ik_at_hip(geometry, jnp.asarray(geometry.hip_offset)[i], p, rot, sole_position, sole_rotation)
+
+
+def leg_ik_at_hip(
+    geometry: LegGeometry,
+    hip_offset: ArrayLike,
+    pelvis_position: ArrayLike,
+    pelvis_rotation: ArrayLike,
+    sole_position: ArrayLike,
+    sole_rotation: ArrayLike,
+) -> tuple[Array, Array]:
+    """:func:`leg_ik` of the leg whose hip point is at ``hip_offset`` (3,) in the pelvis frame (a row of
+    ``geometry.hip_offset``; the only side-dependent datum of the IK), so that the side may be traced: one solve
+    for the leg that a traced support side selects."""
+    p = _check(pelvis_position, (3,), "pelvis_position")
+    rot = _check(pelvis_rotation, (3, 3), "pelvis_rotation")
+    offset = _check(hip_offset, (3,), "hip_offset")
     sole = _check(sole_position, (3,), "sole_position")
     r_foot = _check(sole_rotation, (3, 3), "sole_rotation")
     a, b = geometry.thigh_length, geometry.shank_length
-    hip = p + rot @ jnp.asarray(geometry.hip_offset)[i]
+    hip = p + rot @ offset
     ankle = sole + r_foot[:, 2] * geometry.ankle_height
     r = r_foot.T @ (hip - ankle)  # ankle → hip in the foot frame
     distance = _safe_sqrt(r @ r)

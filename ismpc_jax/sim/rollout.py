@@ -494,13 +494,14 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
             # mjx.swing_attitude_feedback, swing_position_feedback: the swing leg's targets from the measured pelvis
             # rotation and position (the state at the step's start), faded in after lift-off and out over the double
             # support (docs/mjx_models.md#swing-landing). At both gains 0 the correction is exactly 0, so an instance
-            # that does not use it skips its four leg IK solves per physics step (a cond; under vmap both branches run)
+            # that does not use it skips the swing leg's IK from the measured pelvis (a cond; under vmap both branches
+            # run); the IK from the commanded pelvis is joint_targets' own (posture.joints), not solved again
             def swing_correction(_):
                 placed = controller.blended_pelvis(posture.pelvis_position, posture.pelvis_rotation, data.qpos[:3],
                                                    ik.quaternion_to_rotation(data.qpos[3:7]),
                                                    opts.swing_attitude_feedback, opts.swing_position_feedback)
                 return (controller.swing_weight(tk, t, ref) * controller.swing_leg_correction(
-                    geometry, lead, floor, posture.pelvis_position, posture.pelvis_rotation, *placed)).astype(dtype)
+                    geometry, lead, floor, posture.joints, *placed)).astype(dtype)
 
             used = (opts.swing_attitude_feedback != 0) | (opts.swing_position_feedback != 0)
             base = jax.lax.cond(used, swing_correction, lambda _: jnp.zeros(12, dtype), None)
