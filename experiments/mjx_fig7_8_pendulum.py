@@ -109,8 +109,10 @@ def _lower(ax, name, d) -> None:
     planned = valid & ~d["record_mpc_failed"].astype(bool)
     motion = pendulum_motion(d)
     keep = np.interp(motion["time"], t, valid.astype(float)) > 0.5
+    observed = "nominal" not in name  # the nominal scheme has no observer: its compensation is 0, not a ŵ
     for axis, colour in ((0, "tab:blue"), (1, "tab:orange")):
-        ax.plot(t[planned], d["record_compensation"][planned, axis], color=colour, lw=1.0, label=f"ŵ_{'xy'[axis]}")
+        if observed:
+            ax.plot(t[planned], d["record_compensation"][planned, axis], color=colour, lw=1.0, label=f"ŵ_{'xy'[axis]}")
         ax.plot(motion["time"][keep], motion["w"][keep, axis], color=colour, ls=":", lw=0.9,
                 label=f"pendulum's w_{'xy'[axis]}")
     if float(d["mpc_failed_time"]) >= 0:
@@ -145,9 +147,14 @@ def write(runs, walls, out, start, note: str = "") -> tuple[list[str], str]:
         w = motion["w"][np.interp(motion["time"], t, ok.astype(float)) > 0.5]
         w = w.mean(axis=0) if len(w) else np.full(2, np.nan)
         end = float(t[ok][-1]) if ok.any() else 0.0
-        header.append(f"- {name}: swing up to {np.degrees(motion['angle'][valid].max()):.1f}° from the vertical; mean "
-                      f"over 0 … {end:.2f} s (before any failure) of ŵ ({w_hat[0]:.3f}, {w_hat[1]:.3f}) m/s², of the "
-                      f"pendulum's w ({w[0]:.3f}, {w[1]:.3f}) m/s²")
+        # the swing while the MPC still plans (after its QP fails the robot staggers and the rod swings with it)
+        swing = np.degrees(motion["angle"][ok].max()) if ok.any() else np.nan
+        after = (f" ({np.degrees(motion['angle'][valid].max()):.1f}° until the run's end)"
+                 if (valid & ~ok).any() else "")
+        w_text = (f"of ŵ ({w_hat[0]:.3f}, {w_hat[1]:.3f}) m/s², " if "nominal" not in name else "")
+        header.append(f"- {name}: swing up to {swing:.1f}° from the vertical before any failure{after}; mean "
+                      f"over 0 … {end:.2f} s (before any failure) {w_text}of the pendulum's w ({w[0]:.3f}, {w[1]:.3f}) "
+                      "m/s²")
     text = common.report(NAME, "Fig. 7.8 in MJX: a 0.2 kg pendulum on the arm, observer", runs, rows, header, walls,
                          failures, out, start, note)
     common.save(out, NAME, runs, text)
