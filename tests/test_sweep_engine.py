@@ -1,10 +1,13 @@
-"""The sweep engine: chunking, sharding over emulated devices (bitwise identical on 1 and 4; 2 devices:
-test_sweep_processes.py, test_sweep_multi_gpu.py), resume after SIGKILL on another device count, reproducibility,
-compiles per group.
+"""The sweep engine: chunking, sharding over emulated devices (bitwise identical on 1 and 2, the last call padded;
+also test_sweep_processes.py, test_sweep_multi_gpu.py), resume after SIGKILL on another device count,
+reproducibility, compiles per group.
 
-The closed-loop runs go through the CLI in subprocesses (two emulated devices need their own
-process, and killing needs one); they share a persistent compilation cache, so the same
-program compiles once. Storage and protocol details use a trivial task, in process.
+The closed-loop runs go through the CLI: the one-device runs in this process (``cli.main``), the runs on two
+emulated devices and the one that is killed in subprocesses (emulated devices need their own process, and killing
+needs one; they are also the tests of the real entry point, ``python -m ismpc_jax.sweep.cli``). Every run shares the
+test session's persistent compilation cache, so each program compiles once: one per emulated device on the CPU (JAX
+keys a CPU executable by its device), which is why two devices and not more. Storage and protocol details
+use a trivial task, in process.
 """
 
 import json
@@ -22,7 +25,7 @@ import pytest
 from sweep_helpers import Stream, meta, toy_spec
 from xla_env import xla_flags
 
-from ismpc_jax import config, ismpc, sweep
+from ismpc_jax import cli, config, ismpc, sweep
 from ismpc_jax.sweep import SweepError, materialize
 from ismpc_jax.sweep.closed_loop import zmp_box_margin
 
@@ -53,13 +56,14 @@ uniform = [-0.8, 0.8]
 """
 
 
-def _env(tmp_cache: Path, devices: int = 1, delay: float = 0.0) -> dict:
+def _env(devices: int = 1, delay: float = 0.0) -> dict:
+    """A subprocess's environment: the session's compilation cache (tests/conftest.py), where the in-process runs
+    leave their programs, every program cached."""
     env = dict(os.environ)
     env.update({
         "PYTHONPATH": str(ROOT) + os.pathsep + env.get("PYTHONPATH", ""),
         "JAX_ENABLE_X64": "1",  # as tests/conftest.py
         "JAX_PLATFORMS": "cpu",
-        "JAX_COMPILATION_CACHE_DIR": str(tmp_cache),
         "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
         "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "0",
         "XLA_FLAGS": xla_flags(*([f"--xla_force_host_platform_device_count={devices}"] if devices > 1 else [])),
@@ -76,23 +80,26 @@ def _check(proc: subprocess.CompletedProcess) -> None:
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
+def _in_process(*args) -> None:
+    """``ismpc sweep`` in this process (one device: the session's), as a subprocess would run it."""
+    assert cli.main(["sweep", *map(str, args), "--no-plots", "--quiet"]) == 0
+
+
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    """Folders: 'chunked' (3 chunks), 'whole' (1 chunk), 'four_devices' (3 chunks on 4 devices: one call, its fourth
-    slot padding), 'resumed' (killed after its first chunk on 1 device, then resumed on 4)."""
+    """Folders: 'chunked' (3 chunks), 'whole' (1 chunk), 'two_devices' (3 chunks on 2 devices: two calls, the second
+    one's second slot padding), 'resumed' (killed after its first chunk on 1 device, then resumed on 2)."""
     base = tmp_path_factory.mktemp("sweeps")
-    cache = base / "jax_cache"
     for chunk in (2, 6):
         (base / f"tiny{chunk}.toml").write_text(TINY.format(chunk=chunk))
-    out = {name: base / name for name in ("chunked", "whole", "four_devices", "resumed")}
-    _check(subprocess.run(_cli(base / "tiny2.toml", "--out", out["chunked"]), env=_env(cache), capture_output=True,
-                          text=True, timeout=600))
-    _check(subprocess.run(_cli(base / "tiny6.toml", "--out", out["whole"]), env=_env(cache), capture_output=True,
-                          text=True, timeout=600))
-    _check(subprocess.run(_cli(base / "tiny2.toml", "--out", out["four_devices"]), env=_env(cache, devices=4),
+    out = {name: base / name for name in ("chunked", "whole", "two_devices", "resumed")}
+    _in_process(base / "tiny2.toml", "--out", out["chunked"])
+    _in_process(base / "tiny6.toml", "--out", out["whole"])
+    _check(subprocess.run(_cli(base / "tiny2.toml", "--out", out["two_devices"]), env=_env(devices=2),
                           capture_output=True, text=True, timeout=600))
-    # kill -9 once the first chunk is on disk (each chunk is followed by a pause, so the kill lands mid-sweep)
-    proc = subprocess.Popen(_cli(base / "tiny2.toml", "--out", out["resumed"]), env=_env(cache, delay=3.0),
+    # kill -9 once the first chunk is on disk (each chunk is followed by a pause, so the kill lands mid-sweep); its
+    # program is the 'chunked' run's, from the compilation cache
+    proc = subprocess.Popen(_cli(base / "tiny2.toml", "--out", out["resumed"]), env=_env(delay=3.0),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     first = out["resumed"] / "chunks" / "g0000_c000000.npz"
     deadline = time.monotonic() + 300
@@ -103,8 +110,8 @@ def runs(tmp_path_factory):
     proc.communicate(timeout=60)
     killed = sorted(p.name for p in (out["resumed"] / "chunks").glob("*.npz"))
     lock_left = (out["resumed"] / "lock.json").exists()
-    # resumed on 4 devices: another count, whose executables the 'four_devices' run left in the compilation cache
-    resumed = subprocess.run(_cli("--resume", out["resumed"]), env=_env(cache, devices=4), capture_output=True,
+    # resumed on 2 devices: another count, whose executables the 'two_devices' run left in the compilation cache
+    resumed = subprocess.run(_cli("--resume", out["resumed"]), env=_env(devices=2), capture_output=True,
                              text=True, timeout=600)
     _check(resumed)
     return {"out": out, "killed_chunks": killed, "lock_left": lock_left, "resume_stdout": resumed.stdout,
@@ -153,12 +160,12 @@ def test_chunked_results_equal_unchunked(runs):
     _assert_same(sweep.load(runs["out"]["chunked"]), sweep.load(runs["out"]["whole"]), exact=False)
 
 
-def test_four_emulated_devices_give_bitwise_the_same_chunks_as_one(runs):
-    four = sweep.load(runs["out"]["four_devices"])
-    assert four.manifest["runs"][-1]["devices"]["count"] == 4
+def test_two_emulated_devices_give_bitwise_the_same_chunks_as_one(runs):
+    two = sweep.load(runs["out"]["two_devices"])
+    assert two.manifest["runs"][-1]["devices"]["count"] == 2
     assert sweep.load(runs["out"]["chunked"]).manifest["runs"][-1]["devices"]["count"] == 1
-    assert four.index.tolist() == list(range(6))  # the padding slot was not stored
-    assert _chunk_bytes(runs["out"]["four_devices"]) == _chunk_bytes(runs["out"]["chunked"])
+    assert two.index.tolist() == list(range(6))  # the padding slot was not stored
+    assert _chunk_bytes(runs["out"]["two_devices"]) == _chunk_bytes(runs["out"]["chunked"])
 
 
 def test_killed_then_resumed_equals_uninterrupted_without_lost_or_repeated_chunks(runs):
@@ -167,7 +174,7 @@ def test_killed_then_resumed_equals_uninterrupted_without_lost_or_repeated_chunk
     assert runs["lock_left"]  # SIGKILL left its lock; resume took it over
     r = sweep.load(runs["out"]["resumed"])
     assert r.complete
-    assert [x["devices"]["count"] for x in r.manifest["runs"]] == [1, 4]  # resumed on another device count
+    assert [x["devices"]["count"] for x in r.manifest["runs"]] == [1, 2]  # resumed on another device count
     _assert_same(sweep.load(runs["out"]["chunked"]), r, exact=True)
     assert _chunk_bytes(runs["out"]["resumed"]) == _chunk_bytes(runs["out"]["chunked"])  # bitwise
     m = r.manifest
