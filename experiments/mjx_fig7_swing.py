@@ -1,7 +1,7 @@
-"""Ch. 7's MJX observer with the swing-sole correction off and on: the CoP jump at the first single support, ŵ_x, the end.
+"""Ch. 7's MJX runs with the swing-sole correction off and on: the CoP jump at the first single support, ŵ_x, the end.
 
 Config: configs/mjx_nao_ch7.toml (Sect. 7.6 on the MJX NAO-like model); the thesis's observer (Sect. 7.5, poles
-−20 … −24 1/s, no restriction) at feedback gain 0.1, with ``mjx.swing_attitude_feedback`` /
+−20 … −24 1/s, no restriction) or Fig. 7.4's known-w runs, at feedback gain 0.1, with ``mjx.swing_attitude_feedback`` /
 ``mjx.swing_position_feedback`` set per run (docs/mjx_models.md#swing-landing): "off" 0 / 0 (the inner loop of the
 first Ch. 7 runs), "on" 1 / 0.5 (the NAO-like and HRP-4-like walks'). The options are traced, so off and on share one
 compiled program. Runs (each off and on):
@@ -11,10 +11,14 @@ compiled program. Runs (each off and on):
   timing, mjx_fig7_6_observer_constant.py);
 - varying: Fig. 7.7's force from 1 s (mjx_fig7_7_observer_varying.py);
 - pendulum: Fig. 7.8's 0.2 kg pendulum on the arm (mjx_fig7_8_pendulum.py), in a second compiled program (the
-  model carrying it); ``--scenarios`` picks (default the first three: one compiled program).
+  model carrying it);
+- push_nominal, push_robust: Fig. 7.4's nominal and restricted (r = 0.071) runs in the ``known`` program (a third),
+  the push from 0.5 s (the reduced size's onset; the thesis's 2.5 s).
+
+``--scenarios`` picks (default the first three: one compiled program).
 
 Per run: the measured CoP minus the MPC's x_z on the sagittal axis at the first single support (its largest value
-over the first 0.1 s of it), the peak ŵ_x while the MPC holds and its ZMP shift ŵ_x / η² (beside the box's margin
+over the first 0.1 s of it), the peak ŵ_x while the MPC holds (the known-w runs: the w they are told) and its ZMP shift ŵ_x / η² (beside the box's margin
 ahead of the MPC's x_z at that time), the first failure. A diagnosis, not a figure: no verdict, exit 0. Writes
 results/mjx_fig7_swing/{mjx_fig7_swing.md, .npz, config_*.toml}; the .npz reads with mjx_fig7_8_diagnose.py's
 ``load``/``table``.
@@ -32,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import mjx_fig7_4_push as fig4  # noqa: E402
 import mjx_fig7_6_observer_constant as fig6  # noqa: E402
 import mjx_fig7_7_observer_varying as fig7  # noqa: E402
 import mjx_fig7_8_diagnose as diagnose  # noqa: E402
@@ -44,7 +49,8 @@ SWING = {"off": dict(swing_attitude_feedback=0.0, swing_position_feedback=0.0),
 WINDOW = 0.1  # [s] of the first single support over which the CoP error is taken
 
 
-SCENARIOS = ("undisturbed", "constant", "varying", "pendulum")
+SCENARIOS = ("undisturbed", "constant", "varying", "pendulum", "push_nominal", "push_robust")
+PUSH_ONSET = 0.5  # [s] of the push scenarios: the reduced size's (mjx_fig7_all.py --reduced; the thesis's 2.5 s)
 
 
 # the runs made with the correction off too: the constant force starts at 1 s, so up to then its run is the
@@ -54,22 +60,25 @@ BASELINE = ("constant", "pendulum")
 
 def instances(scale: float, scenarios=SCENARIOS[:3], baseline=BASELINE, step_height: float | None = None
               ) -> list[common.Instance]:
-    """The observer runs of ``scenarios`` (undisturbed; Fig. 7.6's, 7.7's force; Fig. 7.8's pendulum) with the
+    """The runs of ``scenarios`` (the observer undisturbed, under Fig. 7.6's, 7.7's force, with Fig. 7.8's pendulum;
+    Fig. 7.4's push) with the
     correction on, and those also in ``baseline`` with it off, named '<setting>_<scenario>/com' (feedback gain 0.1);
     ``step_height`` [m]: gait.step_height of every run (None: the config's)."""
     config = {} if step_height is None else {"gait.step_height": step_height}
-    forces = {"undisturbed": {},
-              "constant": next(i for i in fig6.instances(scale) if i.program == "observer").mjx,
-              "varying": next(i for i in fig7.instances(scale) if i.program == "observer").mjx,
-              "pendulum": dict(pendulum_mass=fig8.MASS, pendulum_length=fig8.LENGTH)}
+    push = {i.name.split("/")[0]: i for i in fig4.instances(scale, onset=PUSH_ONSET)}
+    made = {"undisturbed": common.observer("undisturbed"),
+            "constant": next(i for i in fig6.instances(scale) if i.program == "observer"),
+            "varying": next(i for i in fig7.instances(scale) if i.program == "observer"),
+            "pendulum": common.observer("pendulum", pendulum_mass=fig8.MASS, pendulum_length=fig8.LENGTH),
+            "push_nominal": push["push_nominal"], "push_robust": push["push_robust"]}
     runs = []
     for setting, swing in SWING.items():
         for scenario in scenarios:
             if setting == "off" and scenario not in baseline:
                 continue
-            mjx = forces[scenario]
-            mjx = {k: v for k, v in mjx.items() if k != "feedback_gain"}
-            runs.append(common.Instance(f"{setting}_{scenario}/{common.VERDICT}", "observer", config,
+            i = made[scenario]
+            mjx = {k: v for k, v in i.mjx.items() if k != "feedback_gain"}
+            runs.append(common.Instance(f"{setting}_{scenario}/{common.VERDICT}", i.program, {**i.config, **config},
                                         {**mjx, **swing, "feedback_gain": common.FEEDBACK[common.VERDICT]}))
     return runs
 
