@@ -13,7 +13,8 @@ compiled program. Runs (each off and on):
 - pendulum: Fig. 7.8's 0.2 kg pendulum on the arm (mjx_fig7_8_pendulum.py), in a second compiled program (the
   model carrying it);
 - push_nominal, push_robust: Fig. 7.4's nominal and restricted (r = 0.071) runs in the ``known`` program (a third),
-  the push from 0.5 s (the reduced size's onset; the thesis's 2.5 s).
+  the push from ``--push-onset`` (default 0.5 s, the reduced size's; the thesis's 2.5 s);
+- slope_nominal, slope_robust: Fig. 7.5's nominal and restricted (r of (7.21)) runs on the 2.3° ramp (``known``).
 
 ``--scenarios`` picks (default the first three: one compiled program).
 
@@ -37,6 +38,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import mjx_fig7_4_push as fig4  # noqa: E402
+import mjx_fig7_5_slope as fig5  # noqa: E402
 import mjx_fig7_6_observer_constant as fig6  # noqa: E402
 import mjx_fig7_7_observer_varying as fig7  # noqa: E402
 import mjx_fig7_8_diagnose as diagnose  # noqa: E402
@@ -49,8 +51,9 @@ SWING = {"off": dict(swing_attitude_feedback=0.0, swing_position_feedback=0.0),
 WINDOW = 0.1  # [s] of the first single support over which the CoP error is taken
 
 
-SCENARIOS = ("undisturbed", "constant", "varying", "pendulum", "push_nominal", "push_robust")
-PUSH_ONSET = 0.5  # [s] of the push scenarios: the reduced size's (mjx_fig7_all.py --reduced; the thesis's 2.5 s)
+SCENARIOS = ("undisturbed", "constant", "varying", "pendulum", "push_nominal", "push_robust", "slope_nominal",
+             "slope_robust")
+PUSH_ONSET = 0.5  # [s] of the push scenarios by default: the reduced size's (mjx_fig7_all.py --reduced)
 
 
 # the runs made with the correction off too: the constant force starts at 1 s, so up to then its run is the
@@ -58,19 +61,19 @@ PUSH_ONSET = 0.5  # [s] of the push scenarios: the reduced size's (mjx_fig7_all.
 BASELINE = ("constant", "pendulum")
 
 
-def instances(scale: float, scenarios=SCENARIOS[:3], baseline=BASELINE, step_height: float | None = None
-              ) -> list[common.Instance]:
+def instances(scale: float, scenarios=SCENARIOS[:3], baseline=BASELINE, step_height: float | None = None,
+              push_onset: float = PUSH_ONSET) -> list[common.Instance]:
     """The runs of ``scenarios`` (the observer undisturbed, under Fig. 7.6's, 7.7's force, with Fig. 7.8's pendulum;
     Fig. 7.4's push) with the
     correction on, and those also in ``baseline`` with it off, named '<setting>_<scenario>/com' (feedback gain 0.1);
-    ``step_height`` [m]: gait.step_height of every run (None: the config's)."""
+    ``step_height`` [m]: gait.step_height of every run (None: the config's); ``push_onset`` [s]: the push's start."""
     config = {} if step_height is None else {"gait.step_height": step_height}
-    push = {i.name.split("/")[0]: i for i in fig4.instances(scale, onset=PUSH_ONSET)}
+    push = {i.name.split("/")[0]: i for i in fig4.instances(scale, onset=push_onset) + fig5.instances()}
     made = {"undisturbed": common.observer("undisturbed"),
             "constant": next(i for i in fig6.instances(scale) if i.program == "observer"),
             "varying": next(i for i in fig7.instances(scale) if i.program == "observer"),
             "pendulum": common.observer("pendulum", pendulum_mass=fig8.MASS, pendulum_length=fig8.LENGTH),
-            "push_nominal": push["push_nominal"], "push_robust": push["push_robust"]}
+            **{name: push[name] for name in SCENARIOS[4:]}}
     runs = []
     for setting, swing in SWING.items():
         for scenario in scenarios:
@@ -101,7 +104,8 @@ def first_support(d, eta2: float) -> dict[str, float]:
 def point_mass_zmp(d, robot: str = "nao", gravity: float = 9.81) -> dict[str, np.ndarray]:
     """The ZMP of the recorded motion with every body a point mass, Σ m_i ((z̈_i + g) x_i − ẍ_i z_i) / Σ m_i (z̈_i + g)
     (accelerations: central differences of the recorded postures, 10 ms apart; the links' rotational inertia left
-    out), and per body its part minus its static share m_i x_i / M: ``time`` (K,) [s], ``zmp`` (K,) [m] on x,
+    out; g vertical, so on a tilted-gravity ramp run only approximate), and per body its part minus its static share
+    m_i x_i / M: ``time`` (K,) [s], ``zmp`` (K,) [m] on x,
     ``excess`` (K, nbody) [m], ``body_accel`` (K, nbody, 3) [m/s²], ``com_accel`` (K, 3) [m/s²], ``names``."""
     import mujoco
 
@@ -187,6 +191,7 @@ def main(argv=None) -> None:
                    help="gait.step_height [m] of every run (default the config's 0.04; the preset nao's 0.02)")
     p.add_argument("--scenarios", nargs="+", choices=SCENARIOS, default=list(SCENARIOS[:3]),
                    help="which runs (default undisturbed constant varying; pendulum: a second compiled program)")
+    p.add_argument("--push-onset", type=float, default=PUSH_ONSET, help="the push's start [s] (default 0.5; thesis 2.5)")
     p.add_argument("--from-npz", type=Path, default=None,
                    help="write the text again from a saved .npz (its config_*.toml beside it) instead of running")
     args = p.parse_args(argv)
@@ -197,7 +202,8 @@ def main(argv=None) -> None:
     jax.config.update("jax_enable_x64", True)
     start = time.perf_counter()
     if args.from_npz is None:
-        runs, walls = common.run(instances(common.force_scale(), args.scenarios, args.baseline, args.step_height),
+        runs, walls = common.run(instances(common.force_scale(), args.scenarios, args.baseline, args.step_height,
+                                           args.push_onset),
                                  duration=args.duration)
     else:
         runs, walls = diagnose.load(args.from_npz), {}

@@ -131,3 +131,35 @@ def test_fig7_8_the_slow_pole_variant_holds_longer_and_loses_to_the_pendulum_onl
     # state implies −0.145: the slow observer's estimate is biased by 0.05, experiments/results/mjx_ch7/summary.md)
     assert abs(control["record_compensation"][late].mean(axis=0)[1]) < 0.03
     assert 1.0 < slow["record_compensation"][late].mean(axis=0)[1] / w[1] < 2.0
+
+
+def test_the_swing_comparison_differs_only_in_the_swing_options():
+    """experiments/mjx_fig7_swing.py: each 'on' run is its 'off' run with the swing-sole correction 1 / 0.5."""
+    import mjx_fig7_swing as swing
+
+    runs = {i.name: i for i in swing.instances(common.force_scale(), swing.SCENARIOS, swing.SCENARIOS)}
+    assert len(runs) == 2 * len(swing.SCENARIOS)
+    for scenario in swing.SCENARIOS:
+        off, on = runs[f"off_{scenario}/{common.VERDICT}"], runs[f"on_{scenario}/{common.VERDICT}"]
+        assert (off.program, off.config) == (on.program, on.config)
+        assert {k: v for k, v in off.mjx.items() if not k.startswith("swing_")} == \
+            {k: v for k, v in on.mjx.items() if not k.startswith("swing_")}
+        assert (off.mjx["swing_attitude_feedback"], on.mjx["swing_attitude_feedback"]) == (0.0, 1.0)
+        assert (off.mjx["swing_position_feedback"], on.mjx["swing_position_feedback"]) == (0.0, 0.5)
+
+
+def test_the_point_mass_zmp_of_a_still_posture_is_the_com():
+    """experiments/mjx_fig7_swing.point_mass_zmp: with no accelerations the ZMP is the CoM's x, no body's excess."""
+    import mujoco
+    import mjx_fig7_swing as swing
+
+    from ismpc_jax.sim import mjcf
+
+    m = mujoco.MjModel.from_xml_string(mjcf.mjcf("nao"))
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    com_x = float((m.body_mass * d.xipos[:, 0]).sum() / m.body_mass.sum())
+    record = {"record_qpos": np.tile(m.qpos0, (5, 1)), "record_time": np.arange(5) * 0.01}
+    pm = swing.point_mass_zmp(record)
+    assert np.allclose(pm["zmp"], com_x, atol=1e-12) and np.allclose(pm["excess"], 0.0, atol=1e-12)
+    assert np.allclose(pm["com_accel"], 0.0)
