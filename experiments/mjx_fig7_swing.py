@@ -153,8 +153,9 @@ def write(runs, walls, out: Path, start: float, duration: float, step_height: fl
     """The comparison table, the lift-off's decomposition and, per run, the diagnosis table around its first single
     support; (text)."""
     eta2 = 9.81 / com_height
-    lines = ["# Ch. 7's MJX observer (poles −20 … −24, no restriction, feedback gain 0.1) with the swing-sole "
-             "correction off and on", "",
+    lines = ["# Ch. 7's MJX runs (feedback gain 0.1) with the swing-sole correction off and on", "",
+             "The observer runs: Sect. 7.5's observer, poles −20 … −24, no restriction; the push_* and slope_* runs: "
+             "their figure's known-w runs (the 'ŵ_x' columns are then the w they are told).", "",
              f"{duration:g} s per run, swing apex gait.step_height {step_height:g} m; off: swing_attitude_feedback 0, swing_position_feedback 0; on: 1, 0.5 "
              "(docs/mjx_models.md#swing-landing). CoP error = measured CoP x − the MPC's x_z, its largest over the "
              f"first {WINDOW:g} s of the first single support; ŵ_x peak while the MPC holds; its ZMP shift ŵ_x/η² "
