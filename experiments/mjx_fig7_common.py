@@ -244,12 +244,24 @@ def judge(runs: Mapping[str, Mapping[str, Any]], must_fail: list[str], must_surv
     return failures
 
 
+def inner_loop(runs: Mapping[str, Mapping[str, Any]]) -> str:
+    """One line: the runs' swing-sole correction (mjx.swing_attitude_feedback / swing_position_feedback), part of our
+    robot's inner loop, not a thesis parameter (docs/deviations.md#mjx-ch7-swing)."""
+    import tomllib
+
+    settings = sorted({(m.get("swing_attitude_feedback", 0.0), m.get("swing_position_feedback", 0.0))
+                       for m in (tomllib.loads(d["config"]).get("mjx", {}) for d in runs.values() if "config" in d)})
+    text = ", ".join(f"{a:g} / {b:g}" for a, b in settings) or "not recorded"
+    return (f"Inner loop (ours, not a thesis parameter): swing-sole correction mjx.swing_attitude_feedback / "
+            f"swing_position_feedback = {text} (docs/mjx_models.md#swing-landing, docs/deviations.md#mjx-ch7-swing).")
+
+
 def report(name: str, title: str, runs, rows: Mapping[str, str], header: list[str], walls: Mapping[str, float],
            failures: list[str], out: Path, start: float, note: str = "") -> str:
     """The figure's markdown summary: note, header lines, the table, the verdict with its reasons, the wall times."""
     verdict = "REPRODUCED" if not failures else "NOT REPRODUCED: " + "; ".join(failures)
-    lines = [f"# {title}", ""] + ([note, ""] if note else []) + header + [""] + table(runs, rows) + ["", f"Verdict (feedback '{VERDICT}', gain "
-             f"{FEEDBACK[VERDICT]:g}; open loop reported): {verdict}", ""]
+    lines = [f"# {title}", ""] + ([note, ""] if note else []) + header + [inner_loop(runs)] + [""] + table(runs, rows)
+    lines += ["", f"Verdict (feedback '{VERDICT}', gain {FEEDBACK[VERDICT]:g}; open loop reported): {verdict}", ""]
     lines += [f"- program {p}: {w:.0f} s (compile included)" for p, w in walls.items()]
     lines += [f"- total {time.perf_counter() - start:.0f} s; wrote {out}"]
     return "\n".join(lines) + "\n"
