@@ -54,17 +54,22 @@ def _failed_at(d):
     return float(d["mpc_failed_time"]) if bool(d["mpc_failed"]) else None
 
 
-# The reduced runs do not reproduce the thesis (experiments/results/mjx_ch7/summary.md); each test asserts the
-# documented measured outcome, so that a change that reproduces a figure (or breaks one further) shows here.
+# Each test asserts the documented measured outcome (experiments/results/mjx_ch7/summary.md), so that a change that
+# reproduces a figure (or breaks one further) shows here. configs/mjx_nao_ch7.toml has the swing-sole correction on
+# (docs/deviations.md#mjx-ch7-swing). Measured with it on (experiments/mjx_fig7_swing.py): Fig. 7.4's two runs (these
+# instances) and the observer's failure at 0.59 s (undisturbed, the forces from 1 s, and with the pendulum; these
+# instances' forces start at 0.5 s, 90 ms before it, at a tenth of their size). Fig. 7.5's runs, the nominal runs of
+# 7.6/7.7 and Fig. 7.8's slow-pole variant were measured with it off, not yet with it on.
 @figures
-def test_fig7_4_push_both_schemes_lose_the_mpc_the_restricted_one_later(runs):
+def test_fig7_4_push_nominal_loses_the_mpc_the_restricted_one_survives(runs):
     v = common.VERDICT
     nominal, robust = runs[f"push_nominal/{v}"], runs[f"push_robust/{v}"]
-    assert not bool(nominal["fallen"]) and not bool(robust["fallen"])
-    # nominal: within 0.5 s of the push's onset; the restriction (r = 0.071) holds 1.3 s longer, then fails too
+    assert not bool(nominal["fallen"])
+    # nominal: within 0.5 s of the push's onset (measured 0.97 s; 0.98 s without the swing correction); the
+    # restriction (r = 0.071) survives the reduced walk (without the correction it lost its MPC at 2.33 s)
     assert _failed_at(nominal) is not None and _failed_at(nominal) < everything.REDUCED_ONSET + 0.7
-    assert _failed_at(robust) is not None and _failed_at(robust) > _failed_at(nominal) + 0.8
-    assert fig4.verdict(runs) == [f"push_robust/{v} {common.outcome(robust)}"]
+    assert common.survived(robust)
+    assert fig4.verdict(runs) == []
 
 
 @figures
