@@ -18,11 +18,12 @@ from ismpc_jax.sim import options, rollout
 
 CONFIGS = {"nao": "configs/mjx_nao_walk.toml", "hrp4": "configs/mjx_hrp4_walk.toml"}
 DURATION = {"nao": 3.0, "hrp4": 1.5}  # [s]: NAO mjx_walks' walk; HRP-4 the initial double support and 3 single supports
-# issue 12's targets for the single-support tracking error rms and its max (the touchdown oscillation) [m]. The
-# NAO-like max was 10.4 mm over 2 s and is 10.5 mm over 10 s (in single support; 7 mm at touchdown; this file now
-# runs 3 s): the 10 mm target is missed by half a millimetre (experiments/results/mjx_realize.md), so this guards 11 mm
+# issue 12's targets for the single-support tracking error rms and its max over every physics step [m], asserted as
+# they are: with the swing sole placed from the measured pelvis (the walk configs' mjx.swing_attitude_feedback and
+# swing_position_feedback, docs/mjx_models.md#swing-landing) the touchdown spike that made the NAO-like max 10.5 mm
+# (and the feedback walks' 12-65 mm) is gone, and both modes meet them over 10 s (experiments/results/mjx_walks_10s/)
 TRACKING_SS_RMS = {"nao": 0.003, "hrp4": 0.006}
-TRACKING_MAX = {"nao": 0.011, "hrp4": 0.020}
+TRACKING_MAX = {"nao": 0.010, "hrp4": 0.020}
 COM_RMS = 0.005  # [m]
 
 
@@ -63,6 +64,7 @@ def test_the_mpc_running_from_the_measured_com_survives(batch):
     robot, s = batch
     assert s.status[1] == 0 and s.survived[1]
     assert s.tracking_error_ss_rms[1] <= TRACKING_SS_RMS[robot]
+    assert max(s.tracking_error_ss_max[1], s.tracking_error_ds_max[1]) <= TRACKING_MAX[robot]
     assert s.com_error_rms[1] <= COM_RMS
 
 
