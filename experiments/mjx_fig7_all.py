@@ -29,6 +29,7 @@ import mjx_fig7_common as common  # noqa: E402
 FIGURES = (fig4, fig5, fig6, fig7, fig8)
 REDUCED_DURATION = 2.5  # [s]
 REDUCED_ONSET = 0.5  # [s]
+DURATION = 6.0  # [s] of every figure's runs at full size (Fig. 7.7's own script: 10 s)
 
 
 def figure(label: str):
@@ -60,7 +61,7 @@ def main(argv=None) -> int:
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=common.ROOT / "results")
-    p.add_argument("--duration", type=float, default=6.0)
+    p.add_argument("--duration", type=float, default=DURATION)
     p.add_argument("--reduced", action="store_true", help="the test's size (2.5 s, onsets 0.5 s, feedback gain 0.1 only)")
     p.add_argument("--verdict-only", action="store_true", help="full size, the verdict's feedback gain only (no open loop)")
     p.add_argument("--figures", nargs="+", default=None, help="only these figures, e.g. 7.4 7.8 (default: all five)")

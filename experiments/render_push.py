@@ -15,6 +15,16 @@ from it without simulating again (--from-trajectory). Prints the rollout's outco
 or the MPC failed (the pictures are written all the same).
 
     MUJOCO_GL=egl python experiments/render_push.py [--view iso] [--fps 8] [--width 320 --height 240]
+
+``--figure 7.4``: the reproduced Fig. 7.4 in MJX instead, the runs of its verdict exactly as
+``experiments/mjx_fig7_all.py --verdict-only --figures 7.4`` makes them (the instances of mjx_fig7_all.instances,
+configs/mjx_nao_ch7.toml, feedback "com" 0.1, 6 s, one compiled program; docs/deviations.md#mjx-ch7-swing). Each run's
+trajectory.npz, config.toml and summary.json go to --trajectory/<run>/ (default results/render_fig7_4/, as ``ismpc
+render --trajectory`` reads them); writes ``nao_fig7_4.gif`` (r = 0.071), ``nao_fig7_4_nominal.gif`` (nominal, r = 0)
+and ``nao_fig7_4_strip.png`` (both, one row each, 6 frames from --strip-from), with the renderer of ``ismpc render``
+and the world of each run's config.toml. Prints the verdict; exits 1 when it is not the thesis's outcome.
+
+    MUJOCO_GL=egl python experiments/render_push.py --figure 7.4 [--from-trajectory]
 """
 
 from __future__ import annotations
@@ -29,6 +39,10 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "experiments"))
+import mjx_fig7_4_push as fig4  # noqa: E402  (these three import neither jax nor mujoco: MUJOCO_GL is set later)
+import mjx_fig7_all as fig_all  # noqa: E402
+import mjx_fig7_common as common  # noqa: E402
 
 CONFIG = """\
 extends = "nao_robust_push.toml"   # Fig. 7.4 at the LIP level: nao-robust, 3.2 N from 2.5 s, r = 0.071
@@ -79,10 +93,94 @@ def simulate(changes: dict, folder: Path) -> dict:
     return arrays
 
 
+FIGURE_GIFS = {"push_robust": "nao_fig7_4.gif", "push_nominal": "nao_fig7_4_nominal.gif"}  # the run → its GIF
+FIGURE_STRIP = "nao_fig7_4_strip.png"
+
+
+def figure_instances():
+    """(instances, duration [s]) of the Fig. 7.4 verdict, as ``mjx_fig7_all.py --verdict-only --figures 7.4`` runs it."""
+    return fig_all.instances(verdict_only=True, figures=(fig_all.figure("7.4"),)), fig_all.DURATION
+
+
+def figure_runs() -> dict[str, str]:
+    """{run name: its folder name} of the runs the pictures show (the verdict's feedback), robust first."""
+    return {f"{run}/{common.VERDICT}": f"{run}_{common.VERDICT}" for run in FIGURE_GIFS}
+
+
+def save_run(d: dict, folder: Path) -> None:
+    """One run of ``mjx_fig7_common.run`` as ``ismpc simulate`` writes it: trajectory.npz, config.toml, summary.json."""
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "config.toml").write_text(d["config"])
+    arrays = {k: np.asarray(v) for k, v in d.items() if k != "config"}
+    np.savez_compressed(folder / "trajectory.npz", **arrays)
+    summary = {k: v.tolist() for k, v in arrays.items() if not k.startswith("record_")}
+    (folder / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+
+
+def simulate_figure(folder: Path) -> list[str]:
+    """Run the Fig. 7.4 verdict's instances, save each under ``folder``/<run>; the verdict's failures (none: REPRODUCED)."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)  # as mjx_fig7_all.py
+    instances, duration = figure_instances()
+    start = time.perf_counter()
+    runs, _ = common.run(instances, duration=duration)
+    print(f"rollouts: {time.perf_counter() - start:.0f} s (compile included)", file=sys.stderr)
+    for name, d in runs.items():
+        save_run(d, folder / name.replace("/", "_"))
+        print(f"{name}: {common.outcome(d)}, measured ZMP inside the polygon {float(d['zmp_inside_fraction']):.1%}")
+    failures = fig4.verdict(runs)
+    (folder / "verdict.txt").write_text("REPRODUCED\n" if not failures else "NOT REPRODUCED: " + "; ".join(failures) + "\n")
+    return failures
+
+
+def render_figure(args) -> int:
+    """Render the saved Fig. 7.4 runs (``args.trajectory``/<run>/) as ``ismpc render --trajectory`` does: GIFs, a strip."""
+    import tempfile
+
+    from PIL import Image, ImageDraw
+
+    from ismpc_jax.sim import options, render, rollout
+
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for (run, folder), gif in zip(figure_runs().items(), FIGURE_GIFS.values()):
+            cfg, opts = options.load(args.trajectory / folder / "config.toml")
+            with np.load(args.trajectory / folder / "trajectory.npz") as data:
+                arrays = {k: data[k] for k in data.files}
+            scene = rollout.scene_mj_model(cfg, opts)
+            t, qpos = arrays["record_time"], arrays["record_qpos"]
+            kw = dict(height=args.height, width=args.width, view=args.view, record=arrays, mj_model=scene)
+            path = render.render_rollout(cfg.robot.name, t, qpos, args.out / gif, fps=args.fps, **kw)
+            print(f"{run}: {common.outcome(arrays)}; wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")
+            strip = render.render_rollout(cfg.robot.name, t, qpos, Path(tmp) / f"{folder}.png", strip=6,
+                                          start=args.strip_from, **kw)
+            text = (f"Fig. 7.4 in MJX, {run}: r = {float(cfg.robust.restriction_slope):g} m/s, feedback gain "
+                    f"{float(opts.feedback_gain):g}: {common.outcome(arrays)}")
+            rows.append((text, Image.open(strip).convert("RGB")))
+        title = 14  # [px] of each row's title line
+        width = max(im.width for _, im in rows)
+        sheet = Image.new("RGB", (width, sum(title + im.height for _, im in rows)), "white")
+        draw, y = ImageDraw.Draw(sheet), 0
+        for text, im in rows:
+            draw.text((6, y + 1), text, fill=(0, 0, 0))
+            sheet.paste(im, (0, y + title))
+            y += title + im.height
+        path = args.out / FIGURE_STRIP
+        sheet.save(path, optimize=True)
+        print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")
+    verdict = (args.trajectory / "verdict.txt").read_text().strip()
+    print(f"Fig. 7.4 verdict of these runs: {verdict}")
+    return 0 if verdict == "REPRODUCED" else 1
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=ROOT / "docs" / "img")
-    p.add_argument("--trajectory", type=Path, default=ROOT / "results" / "render_push")
+    p.add_argument("--figure", choices=("7.4",), default=None,
+                   help="the reproduced Fig. 7.4 in MJX (its verdict's runs) instead of the open-loop picture")
+    p.add_argument("--trajectory", type=Path, default=None,
+                   help="trajectory folder (default results/render_push, with --figure results/render_fig7_4)")
     p.add_argument("--from-trajectory", action="store_true", help="render the saved trajectory, do not simulate")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="override a setting")
     p.add_argument("--view", default="iso", choices=("iso", "side", "front", "rear"))
@@ -92,6 +190,14 @@ def main(argv=None) -> int:
     p.add_argument("--strip-from", type=float, default=2.0, help="the frame strip's first time [s]")
     args = p.parse_args(argv)
     os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported
+    if args.trajectory is None:
+        args.trajectory = ROOT / "results" / ("render_push" if args.figure is None else "render_fig7_4")
+    if args.figure is not None:
+        if args.set:
+            p.error("--set changes the run: --figure renders the verdict's runs as they are")
+        if not args.from_trajectory:
+            simulate_figure(args.trajectory)
+        return render_figure(args)
 
     from ismpc_jax.sim import cli, render
 
