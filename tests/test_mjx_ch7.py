@@ -58,8 +58,9 @@ def _failed_at(d):
 # reproduces a figure (or breaks one further) shows here. configs/mjx_nao_ch7.toml has the swing-sole correction on
 # (docs/deviations.md#mjx-ch7-swing). Measured with it on (experiments/mjx_fig7_swing.py): Fig. 7.4's two runs (these
 # instances) and the observer's failure at 0.59 s (undisturbed, the forces from 1 s, and with the pendulum; these
-# instances' forces start at 0.5 s, 90 ms before it, at a tenth of their size). Fig. 7.5's runs, the nominal runs of
-# 7.6/7.7 and Fig. 7.8's slow-pole variant were measured with it off, not yet with it on.
+# instances' forces start at 0.5 s, 90 ms before it, at a tenth of their size). Fig. 7.5's three runs with it on
+# (mjx_fig7_all.py --reduced --figures 7.5; off and on alike): all survive. The nominal runs of 7.6/7.7 and Fig. 7.8's
+# slow-pole variant were measured with it off, not yet with it on.
 @figures
 def test_fig7_4_push_nominal_loses_the_mpc_the_restricted_one_survives(runs):
     v = common.VERDICT
