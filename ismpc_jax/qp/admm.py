@@ -90,11 +90,36 @@ def _residuals(op, q, x, z, y, s: Settings):
     dual_scale = cinv * jnp.maximum(jnp.maximum(n_Px, n_ATy), n_q)
     eps_prim = s.eps_abs + s.eps_rel * prim_scale
     eps_dual = s.eps_abs + s.eps_rel * dual_scale
-    rho_ratio = jnp.sqrt(
-        (s_r / (jnp.maximum(s_Ax, s_z) + 1e-30))
-        / (s_g / (jnp.maximum(jnp.maximum(s_Px, s_ATy), s_q) + 1e-30) + 1e-30)
-    )
+    # OSQP's normalized scaled-space residuals, which its ρ update balances
+    p_rel = s_r / (jnp.maximum(s_Ax, s_z) + 1e-30)
+    d_rel = s_g / (jnp.maximum(jnp.maximum(s_Px, s_ATy), s_q) + 1e-30)
+    rho_ratio = _rho_ratio(p_rel, d_rel, prim, dual, eps_prim, eps_dual, s)
     return prim, dual, eps_prim, eps_dual, rho_ratio
+
+
+def _rho_ratio(p_rel: Array, d_rel: Array, prim: Array, dual: Array, eps_prim: Array, eps_dual: Array, s: Settings) -> Array:
+    """The factor ρ is scaled by at a ρ update (``s.rho_update``); moves ρ only outside [1/tol, tol] (``_adapt_rho``).
+
+    "osqp": √(p_rel / d_rel), OSQP's. "floor_aware": the same, except where OSQP would keep ρ while one residual
+    has met its tolerance with its normalized value at its rounding floor (≤ ``rho_update_floor`` · eps(dtype)) and
+    the other has not: such a residual no longer falls in this precision, so the ratio would never leave the dead
+    band (float32 two-mass QPs: p_rel 4e-5 to 1e-4 for thousands of iterations, ρ never lowered;
+    docs/architecture.md#rho-floor). There ρ takes OSQP's smallest step, by the factor tol, towards the unmet
+    residual: down when the primal is met (the dual converges faster with a smaller ρ), up when the dual is. In
+    float64 the floor is 2.2e-13, so the rule is OSQP's there in practice.
+    """
+    osqp = jnp.sqrt(p_rel / (d_rel + 1e-30))
+    if s.rho_update == "osqp":
+        return osqp
+    floor = s.rho_update_floor * float(jnp.finfo(p_rel.dtype).eps)
+    tol = s.adaptive_rho_tolerance
+    kept = (osqp <= tol) & (osqp >= 1.0 / tol)  # OSQP would not move ρ
+    primal_floored = kept & (p_rel <= floor) & (prim <= eps_prim) & (dual > eps_dual)
+    dual_floored = kept & (d_rel <= floor) & (dual <= eps_dual) & (prim > eps_prim)
+    # the nearest ratios outside the dead band (``_adapt_rho`` moves ρ only strictly beyond 1/tol and tol)
+    down = jnp.nextafter(jnp.asarray(1.0 / tol, osqp.dtype), jnp.asarray(0.0, osqp.dtype))
+    up = jnp.nextafter(jnp.asarray(tol, osqp.dtype), jnp.asarray(jnp.inf, osqp.dtype))
+    return jnp.where(primal_floored, down, jnp.where(dual_floored, up, osqp))
 
 
 def _primal_certificate(op, l, u, dy):

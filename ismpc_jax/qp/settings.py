@@ -19,9 +19,14 @@ import numpy as np
 from ismpc_jax._pytree import pytree_dataclass, replace, static_field
 from ismpc_jax.errors import ConfigError
 
-__all__ = ["Settings", "INFEASIBILITY_TOLERANCE", "AUTO"]
+__all__ = ["Settings", "INFEASIBILITY_TOLERANCE", "AUTO", "RHO_UPDATES", "RHO_UPDATE"]
 
 AUTO = "auto"
+
+# the ρ-update rules of the ADMM loop (qp/admm.py, ``_rho_ratio``): OSQP's, or OSQP's with a residual at its rounding
+# floor read as met (docs/architecture.md#rho-floor). The default, one line to flip:
+RHO_UPDATES = ("osqp", "floor_aware")
+RHO_UPDATE = "osqp"
 
 # eps_primal_infeasible / eps_dual_infeasible when "auto", by dtype. float64: OSQP's 1e-5 (unchanged). float32:
 # with eps 1e-5 the certificate ‖Aᵀδy‖ ≤ ε‖δy‖ sits at float32's rounding floor after Ruiz scaling, so nearly
@@ -129,6 +134,13 @@ class Settings:
     adaptive_rho: bool = _setting(True, _boolean_rule, "OSQP-style ρ adaptation (dense: refactors, and off in solve_factored)")
     adaptive_rho_tolerance: float = _setting(5.0, _at_least_one, "adapt only when ρ changes by more than this factor")
     adaptive_rho_interval: int = _setting(50, _integer(1), "iterations between ρ updates (rounded up to a multiple of check_every)")
+    rho_update: str = _setting(RHO_UPDATE, _choice(*RHO_UPDATES),
+                               "ρ-update rule: \"osqp\" (OSQP's residual ratio) or \"floor_aware\" (OSQP's, except that where "
+                               "OSQP would keep ρ while one residual is met and at its rounding floor and the other is not, "
+                               "ρ moves by adaptive_rho_tolerance towards the unmet one; docs/architecture.md#rho-floor)")
+    rho_update_floor: float = _setting(1e3, _positive,
+                                       "floor_aware: a normalized residual at or below rho_update_floor · eps(dtype) is at its "
+                                       "rounding floor (1.2e-4 in float32, 2.2e-13 in float64)")
     warm_start: bool = _setting(True, _boolean_rule, "warm-start each MPC step from the shifted previous solution")
     linear_solver: str = _setting("cholesky", _choice("cholesky", "inverse"), "K⁻¹r by Cholesky solves, or by an explicit inverse (mat-vec)")
     refinement_steps: int = _setting(-1, _integer(-1), "iterative-refinement passes of each dense K⁻¹r; -1: one for a float32 explicit inverse, else none")
