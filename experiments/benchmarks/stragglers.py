@@ -49,7 +49,7 @@ VARIANTS = {  # name: solver overrides
     "inaccurate after 50": {"solver.inaccurate_after": 50},
     "inaccurate after 25": {"solver.inaccurate_after": 25},
     "rho 10 + inaccurate 50": {"solver.adaptive_rho_interval": 10, "solver.inaccurate_after": 50},
-    "floor-aware rho": {"solver.rho_update": "floor_aware"},  # docs/architecture.md#rho-floor
+    "osqp rho rule": {"solver.rho_update": "osqp"},  # the default is "floor_aware": docs/architecture.md#rho-floor
 }
 
 

@@ -26,7 +26,7 @@ AUTO = "auto"
 # the ρ-update rules of the ADMM loop (qp/admm.py, ``_rho_ratio``): OSQP's, or OSQP's with a residual at its rounding
 # floor read as met (docs/architecture.md#rho-floor). The default, one line to flip:
 RHO_UPDATES = ("osqp", "floor_aware")
-RHO_UPDATE = "osqp"
+RHO_UPDATE = "floor_aware"
 
 # eps_primal_infeasible / eps_dual_infeasible when "auto", by dtype. float64: OSQP's 1e-5 (unchanged). float32:
 # with eps 1e-5 the certificate ‖Aᵀδy‖ ≤ ε‖δy‖ sits at float32's rounding floor after Ruiz scaling, so nearly
