@@ -10,6 +10,11 @@ from ismpc_jax.qp import families, structured
 from ismpc_jax.qp.problem import Status
 from qp_helpers import check_against_osqp, infeasible_dense, osqp_reference, solve_all, stack_problems
 
+# Called eagerly, qp.solve runs ADMM's while_loop on fresh closures: one XLA compile per call, and one per operation
+# around it (701 compiles in this file). Jitted, one compile per shape, dtype and Settings (static: no leaves).
+SOLVE = jax.jit(qp.solve)
+SOLVE_OPERATOR = jax.jit(qp.solve_operator)
+
 
 FAMILIES = [
     ("dense", families.dense, (12, 18), 40),
@@ -45,12 +50,12 @@ def test_primal_infeasible_is_certified_within_the_cap():
     settings = qp.Settings(max_iter=5000)
     for _ in range(5):
         prob = infeasible_dense(rng)
-        sol = qp.solve(*(prob[k] for k in "PqAlu"), settings)
+        sol = SOLVE(*(prob[k] for k in "PqAlu"), settings)
         assert int(sol.status) == Status.PRIMAL_INFEASIBLE, int(sol.status)
         assert np.all(np.isfinite(sol.x))
     for C in (50, 100):
         prob = families.ismpc_infeasible(rng, C)
-        sol = qp.solve(*(prob[k] for k in "PqAlu"), settings)
+        sol = SOLVE(*(prob[k] for k in "PqAlu"), settings)
         assert int(sol.status) == Status.PRIMAL_INFEASIBLE, (C, int(sol.status), int(sol.iterations))
         assert int(sol.iterations) < settings.max_iter
 
@@ -60,7 +65,7 @@ def test_dual_infeasible_linear_program():
     P = np.zeros((2, 2))
     q = np.array([-1.0, 0.0])
     A = np.array([[1.0, 0.0], [0.0, 1.0]])
-    sol = qp.solve(P, q, A, np.array([0.0, -1.0]), np.array([np.inf, 1.0]), qp.Settings(max_iter=5000))
+    sol = SOLVE(P, q, A, np.array([0.0, -1.0]), np.array([np.inf, 1.0]), qp.Settings(max_iter=5000))
     assert int(sol.status) == Status.DUAL_INFEASIBLE
 
 
@@ -70,9 +75,9 @@ def test_vmap_equals_loop_and_one_infeasible_instance_leaves_others_correct():
     probs[3] = infeasible_dense(rng, 10, 14)
     settings = qp.Settings(eps_abs=1e-8, eps_rel=1e-8, max_iter=20000)
     batch = stack_problems(probs)
-    sols = jax.vmap(lambda P, q, A, l, u: qp.solve(P, q, A, l, u, settings))(*(batch[k] for k in "PqAlu"))
+    sols = jax.jit(jax.vmap(lambda P, q, A, l, u: qp.solve(P, q, A, l, u, settings)))(*(batch[k] for k in "PqAlu"))
     for i, prob in enumerate(probs):
-        one = qp.solve(*(prob[k] for k in "PqAlu"), settings)
+        one = SOLVE(*(prob[k] for k in "PqAlu"), settings)
         assert int(sols.status[i]) == int(one.status)
         assert int(sols.iterations[i]) == int(one.iterations)
         np.testing.assert_allclose(sols.x[i], one.x, rtol=1e-9, atol=1e-9)
@@ -94,10 +99,12 @@ def test_warm_start_from_a_nearby_solution_takes_fewer_iterations():
     rng = np.random.default_rng(5)
     prob = families.ismpc_shaped(rng, 50)
     settings = qp.Settings(rho=0.03)
-    cold = qp.solve(*(prob[k] for k in "PqAlu"), settings)
+    # a cold start is the zero warm start (qp._warm): passed as one, all three solves run one compiled program
+    zero = qp.WarmStart(np.zeros_like(prob["q"]), np.zeros_like(prob["l"]), np.zeros_like(prob["l"]))
+    cold = SOLVE(*(prob[k] for k in "PqAlu"), settings, zero)
     l2, u2 = prob["l"] + 1e-4, prob["u"] + 1e-4
-    warm = qp.solve(prob["P"], prob["q"], prob["A"], l2, u2, settings, qp.WarmStart(cold.x, cold.z, cold.y))
-    again = qp.solve(prob["P"], prob["q"], prob["A"], l2, u2, settings)
+    warm = SOLVE(prob["P"], prob["q"], prob["A"], l2, u2, settings, qp.WarmStart(cold.x, cold.z, cold.y))
+    again = SOLVE(prob["P"], prob["q"], prob["A"], l2, u2, settings, zero)
     assert int(warm.status) == int(again.status) == Status.SOLVED
     assert int(warm.iterations) < int(again.iterations)
 
@@ -114,10 +121,10 @@ def test_float32_reaches_the_default_tolerance(linear_solver):
     prob = families.ismpc_shaped(rng, 100)
     settings = qp.Settings(linear_solver=linear_solver, rho=0.03)
     x_ref, _ = osqp_reference(prob)
-    sol64 = qp.solve(*(prob[k] for k in "PqAlu"), settings)
+    sol64 = SOLVE(*(prob[k] for k in "PqAlu"), settings)
     err64 = np.max(np.abs(np.asarray(sol64.x) - x_ref))
     args32 = [np.asarray(prob[k], np.float32) for k in "PqAlu"]
-    sol32 = qp.solve(*args32, settings)
+    sol32 = SOLVE(*args32, settings)
     assert sol32.x.dtype == jnp.float32
     assert int(sol32.status) == int(sol64.status) == Status.SOLVED
     err32 = np.max(np.abs(np.asarray(sol32.x, float) - x_ref))
@@ -127,7 +134,7 @@ def test_float32_reaches_the_default_tolerance(linear_solver):
     # the same in the structured operator
     st = prob["structure"]
     op = structured.zmp_operator(np.asarray(st["angles"], np.float32), st["delta"], np.asarray(st["weights"], np.float32), settings)
-    sol = qp.solve_operator(op, *(jnp.asarray(a) for a in args32[1:2] + args32[3:]), settings)
+    sol = SOLVE_OPERATOR(op, *(jnp.asarray(a) for a in args32[1:2] + args32[3:]), settings)
     assert sol.x.dtype == jnp.float32 and int(sol.status) == Status.SOLVED
     assert np.max(np.abs(np.asarray(sol.x, float) - x_ref)) <= 2 * err64 + 1e-3
 
@@ -174,7 +181,7 @@ NEARLY_INFEASIBLE = (np.eye(2), np.zeros(2), np.array([[1.0, 0.0], [1.0, 0.0]]),
 @pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
 def test_a_nearly_infeasible_qp_is_certified_in_either_dtype(dtype):
     """float32 with eps 1e-5 ran to the cap and called it SOLVED_INACCURATE; OSQP certifies it in 75 iterations."""
-    sol = jax.jit(qp.solve)(*(jnp.asarray(v, dtype) for v in NEARLY_INFEASIBLE))
+    sol = SOLVE(*(jnp.asarray(v, dtype) for v in NEARLY_INFEASIBLE))
     assert int(sol.status) == Status.PRIMAL_INFEASIBLE, Status(int(sol.status)).name
     assert int(sol.iterations) <= 100
     assert not bool(sol.solved)
@@ -183,7 +190,7 @@ def test_a_nearly_infeasible_qp_is_certified_in_either_dtype(dtype):
 def test_at_the_cap_an_almost_met_certificate_is_not_reported_solved():
     """The cap's verdict: a certificate met to 10× its tolerance wins over residuals within 10× theirs."""
     settings = qp.Settings(eps_primal_infeasible=1e-6, max_iter=400)  # tighter than float32 certifies in 400
-    sol = qp.solve(*(jnp.asarray(v, jnp.float32) for v in NEARLY_INFEASIBLE), settings)
+    sol = SOLVE(*(jnp.asarray(v, jnp.float32) for v in NEARLY_INFEASIBLE), settings)
     assert int(sol.iterations) == 400
     assert int(sol.status) == Status.PRIMAL_INFEASIBLE_INACCURATE, Status(int(sol.status)).name
     assert not bool(sol.solved)
