@@ -11,8 +11,10 @@ from ismpc_jax.config import ConfigError
 @pytest.mark.parametrize("dtype", ["float32", "float64"])
 def test_the_outputs_term_is_the_size_of_the_outputs(dtype):
     cfg = config.override(config.preset("nao"), {"simulation.duration": 0.3})
-    traj = jax.jit(lambda c: ismpc.simulate(c, dtype=dtype))(cfg)
-    real = sum(np.asarray(leaf).nbytes for leaf in jax.tree.leaves(traj.steps))
+    # the outputs' shapes and dtypes are the traced program's (eval_shape: no compile, no run)
+    traj = jax.eval_shape(lambda c: ismpc.simulate(c, dtype=dtype), cfg)
+    real = sum(np.prod(leaf.shape, dtype=int) * leaf.dtype.itemsize for leaf in jax.tree.leaves(traj.steps))
+    assert real > 0
     est = memory.estimate(cfg, batch=3, itemsize=np.dtype(dtype).itemsize)
     assert est.terms["per-step outputs"] == 3 * real
 
