@@ -70,7 +70,8 @@ def test_tails_sim3_and_sim4(path, fails, survives):
 
 
 def test_zmp_stays_in_its_box_and_outputs_are_consistent():
-    cfg, traj = _run("configs/sim3_tails.toml", **{"mpc.tail": "anticipative", "simulation.duration": 3.0})
+    # 4 s: the program of test_tails_sim3_and_sim4's Sim 4 anticipative run (the same static config), compiled once
+    cfg, traj = _run("configs/sim3_tails.toml", **{"mpc.tail": "anticipative", "simulation.duration": 4.0})
     s = ismpc.to_numpy(traj)
     rel = s["zmp"] - s["box_center"]
     c, sn = np.cos(s["box_angle"]), np.sin(s["box_angle"])
