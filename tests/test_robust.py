@@ -105,10 +105,15 @@ def test_robust_feasible_where_nominal_is_not_on_a_fixed_seed():
     assert int(SIM(slope, sc).final.failed_step) == -1
     draw = config.override(config.load("configs/nao_robust_prop7.toml"), {"simulation.duration": 2.0,
                                                                            "simulation.seed": 32})
-    sc = disturbances.from_config(draw)  # r from (7.21): 0.0212 m/s
-    nominal = config.override(draw, {"robust.slope_rule": "given", "robust.restriction_slope": 0.0})
+    sc = disturbances.from_config(draw)
+    # r from (7.21) (the config's corollary1 rule: 0.0212 m/s), given as a value: r is traced, so nominal (r = 0)
+    # and robust run one compiled program (the slope case above runs the rule inside the loop)
+    r = float(robust.restriction_slope(draw, lip.eta(draw.robot.com_height)))
+    assert r == pytest.approx(0.0212, abs=5e-5)
+    nominal, robust_ = (config.override(draw, {"robust.slope_rule": "given", "robust.restriction_slope": v})
+                        for v in (0.0, r))
     assert int(SIM(nominal, sc).final.failed_step) >= 0
-    assert int(SIM(draw, sc).final.failed_step) == -1
+    assert int(SIM(robust_, sc).final.failed_step) == -1
 
 
 def test_prop7_check_reduced():
