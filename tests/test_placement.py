@@ -1,5 +1,7 @@
 """Automatic footstep placement (Ch. 6): the QP's structure, kinematics, convergence to candidates, walk-to."""
 
+from types import SimpleNamespace
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -45,16 +47,20 @@ def test_bordered_operator_is_consistent_with_its_dense_form(orientations):
     for _ in range(80):
         state = STEP(cfg, model, state)
     op = _placement_qp(cfg, model, state)
-    P, A = (np.asarray(m) for m in op.dense())
+    n, m = op.D.shape[0], op.E.shape[0]
+    rng = np.random.default_rng(0)
+    x, y = rng.normal(size=n), rng.normal(size=m)
+    # the operator's products in one compiled program (called eagerly, each operation compiles on its own)
+    (P, A), Ax, ATy, Px, Kx = jax.jit(lambda op, x, y: (op.dense(), op.matvec(x), op.rmatvec(y), op.pmatvec(x),
+                                                        op.kkt_solve(x)))(op, x, y)
+    P, A = np.asarray(P), np.asarray(A)
     D, E, c = np.asarray(op.D), np.asarray(op.E), float(op.c)
     As, Ps = E[:, None] * A * D[None, :], c * D[:, None] * P * D[None, :]
-    rng = np.random.default_rng(0)
-    x, y = rng.normal(size=A.shape[1]), rng.normal(size=A.shape[0])
-    np.testing.assert_allclose(op.matvec(x), As @ x, atol=1e-10)
-    np.testing.assert_allclose(op.rmatvec(y), As.T @ y, atol=1e-10)
-    np.testing.assert_allclose(op.pmatvec(x), Ps @ x, atol=1e-10)
+    np.testing.assert_allclose(Ax, As @ x, atol=1e-10)
+    np.testing.assert_allclose(ATy, As.T @ y, atol=1e-10)
+    np.testing.assert_allclose(Px, Ps @ x, atol=1e-10)
     K = Ps + op.sigma * np.eye(len(x)) + As.T @ (np.asarray(op.rho)[:, None] * As)
-    np.testing.assert_allclose(K @ np.asarray(op.kkt_solve(x)), x, atol=1e-8)
+    np.testing.assert_allclose(K @ np.asarray(Kx), x, atol=1e-8)
     # the base (ZMP) part keeps the shared eigenbasis: V does not depend on the instance or the step
     V1 = op.base.V
     state = STEP(cfg, model, state)
@@ -94,11 +100,21 @@ def test_without_disturbance_footsteps_converge_to_the_candidates_as_beta_grows(
     assert deviations[1] < 1e-3
 
 
-def test_orientation_variant_respects_theta_max_and_its_linearized_kinematics():
-    cfg = config.override(config.load("configs/nao_walkto.toml"), {"simulation.duration": 4.0})
-    traj = SIMULATE(cfg)
+@pytest.fixture(scope="module")
+def walkto():
+    """Fig. 6.6's walk-to (configs/nao_walkto.toml) over its goal time: (config, trajectory), one compile of
+    SIMULATE shared by the two tests below (a run of another length would compile anew: the length is static)."""
+    cfg = config.load("configs/nao_walkto.toml")
+    cfg = config.override(cfg, {"simulation.duration": cfg.footstep_placement.goal_time})
+    return cfg, SIMULATE(cfg)
+
+
+def test_orientation_variant_respects_theta_max_and_its_linearized_kinematics(walkto):
+    cfg, traj = walkto
     assert int(traj.final.failed_step) == -1
-    sup, side = _supports(traj)
+    # its first 4 s (the closed loop is causal: the steps of a 4 s run)
+    k = ismpc.steps_in(config.override(cfg, {"simulation.duration": 4.0}))
+    sup, side = _supports(SimpleNamespace(steps=jax.tree.map(lambda x: x[:k], traj.steps)))
     fp, g = cfg.footstep_placement, cfg.gait
     for j in range(2, len(sup)):
         assert abs(wrap_angle(sup[j, 2] - sup[j - 1, 2])) <= g.max_step_rotation + 1e-4
@@ -106,11 +122,10 @@ def test_orientation_variant_respects_theta_max_and_its_linearized_kinematics():
     assert sup[-1, 2] > 2 * g.max_step_rotation
 
 
-def test_nao_walks_to_the_goal_within_the_configured_time():
+def test_nao_walks_to_the_goal_within_the_configured_time(walkto):
     """Fig. 6.6: with orientations as variables and the goal cost, NAO reaches the goal region in time."""
-    cfg = config.load("configs/nao_walkto.toml")
+    cfg, traj = walkto
     fp = cfg.footstep_placement
-    traj = SIMULATE(config.override(cfg, {"simulation.duration": fp.goal_time}))
     assert int(traj.final.failed_step) == -1
     com = np.asarray(traj.steps.com)[:, :2]
     dist = np.hypot(*(com - np.asarray(fp.goal[:2])).T)
@@ -139,15 +154,20 @@ def test_afp_vmaps_over_differently_parameterized_instances():
 def test_footstep_weights_follow_5_12():
     """W puts (1 − s) on the support point of sample i and s on the next one."""
     cfg = config.cast(_nao_afp())
-    state = footsteps.initial_gait_state(cfg)
-    plan = footsteps.plan(cfg, state, jnp.asarray(0.0))
-    state = footsteps.advance(state, plan, jnp.asarray(0.5))
-    plan = footsteps.plan(cfg, state, jnp.asarray(0.5))
-    tl = timeline(plan, 0.5, cfg.mpc.sampling_time, cfg.mpc.preview_samples)
     C, M = cfg.mpc.control_samples, cfg.footstep_placement.max_moving
-    W, w0 = placement.footstep_weights(tl, C, M)
-    centre = np.asarray(w0)[:, None] * np.asarray(plan.pose[0, :2]) + np.asarray(W) @ np.asarray(plan.pose[1:M + 1, :2])
-    np.testing.assert_allclose(centre, np.asarray(tl.center[1:C + 1]), atol=1e-6)
+
+    @jax.jit  # one compile (called eagerly, the planner's and the timeline's operations compile one by one)
+    def weights(cfg):
+        state = footsteps.initial_gait_state(cfg)
+        plan = footsteps.plan(cfg, state, jnp.asarray(0.0))
+        state = footsteps.advance(state, plan, jnp.asarray(0.5))
+        plan = footsteps.plan(cfg, state, jnp.asarray(0.5))
+        tl = timeline(plan, 0.5, cfg.mpc.sampling_time, cfg.mpc.preview_samples)
+        return placement.footstep_weights(tl, C, M), plan.pose, tl.center
+
+    (W, w0), pose, center = weights(cfg)
+    centre = np.asarray(w0)[:, None] * np.asarray(pose[0, :2]) + np.asarray(W) @ np.asarray(pose[1:M + 1, :2])
+    np.testing.assert_allclose(centre, np.asarray(center[1:C + 1]), atol=1e-6)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -78,7 +78,8 @@ def test_plan_on_a_fixed_map_succeeds_and_the_checker_can_fail():
 
 def test_deterministic_for_a_key_and_different_keys_differ():
     emap = ElevationMap.from_boxes(np.zeros((0, 5)), ORIGIN, SIZE, 0.02)
-    keys = jnp.stack([jax.random.key(5), jax.random.key(5), jax.random.key(6)])
+    # four keys: the batch size of the tests above, whose compiled _plan_batch this one reuses (3 would compile anew)
+    keys = jnp.stack([jax.random.key(5), jax.random.key(5), jax.random.key(6), jax.random.key(7)])
     r = _plan_batch(emap, keys)
     for a, b in zip(jax.tree.leaves(jax.tree.map(lambda x: x[0], r)), jax.tree.leaves(jax.tree.map(lambda x: x[1], r))):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
