@@ -318,7 +318,9 @@ def test_resume_of_a_results_folder_that_is_not_writable_exits_3_as_root_too(tin
 
 
 def test_preset_names_are_accepted_where_a_config_is_asked_for(tmp_path, capsys):
-    assert cli.main(["walk", "--config", "nao", "--duration", "0.1", "--out", str(tmp_path / "w")]) == 0
+    # 0.5 s: the static config of test_failed_gait_exits_1_with_results_written's run (the push is traced), so the
+    # session's compilation cache has its program (the run length is static: 0.1 s would compile anew)
+    assert cli.main(["walk", "--config", "nao", "--duration", "0.5", "--out", str(tmp_path / "w")]) == 0
     assert "robot nao" in capsys.readouterr().out
     assert cli.main(["walk", "--config", "nao_typo", "--out", str(tmp_path / "x")]) == 2
     line = _error_line(capsys)

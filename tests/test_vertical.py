@@ -100,9 +100,21 @@ def test_z_stability_row_keeps_the_com_height_bounded(tail):
 
 
 def _walk_records(cfg, dtype=None):
-    """(outputs, the box (8.1)'s centre z, its reduced x, y half sizes) per step."""
-    r = ismpc.rollout(cfg, reduce=box_records(cfg), dtype=dtype).records
-    return r.output, r.height_center, r.half_size
+    """(outputs, the box (8.1)'s centre z, its reduced x, y half sizes, the swing tuple of _swing_records) per step."""
+    box = box_records(cfg)
+
+    def reduce(carry, state, out, detail):
+        carry, r = box(carry, state, out, detail)
+        return carry, (r, _swing_records(state, out, detail))
+
+    r, swing = ismpc.rollout(cfg, reduce=reduce, dtype=dtype).records
+    return r.output, r.height_center, r.half_size, swing
+
+
+def _swing_records(state, out, detail):
+    """(swing pose, step count, step start, next double support start, support side, time) of a step."""
+    g = state.gait
+    return out.swing, g.step_count, g.step_start, detail.plan.ds_start[0], g.support_side, out.time
 
 
 _records = jax.jit(_walk_records)
@@ -134,7 +146,7 @@ def test_walk_up_and_down_a_step(cfg, walk):
     On each level means from 1 s after the support moved onto it until 0.7 s before the next
     double support, from which the anticipative tail prepares the next height.
     """
-    out, z_box, half = walk
+    out, z_box, half, _ = walk
     zmp, com = _check_walk(cfg, out, z_box, half, 1e-3)
     k = np.round(np.asarray(out.time) / cfg.mpc.sampling_time).astype(int)  # t = 0.1 k
     # the box is reduced as in (8.1): d̃ = d (1 − d_zz/(2 z_c^min)) with z_c^min = g/η², Δx_c = 0
@@ -154,7 +166,7 @@ def test_walk_up_and_down_a_step(cfg, walk):
 
 
 def test_float32_walk_matches_float64(cfg, walk):
-    out, z_box, half = _records32(cfg)
+    out, z_box, half, _ = _records32(cfg)
     assert out.com.dtype == jnp.float32
     _, com32 = _check_walk(cfg, out, z_box, half, 2e-3)
     com64 = np.asarray(walk[0].com)
@@ -261,7 +273,7 @@ def test_planar_disturbances_act_on_x_and_y_only(cfg):
     np.testing.assert_allclose(np.asarray(calm[2]), np.asarray(lip.vertical_step(state[2], 0.05, model.eta, 0.1, G)))
 
 
-def test_swing_foot_goes_between_the_footstep_heights_with_the_plans_apex(cfg):
+def test_swing_foot_goes_between_the_footstep_heights_with_the_plans_apex(cfg, walk):
     """StepOutput.swing on uneven ground is planner.swing_trajectory from z_f^{k−1} to z_f^{k+1} with apex h_{k+1},
     timed over the single support; it rests before the first step and once no footstep is left."""
     from ismpc_jax.planner import swing_trajectory
@@ -269,11 +281,8 @@ def test_swing_foot_goes_between_the_footstep_heights_with_the_plans_apex(cfg):
     f = stairs()
     apex = np.array([0.0, 0.0] + [0.02, 0.04, 0.06, 0.08, 0.10, 0.12, 0.02, 0.04, 0.06])
 
-    def reduce(carry, state, out, detail):
-        g = state.gait
-        return carry, (out.swing, g.step_count, g.step_start, detail.plan.ds_start[0], g.support_side, out.time)
-
-    run = jax.jit(lambda c: ismpc.rollout(c, reduce=reduce).records)
+    # the apexes' run: its own program (terrain.swing_apexes (N,) against the empty one of cfg)
+    run = jax.jit(lambda c: ismpc.rollout(c, reduce=lambda carry, *step: (carry, _swing_records(*step))).records)
 
     def expected(records, apex):
         _, count, start, ds_start, side, time = records
@@ -298,6 +307,8 @@ def test_swing_foot_goes_between_the_footstep_heights_with_the_plans_apex(cfg):
     up = swing[count == 2, 2]
     assert up[0] == 0.0 and up.max() > UP and up[-1] == pytest.approx(UP, abs=1e-9)
     assert np.all(swing[count == 4, 2] >= UP - 1e-9) and swing[count == 4, 2].max() > UP
-    # without the plan's apexes the apex is gait.step_height
-    plain = [np.asarray(a) for a in run(vertical.given_footsteps(cfg, f))]
+    # without the plan's apexes the apex is gait.step_height: cfg walks f = stairs() already (the walk fixture's run,
+    # whose reduction records the same swing tuple)
+    assert np.size(cfg.terrain.swing_apexes) == 0
+    plain = [np.asarray(a) for a in walk[3]]
     np.testing.assert_allclose(plain[0], expected(plain, np.full(len(f), float(cfg.gait.step_height)))[0], atol=1e-9)
