@@ -7,11 +7,23 @@ gain 0 (the MPC propagates its own LIP: open loop, the same arithmetic as ``feed
 (both instances' summaries, the actuator names, the wall time) and trace_<robot>.npz (the per-MPC-step records), and
 summary.md: every target MET or MISSED with its number. Exits 1 when a target is missed.
 
+``--push``: the same walks under Fig. 7.4's lateral push instead (issue 12: "and under Fig. 7.4's lateral push"),
+one vmapped batch per robot of four instances, mode (open loop, feedback "com" at the config's gain) × scheme
+(nominal, restricted). The push is Fig. 7.4's MJX one (experiments/mjx_fig7_4_push.py): the thesis's 3.2 N on its
+4.5 kg NAO along +y, scaled to each model's mass (the thesis's w = 0.711 m/s²), through the whole-body CoM, from
+2.5 s (``--push-onset``) rising over 0.5 s and then constant to the end; the MPC is told 90 % of w and compensates
+it (robust.compensation = "known"). Nominal: no restriction (r = 0); restricted: the thesis's r = 0.071 m/s,
+Δ_max = 0.08 m/s², saturated at d/2 (the ``known`` program of experiments/mjx_fig7_common.py). Writes
+push_summary.md, push_summary_<robot>.json and push_trace_<robot>.npz. The thesis's outcome at its own parameters
+(Sect. 7.6) is that the nominal scheme loses its MPC and the restricted one survives, so the verdict asserts survival
+of the restricted feedback walks only (exit 1 otherwise); everything else is reported.
+
 Targets (issue 12): tracking error (measured CoP − ideal multibody ZMP of the commanded motion) single-support rms
 ≤ 3 mm (NAO-like) / ≤ 6 mm (HRP-4-like), its max over single and double support ≤ 10 / ≤ 20 mm, CoM tracking ≤ 5 mm
 rms, survives (no fall, every QP solved), no actuator at its force limit.
 
     python experiments/mjx_walks_10s.py [--robots nao hrp4] [--duration 10] [--dtype float32] [--out results]
+                                        [--push [--push-onset 2.5]]
 """
 
 from __future__ import annotations
@@ -23,6 +35,10 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import mjx_fig7_4_push as fig4  # noqa: E402
+import mjx_fig7_common as common  # noqa: E402
+
 NAME = "mjx_walks_10s"
 CONFIGS = {"nao": "configs/mjx_nao_walk.toml", "hrp4": "configs/mjx_hrp4_walk.toml"}
 LABELS = {"nao": "NAO-like", "hrp4": "HRP-4-like"}
@@ -30,6 +46,7 @@ TRACKING_SS_RMS = {"nao": 0.003, "hrp4": 0.006}  # [m]
 TRACKING_MAX = {"nao": 0.010, "hrp4": 0.020}  # [m]
 COM_RMS = 0.005  # [m]
 MODES = ("open loop", "feedback com")
+SCHEMES = {"nominal": 0.0, "restricted": fig4.R_THESIS}  # --push: scheme → r [m/s] (0: no restriction)
 
 
 def targets(robot: str, s: dict) -> list[tuple[str, str, bool]]:
@@ -51,17 +68,108 @@ def targets(robot: str, s: dict) -> list[tuple[str, str, bool]]:
     ]
 
 
+def push_instances(robot: str, gain: float, onset: float = fig4.ONSET) -> list[common.Instance]:
+    """--push's instances, '<scheme>/<mode>': Fig. 7.4's push (scaled to the model's mass) on the walk, in the
+    ``known`` program; mode "open loop" at feedback gain 0, "feedback com" at ``gain``."""
+    force = dict(force_constant=[0.0, fig4.FORCE * common.force_scale(robot)], force_onset=onset,
+                 force_ramp=fig4.RAMP, force_point="com", feedback="com")
+    return [common.known(f"{scheme}/{mode}", r, fig4.TOLD, dmax=fig4.DMAX, **force, feedback_gain=g)
+            for scheme, r in SCHEMES.items() for mode, g in zip(MODES, (0.0, gain))]
+
+
+def push_rows(robot: str, d, names: list[str], limits: list[float]) -> list[tuple[str, str, bool | None]]:
+    """(row, measured, met or None: reported only) of one --push instance; ``names``, ``limits`` [N m]: the actuators'."""
+    import numpy as np
+
+    tq = np.asarray(d["torque_max"])
+    top = np.argsort(-tq / np.asarray(limits))[:2]
+    told = np.abs(d["record_compensation"][:, 1])[d["record_valid"].astype(bool)]
+    rows = [("outcome", common.outcome(d), None)]
+    # the undisturbed walk's tracking targets are reported, not judged: under the push the issue asks for survival
+    rows += [(f"{name} (undisturbed walk's target)" if i < 3 else name, text, met if i == 3 else None)
+             for i, (name, text, met) in enumerate(targets(robot, d))]
+    rows += [("measured ZMP inside the support polygon", f"{float(d['zmp_inside_fraction']):.3f}", None),
+             ("w the MPC was told (compensated), largest w_y while measured", f"{told.max():.3f} m/s²" if told.size else "-", None),
+             ("largest torques / limit", ", ".join(f"{names[k]} {tq[k]:.2f} / {limits[k]:g} N m" for k in top), None)]
+    return rows
+
+
+def run_push(args) -> int:
+    """--push: per robot one vmapped batch of push_instances; push_summary.md and files; exit status."""
+    import jax
+    import mujoco
+    import numpy as np
+
+    from ismpc_jax.sim import model, options
+
+    out = args.out / NAME
+    out.mkdir(parents=True, exist_ok=True)
+    names = [f"{s}/{m}" for s in SCHEMES for m in MODES]
+    lines = [f"# MJX walks under Fig. 7.4's lateral push (issue 12): {args.duration:g} s, {args.dtype}, "
+             f"{jax.devices()[0].platform}", "",
+             f"Fig. 7.4's push (experiments/mjx_fig7_4_push.py): the thesis's {fig4.FORCE} N on its {common.THESIS_MASS} kg "
+             f"NAO (w = {fig4.FORCE / common.THESIS_MASS:.3f} m/s²) scaled to each model's mass, along +y through the "
+             f"whole-body CoM, from {args.push_onset:g} s rising over {fig4.RAMP} s, then constant to the end; the MPC is "
+             f"told {fig4.TOLD:.0%} of w (robust.compensation \"known\"). Nominal: r = 0; restricted: the thesis's "
+             f"r = {fig4.R_THESIS} m/s, Δ_max = {fig4.DMAX} m/s², saturated at d/2. The walk configs' own parameters "
+             "(ZMP box, timing, z̄_c, footsteps generated from the reference velocity), not Sect. 7.6's: an analogue of Fig. 7.4, not a "
+             "reproduction. Verdict: the restricted feedback walks survive; the rest reported.", ""]
+    failed = []
+    for robot in args.robots:
+        cfg, opts = options.load(ROOT / CONFIGS[robot])
+        gain = float(opts.feedback_gain)
+        mass = common.model_mass(robot)
+        mj = model.load_mj_model(robot)
+        actuators = [mujoco.mj_id2name(mj, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(mj.nu)]
+        limits = [float(abs(mj.actuator_forcerange[i, 1])) if mj.actuator_forcelimited[i] else float("inf")
+                  for i in range(mj.nu)]
+        runs, walls = common.run(push_instances(robot, gain, args.push_onset), ROOT / CONFIGS[robot], args.duration)
+        wall = sum(walls.values())
+        np.savez_compressed(out / f"push_trace_{robot}.npz", **{f"{n.replace('/', '_')}__{k}": np.asarray(v)
+                                                                 for n, d in runs.items() for k, v in d.items()
+                                                                 if k.startswith("record_")})
+        summaries = {n: {k: np.asarray(v).tolist() for k, v in d.items() if not k.startswith("record_") and k != "config"}
+                     for n, d in runs.items()}
+        record = {"robot": robot, "config": CONFIGS[robot], "duration_s": args.duration, "dtype": args.dtype,
+                  "model_mass_kg": mass, "force_y_N": fig4.FORCE * common.force_scale(robot), "onset_s": args.push_onset,
+                  "ramp_s": fig4.RAMP, "told": fig4.TOLD, "delta_max": fig4.DMAX, "schemes_r": SCHEMES,
+                  "feedback_gains": [0.0, gain], "wall_time_s_compile_included": wall, "instances": names,
+                  "summaries": summaries,
+                  "configs": {n: runs[n]["config"] for n in names}}
+        (out / f"push_summary_{robot}.json").write_text(json.dumps(record, indent=1) + "\n")
+        lines += [f"## {LABELS[robot]} ({CONFIGS[robot]}, model {mass:.2f} kg: {fig4.FORCE * common.force_scale(robot):.2f} N; "
+                  f"d_z {cfg.robot.zmp_box_x:g} × {cfg.robot.zmp_box_y:g} m, z̄_c {cfg.robot.com_height:g} m, "
+                  f"feedback gain {gain:g}; wall {wall:.0f} s with compile)", "",
+                  "| | " + " | ".join(f"{s}, {m}" for s in SCHEMES for m in MODES) + " |", "|---" * (len(names) + 1) + "|"]
+        rows = [push_rows(robot, runs[n], actuators, limits) for n in names]
+        for j in range(len(rows[0])):
+            cells = [r[j][1] + ("" if r[j][2] is None else f", **{'MET' if r[j][2] else 'MISSED'}**") for r in rows]
+            lines.append(f"| {rows[0][j][0]} | " + " | ".join(cells) + " |")
+        lines.append("")
+        verdict = runs[f"restricted/{MODES[1]}"]
+        failed += [] if common.survived(verdict) else [f"{robot} restricted, {MODES[1]}: {common.outcome(verdict)}"]
+        print("\n".join(lines[-(len(rows[0]) + 4):]), flush=True)
+    lines.append("Verdict (the restricted feedback walks survive): " + ("MET" if not failed else "MISSED: " + "; ".join(failed)))
+    (out / "push_summary.md").write_text("\n".join(lines) + "\n")
+    print(lines[-1])
+    return 0 if not failed else 1
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--robots", nargs="+", choices=tuple(CONFIGS), default=list(CONFIGS))
     p.add_argument("--duration", type=float, default=10.0, help="simulated time [s] (issue 12: 10)")
     p.add_argument("--dtype", choices=("float32", "float64"), default="float32")
     p.add_argument("--out", type=Path, default=ROOT / "results")
+    p.add_argument("--push", action="store_true", help="under Fig. 7.4's lateral push, nominal and restricted")
+    p.add_argument("--push-onset", type=float, default=fig4.ONSET, help="--push: the push's start [s] (Fig. 7.4: 2.5)")
     args = p.parse_args(argv)
     import jax
 
     if args.dtype == "float64":
         jax.config.update("jax_enable_x64", True)
+    if args.push:
+        return run_push(args)
     import mujoco
     import numpy as np
 
