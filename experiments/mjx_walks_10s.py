@@ -46,7 +46,13 @@ TRACKING_SS_RMS = {"nao": 0.003, "hrp4": 0.006}  # [m]
 TRACKING_MAX = {"nao": 0.010, "hrp4": 0.020}  # [m]
 COM_RMS = 0.005  # [m]
 MODES = ("open loop", "feedback com")
-SCHEMES = {"nominal": 0.0, "restricted": fig4.R_THESIS}  # --push: scheme → r [m/s] (0: no restriction)
+SCHEMES = ("nominal", "restricted", "restricted_77")  # --push's: r = 0, the thesis's 0.071 m/s, (7.7)'s d/(2 T_c)
+
+
+def scheme_slope(scheme: str, cfg) -> float:
+    """r [m/s] of a --push scheme on the config ``cfg`` (0: no restriction)."""
+    return {"nominal": 0.0, "restricted": fig4.R_THESIS,
+            "restricted_77": float(cfg.robot.zmp_box_y) / (2 * float(cfg.mpc.control_horizon))}[scheme]
 
 
 def targets(robot: str, s: dict) -> list[tuple[str, str, bool]]:
@@ -68,17 +74,48 @@ def targets(robot: str, s: dict) -> list[tuple[str, str, bool]]:
     ]
 
 
-def push_instances(robot: str, gain: float, onset: float = fig4.ONSET) -> list[common.Instance]:
-    """--push's instances, '<scheme>/<mode>': Fig. 7.4's push (scaled to the model's mass) on the walk, in the
-    ``known`` program; mode "open loop" at feedback gain 0, "feedback com" at ``gain``."""
-    force = dict(force_constant=[0.0, fig4.FORCE * common.force_scale(robot)], force_onset=onset,
+def push_force(robot: str, com_height: float, equivalence: str = "w") -> float:
+    """The walk's push [N] for Fig. 7.4's 3.2 N: "w", the thesis's w = F/m (× model mass / 4.5 kg); "zmp" (a VARIANT),
+    the thesis's ZMP shift F z̄_c/(m g) (w/η², 23.9 mm at its z̄_c 0.33 m) at the walk's z̄_c ``com_height`` [m]."""
+    from ismpc_jax.sim import options
+
+    force = fig4.FORCE * common.force_scale(robot)
+    if equivalence == "w":
+        return force
+    if equivalence == "zmp":
+        return force * options.load(common.CONFIG)[0].robot.com_height / com_height
+    raise ValueError(f"equivalence = {equivalence!r}: must be 'w' or 'zmp'")
+
+
+def push_instances(robot: str, gain: float, onset: float = fig4.ONSET, force_y: float | None = None,
+                   schemes: dict[str, float] | None = None) -> list[common.Instance]:
+    """--push's instances, '<scheme>/<mode>': Fig. 7.4's push on the walk (``force_y`` [N]; None: scaled to the model's
+    mass), in the ``known`` program; mode "open loop" at feedback gain 0, "feedback com" at ``gain``; ``schemes``:
+    name → r [m/s] (None: nominal 0 and restricted 0.071)."""
+    schemes = {"nominal": 0.0, "restricted": fig4.R_THESIS} if schemes is None else schemes
+    force_y = fig4.FORCE * common.force_scale(robot) if force_y is None else force_y
+    force = dict(force_constant=[0.0, force_y], force_onset=onset,
                  force_ramp=fig4.RAMP, force_point="com", feedback="com")
     return [common.known(f"{scheme}/{mode}", r, fig4.TOLD, dmax=fig4.DMAX, **force, feedback_gain=g)
-            for scheme, r in SCHEMES.items() for mode, g in zip(MODES, (0.0, gain))]
+            for scheme, r in schemes.items() for mode, g in zip(MODES, (0.0, gain))]
 
 
-def push_rows(robot: str, d, names: list[str], limits: list[float]) -> list[tuple[str, str, bool | None]]:
-    """(row, measured, met or None: reported only) of one --push instance; ``names``, ``limits`` [N m]: the actuators'."""
+def pushed_tracking(d, onset: float) -> dict[str, float]:
+    """Tracking error |measured CoP − ideal ZMP| [m] at the MPC steps t_k ≥ ``onset`` [s] before any fall: single-support
+    rms, single- and double-support max (-1 where none); the summary's numbers span the whole walk, every physics step."""
+    import numpy as np
+
+    t, valid = d["record_time"], d["record_valid"].astype(bool)
+    ds = d["record_double_support"].astype(bool)
+    e = np.linalg.norm(d["record_zmp"][:, :2] - d["record_ideal_zmp"][:, :2], axis=1)
+    ss, dsv = e[valid & (t >= onset) & ~ds], e[valid & (t >= onset) & ds]
+    return {"ss_rms": float(np.sqrt(np.mean(ss**2))) if ss.size else -1.0, "ss_max": float(ss.max()) if ss.size else -1.0,
+            "ds_max": float(dsv.max()) if dsv.size else -1.0}
+
+
+def push_rows(robot: str, d, names: list[str], limits: list[float], onset: float) -> list[tuple[str, str, bool | None]]:
+    """(row, measured, met or None: reported only) of one --push instance; ``names``, ``limits`` [N m]: the actuators';
+    ``onset`` [s]: the push's."""
     import numpy as np
 
     tq = np.asarray(d["torque_max"])
@@ -88,7 +125,11 @@ def push_rows(robot: str, d, names: list[str], limits: list[float]) -> list[tupl
     # the undisturbed walk's tracking targets are reported, not judged: under the push the issue asks for survival
     rows += [(f"{name} (undisturbed walk's target)" if i < 3 else name, text, met if i == 3 else None)
              for i, (name, text, met) in enumerate(targets(robot, d))]
-    rows += [("measured ZMP inside the support polygon", f"{float(d['zmp_inside_fraction']):.3f}", None),
+    pushed = pushed_tracking(d, onset)
+    rows += [(f"tracking from the push's onset on (t_k ≥ {onset:g} s, before a fall)",
+              f"ss rms {pushed['ss_rms'] * 1e3:.2f} mm, max ss {pushed['ss_max'] * 1e3:.2f}, ds {pushed['ds_max'] * 1e3:.2f} mm",
+              None),
+             ("measured ZMP inside the support polygon", f"{float(d['zmp_inside_fraction']):.3f}", None),
              ("w the MPC was told (compensated), largest w_y while measured", f"{told.max():.3f} m/s²" if told.size else "-", None),
              ("largest torques / limit", ", ".join(f"{names[k]} {tq[k]:.2f} / {limits[k]:g} N m" for k in top), None)]
     return rows
@@ -104,14 +145,17 @@ def run_push(args) -> int:
 
     out = args.out / NAME
     out.mkdir(parents=True, exist_ok=True)
-    names = [f"{s}/{m}" for s in SCHEMES for m in MODES]
+    names = [f"{s}/{m}" for s in args.schemes for m in MODES]
     lines = [f"# MJX walks under Fig. 7.4's lateral push (issue 12): {args.duration:g} s, {args.dtype}, "
              f"{jax.devices()[0].platform}", "",
              f"Fig. 7.4's push (experiments/mjx_fig7_4_push.py): the thesis's {fig4.FORCE} N on its {common.THESIS_MASS} kg "
-             f"NAO (w = {fig4.FORCE / common.THESIS_MASS:.3f} m/s²) scaled to each model's mass, along +y through the "
+             f"NAO (w = {fig4.FORCE / common.THESIS_MASS:.3f} m/s²) " + ("scaled to each model's mass" if args.push_equivalence == "w" else
+             "(VARIANT) scaled to each model's mass and by the thesis's z̄_c 0.33 m / the walk's (the thesis's ZMP shift "
+             "w/η²)") + ", along +y through the "
              f"whole-body CoM, from {args.push_onset:g} s rising over {fig4.RAMP} s, then constant to the end; the MPC is "
              f"told {fig4.TOLD:.0%} of w (robust.compensation \"known\"). Nominal: r = 0; restricted: the thesis's "
-             f"r = {fig4.R_THESIS} m/s, Δ_max = {fig4.DMAX} m/s², saturated at d/2. The walk configs' own parameters "
+             f"r = {fig4.R_THESIS} m/s, Δ_max = {fig4.DMAX} m/s², saturated at d/2; restricted_77: (7.7)'s largest linear "
+             "r = d/(2 T_c). The walk configs' own parameters "
              "(ZMP box, timing, z̄_c, footsteps generated from the reference velocity), not Sect. 7.6's: an analogue of Fig. 7.4, not a "
              "reproduction. Verdict: the restricted feedback walks survive; the rest reported.", ""]
     failed = []
@@ -123,7 +167,10 @@ def run_push(args) -> int:
         actuators = [mujoco.mj_id2name(mj, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(mj.nu)]
         limits = [float(abs(mj.actuator_forcerange[i, 1])) if mj.actuator_forcelimited[i] else float("inf")
                   for i in range(mj.nu)]
-        runs, walls = common.run(push_instances(robot, gain, args.push_onset), ROOT / CONFIGS[robot], args.duration)
+        force_y = push_force(robot, float(cfg.robot.com_height), args.push_equivalence)
+        slopes = {s: scheme_slope(s, cfg) for s in args.schemes}
+        runs, walls = common.run(push_instances(robot, gain, args.push_onset, force_y, slopes), ROOT / CONFIGS[robot],
+                                 args.duration)
         wall = sum(walls.values())
         np.savez_compressed(out / f"push_trace_{robot}.npz", **{f"{n.replace('/', '_')}__{k}": np.asarray(v)
                                                                  for n, d in runs.items() for k, v in d.items()
@@ -131,23 +178,25 @@ def run_push(args) -> int:
         summaries = {n: {k: np.asarray(v).tolist() for k, v in d.items() if not k.startswith("record_") and k != "config"}
                      for n, d in runs.items()}
         record = {"robot": robot, "config": CONFIGS[robot], "duration_s": args.duration, "dtype": args.dtype,
-                  "model_mass_kg": mass, "force_y_N": fig4.FORCE * common.force_scale(robot), "onset_s": args.push_onset,
-                  "ramp_s": fig4.RAMP, "told": fig4.TOLD, "delta_max": fig4.DMAX, "schemes_r": SCHEMES,
+                  "model_mass_kg": mass, "force_y_N": force_y,
+                  "push_equivalence": args.push_equivalence, "w_true_m_s2": force_y / mass, "onset_s": args.push_onset,
+                  "ramp_s": fig4.RAMP, "told": fig4.TOLD, "delta_max": fig4.DMAX, "schemes_r": slopes,
                   "feedback_gains": [0.0, gain], "wall_time_s_compile_included": wall, "instances": names,
-                  "summaries": summaries,
+                  "summaries": summaries, "tracking_from_onset": {n: pushed_tracking(runs[n], args.push_onset) for n in names},
                   "configs": {n: runs[n]["config"] for n in names}}
         (out / f"push_summary_{robot}.json").write_text(json.dumps(record, indent=1) + "\n")
-        lines += [f"## {LABELS[robot]} ({CONFIGS[robot]}, model {mass:.2f} kg: {fig4.FORCE * common.force_scale(robot):.2f} N; "
+        lines += [f"## {LABELS[robot]} ({CONFIGS[robot]}, model {mass:.2f} kg: {force_y:.2f} N, w "
+                  f"{force_y / mass:.3f} m/s², ZMP shift w/η² {force_y / mass * cfg.robot.com_height / cfg.robot.gravity * 1e3:.1f} mm; "
                   f"d_z {cfg.robot.zmp_box_x:g} × {cfg.robot.zmp_box_y:g} m, z̄_c {cfg.robot.com_height:g} m, "
                   f"feedback gain {gain:g}; wall {wall:.0f} s with compile)", "",
-                  "| | " + " | ".join(f"{s}, {m}" for s in SCHEMES for m in MODES) + " |", "|---" * (len(names) + 1) + "|"]
-        rows = [push_rows(robot, runs[n], actuators, limits) for n in names]
+                  "| | " + " | ".join(f"{s} (r {slopes[s]:.4g}), {m}" for s in args.schemes for m in MODES) + " |", "|---" * (len(names) + 1) + "|"]
+        rows = [push_rows(robot, runs[n], actuators, limits, args.push_onset) for n in names]
         for j in range(len(rows[0])):
             cells = [r[j][1] + ("" if r[j][2] is None else f", **{'MET' if r[j][2] else 'MISSED'}**") for r in rows]
             lines.append(f"| {rows[0][j][0]} | " + " | ".join(cells) + " |")
         lines.append("")
-        verdict = runs[f"restricted/{MODES[1]}"]
-        failed += [] if common.survived(verdict) else [f"{robot} restricted, {MODES[1]}: {common.outcome(verdict)}"]
+        failed += [f"{robot} {n}: {common.outcome(runs[n])}" for n in names
+                   if n.startswith("restricted") and n.endswith(MODES[1]) and not common.survived(runs[n])]
         print("\n".join(lines[-(len(rows[0]) + 4):]), flush=True)
     lines.append("Verdict (the restricted feedback walks survive): " + ("MET" if not failed else "MISSED: " + "; ".join(failed)))
     (out / "push_summary.md").write_text("\n".join(lines) + "\n")
@@ -163,6 +212,10 @@ def main(argv=None) -> int:
     p.add_argument("--out", type=Path, default=ROOT / "results")
     p.add_argument("--push", action="store_true", help="under Fig. 7.4's lateral push, nominal and restricted")
     p.add_argument("--push-onset", type=float, default=fig4.ONSET, help="--push: the push's start [s] (Fig. 7.4: 2.5)")
+    p.add_argument("--schemes", nargs="+", choices=SCHEMES, default=list(SCHEMES[:2]),
+                   help="--push: nominal (r = 0), restricted (the thesis's r = 0.071), restricted_77 ((7.7)'s d/(2 T_c))")
+    p.add_argument("--push-equivalence", choices=("w", "zmp"), default="w",
+                   help="--push: keep the thesis's w = F/m (default) or, a VARIANT, its ZMP shift F z̄_c/(m g)")
     args = p.parse_args(argv)
     import jax
 
