@@ -16,14 +16,17 @@ it (robust.compensation = "known"). Nominal: no restriction (r = 0); restricted:
 Δ_max = 0.08 m/s², saturated at d/2 (the ``known`` program of experiments/mjx_fig7_common.py). Writes
 push_summary.md, push_summary_<robot>.json and push_trace_<robot>.npz. The thesis's outcome at its own parameters
 (Sect. 7.6) is that the nominal scheme loses its MPC and the restricted one survives, so the verdict asserts survival
-of the restricted feedback walks only (exit 1 otherwise); everything else is reported.
+of the restricted feedback walks only (exit 1 otherwise); everything else is reported. ``--schemes`` picks among
+nominal, restricted and restricted_77 ((7.7)'s largest linear r = d/(2 T_c)); ``--push-equivalence zmp`` (a VARIANT)
+scales the force to the thesis's ZMP shift F z̄_c/(m g) instead of its w (docs/mjx_models.md#walks-under-push).
 
 Targets (issue 12): tracking error (measured CoP − ideal multibody ZMP of the commanded motion) single-support rms
 ≤ 3 mm (NAO-like) / ≤ 6 mm (HRP-4-like), its max over single and double support ≤ 10 / ≤ 20 mm, CoM tracking ≤ 5 mm
 rms, survives (no fall, every QP solved), no actuator at its force limit.
 
     python experiments/mjx_walks_10s.py [--robots nao hrp4] [--duration 10] [--dtype float32] [--out results]
-                                        [--push [--push-onset 2.5]]
+                                        [--push [--push-onset 2.5] [--schemes nominal restricted]
+                                         [--push-equivalence w]]
 """
 
 from __future__ import annotations
