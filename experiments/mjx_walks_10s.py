@@ -129,9 +129,9 @@ def push_rows(robot: str, d, names: list[str], limits: list[float], onset: float
     rows += [(f"{name} (undisturbed walk's target)" if i < 3 else name, text, met if i == 3 else None)
              for i, (name, text, met) in enumerate(targets(robot, d))]
     pushed = pushed_tracking(d, onset)
+    mm = {k: f"{v * 1e3:.2f}" if v >= 0 else "none" for k, v in pushed.items()}  # -1: no such sample
     rows += [(f"tracking from the push's onset on (t_k ≥ {onset:g} s, before a fall)",
-              f"ss rms {pushed['ss_rms'] * 1e3:.2f} mm, max ss {pushed['ss_max'] * 1e3:.2f}, ds {pushed['ds_max'] * 1e3:.2f} mm",
-              None),
+              f"ss rms {mm['ss_rms']} mm, max ss {mm['ss_max']}, ds {mm['ds_max']} mm", None),
              ("measured ZMP inside the support polygon", f"{float(d['zmp_inside_fraction']):.3f}", None),
              ("w the MPC was told (compensated), largest w_y while measured", f"{told.max():.3f} m/s²" if told.size else "-", None),
              ("largest torques / limit", ", ".join(f"{names[k]} {tq[k]:.2f} / {limits[k]:g} N m" for k in top), None)]
