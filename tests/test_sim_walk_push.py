@@ -52,7 +52,7 @@ def test_the_restricted_feedback_walk_survives_the_push(runs):
 
 
 def test_the_nominal_feedback_walk_loses_its_mpc_under_the_push(runs):
-    # measured (experiments/results/mjx_walks_10s/push_summary.md at full size): the nominal scheme, told 90 % of w,
+    # measured (experiments/results/mjx_walks_10s/push_cpu_nao_10s/, 10 s): the nominal scheme, told 90 % of w,
     # loses its QP within a few tenths of a second of the push, as the thesis's nominal IS-MPC does in Fig. 7.4
     d = runs["nominal" + FEEDBACK]
     assert bool(d["mpc_failed"]) and ONSET < float(d["mpc_failed_time"]) < DURATION, common.outcome(d)
