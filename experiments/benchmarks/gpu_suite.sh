@@ -4,6 +4,9 @@
 #   bash experiments/benchmarks/gpu_suite.sh a   # prop7_sweep --gpu, qp_solvers --gpu, closed_loop --gpu
 #   bash experiments/benchmarks/gpu_suite.sh b   # sweep --gpu, mjx_coupled --gpu
 #   bash experiments/benchmarks/gpu_suite.sh c   # stragglers --gpu (solver.inaccurate_after at B = 16384)
+#   bash experiments/benchmarks/gpu_suite.sh coupled  # issue 12: mjx_coupled --gpu, main (.base/) then this tree,
+#        B = 1024 and 4096, then mjx_substep_profile --gpu (the physics step's parts and the MPC step, B = 1024, 4096)
+#   bash experiments/benchmarks/gpu_suite.sh walks  # issue 12's 10 s walks (mjx_walks_10s.py), both robots
 #   bash experiments/benchmarks/gpu_suite.sh compile  # issue 16: compile_time.py, main (.base/) then this tree
 #   bash experiments/benchmarks/gpu_suite.sh perf  # issue 16: main (.base/, a git archive of main) against this
 #        tree, same call: branch_compare.py (closed loop nao basic/AFP at B = 1024, 16384; cold QP C = 100, B = 32768)
@@ -13,7 +16,7 @@
 # $OUT/<phase>.log. WHEELS (default .whl) holds wheels for osqp, mujoco, mjx, …, installed into /tmp/site.
 # BUDGET (seconds, default 540) caps the whole phase: each step gets min(its cap, what is left - 15 s).
 set -u
-phase=${1:?phase a, b, c, compile or perf}
+phase=${1:?phase a, b, c, coupled, walks, compile or perf}
 OUT=${OUT:-results/gpu}
 WHEELS=${WHEELS:-.whl}
 BUDGET=${BUDGET:-540}
@@ -90,6 +93,26 @@ perf)
   python3 experiments/benchmarks/branch_compare.py report "$dir/main.json" "$dir/branch.json" "$dir/branch_levels2.json" \
     --out "$dir/perf.md" \
     >>"$log" 2>&1
+  ;;
+coupled)
+  # COUPLED_ARGS replaces the device and sizes (a CPU dry run: COUPLED_ARGS="--batch 2 --periods 2 --repeats 1",
+  # PROFILE_ARGS="--batch 2 --repeats 1"); the raw loop's program is the same in both trees: a persistent
+  # compilation cache lets the second tree load it (its "raw compile" column then reads the load)
+  read -r -a coupled_args <<<"${COUPLED_ARGS:---gpu --batch 1024 4096 --periods 50 --repeats 3}"
+  read -r -a profile_args <<<"${PROFILE_ARGS:---gpu --batch 1024 4096 --repeats 20}"
+  export JAX_COMPILATION_CACHE_DIR=${JAX_COMPILATION_CACHE_DIR:-/tmp/jax_cache_coupled}
+  [ -d .base/ismpc_jax ] || echo "no .base/ (main's tree): the main rows are missing" | tee -a "$log"
+  step coupled_main 200 env PYTHONPATH=/tmp/site:$PWD/.base python3 .base/experiments/benchmarks/mjx_coupled.py \
+    "${coupled_args[@]}" --budget 1000 --out "$dir/mjx_coupled_main.md"
+  step coupled_branch 200 env PYTHONPATH=/tmp/site:$PWD python3 experiments/benchmarks/mjx_coupled.py \
+    "${coupled_args[@]}" --budget 1000 --out "$dir/mjx_coupled_branch.md"
+  step substep_profile 200 python3 experiments/benchmarks/mjx_substep_profile.py "${profile_args[@]}" --skip-checks \
+    --out "$dir/substep_profile.md"
+  ;;
+walks)
+  # WALKS_ARGS: e.g. "--duration 0.2" for a CPU dry run
+  read -r -a walks_args <<<"${WALKS_ARGS:-}"
+  step mjx_walks_10s 420 python3 experiments/mjx_walks_10s.py "${walks_args[@]}" --out "$dir"
   ;;
 compile)
   # issue 16's compile time: compile_time.py (nao basic, AFP, vmapped B = 4; float32), main (.base/) then this tree

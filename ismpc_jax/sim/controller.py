@@ -232,7 +232,7 @@ def commanded_motion(geometry: LegGeometry, k: Tick, t: Array, floor: Floor, pel
     # p_c*'s, a drag that the servos' kv (q̇* - q̇) term applied every period (docs/mjx_models.md#commanded-motion).
     # Chord-Newton steps p <- p + J⁻¹ (c* - CoM(p)), J = ∂CoM/∂p at t, converge to the same point with their
     # tangents exact to first order after one step and to second order after two.
-    inverse = jnp.linalg.inv(jax.jacfwd(lambda p: com_of(p, references(k, t, floor)))(pelvis))
+    inverse = _inverse3(jax.jacfwd(lambda p: com_of(p, references(k, t, floor)))(pelvis))
 
     def coordinates(s):
         ref = references(k, t + s, floor)
@@ -249,6 +249,16 @@ def commanded_motion(geometry: LegGeometry, k: Tick, t: Array, floor: Floor, pel
     arms = jnp.asarray(geometry.arm_posture, x.dtype)
     spin = lambda y: jnp.concatenate([y[:3], jnp.zeros(2, y.dtype), y[3:], jnp.zeros_like(arms)])  # noqa: E731
     return jnp.concatenate([x[:3], quaternion, x[4:], arms]), spin(v), spin(a)
+
+
+def _inverse3(a: Array) -> Array:
+    """Inverse (3, 3) of a (3, 3) by its adjugate: rows (a₁ × a₂, a₂ × a₀, a₀ × a₁) / det over the columns a_i.
+
+    Elementwise, so that XLA fuses it with the Jacobian (an LU factorization is a separate library call per batch on
+    the GPU); ∂CoM/∂p is near the identity (the legs move the CoM less than the pelvis), far from singular."""
+    c0, c1, c2 = a[:, 0], a[:, 1], a[:, 2]
+    rows = jnp.stack([jnp.cross(c1, c2), jnp.cross(c2, c0), jnp.cross(c0, c1)])
+    return rows / (c0 @ rows[0])
 
 
 LIFT_OFF_FADE = 0.2  # fraction of the single support over which swing_weight fades in from lift-off

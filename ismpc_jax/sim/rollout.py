@@ -498,13 +498,43 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
             tk = replace(tk, body=two_mass_scheme.body_tick(cfg, state.gait, out.next_footstep, plan.ds_start[0],
                                                             plan.ds_end[0]))
 
-        def substep(s, i):
-            data, pelvis, fallen, fall_time, stats = s
-            t = t_k + i.astype(dtype) * dt
+        # The joint targets of the period's physics steps depend on the MPC's output (tk) and the IK's warm start
+        # only, never on the physics: the warm-started IK chain runs first (a short scan: each step starts from the
+        # last one's pelvis), then the commanded motion, its inverse dynamics and the ideal ZMP of all the period's
+        # steps at once (vmapped over them: one wide computation instead of n_sub narrow ones inside the physics
+        # loop, the same arithmetic; docs/mjx_models.md#period-commands). Their inverse dynamics take ``c.data`` as
+        # buffers only (the motion's qpos, qvel, qacc replace the state).
+        times = t_k + jnp.arange(n_sub).astype(dtype) * dt
+
+        def warm_ik(pelvis, t):
             lead = controller.references(tk, t + opts.reference_lead, floor)
             posture = controller.joint_targets(geometry, lead, floor, pelvis, opts.ik_iterations)
+            return posture.pelvis_position, (lead, posture)
+
+        last_pelvis, (leads, postures) = jax.lax.scan(warm_ik, c.pelvis, times)
+
+        def command(t, posture):
             ref = controller.references(tk, t, floor)
             ctrl = posture.qpos[7:]  # the legs' IK and the held arms
+            ideal = jnp.zeros(3, dtype)
+            if opts.ideal_zmp or feedforward_on:
+                motion = controller.commanded_motion(geometry, tk, t, floor, posture.pelvis_position, opts.ik_iterations)
+            if feedforward_on:
+                # the controller's model is the nominal robot (mass and friction variations are errors it does not know)
+                tau, _ = feedforward.joint_torques(nominal, c.data if buffers is None else buffers, *motion, ids.feet,
+                                                   ids.soles, floor.rotation[:, 2], ref.support_side,
+                                                   ref.double_support, ref.transfer)
+                ctrl = feedforward.servo_targets(motion[0][7:], motion[1][6:], tau, kp, kv)
+            if opts.ideal_zmp:
+                ideal = dynamics.ideal_zmp(m_bare, c.data if buffers is None else buffers, *motion,
+                                           floor.rotation[:, 2], ref.plane)
+            return ref, ctrl, ideal, controller.swing_weight(tk, t, ref)
+
+        refs, ctrls, ideals, weights = jax.vmap(command)(times, postures)
+
+        def substep(s, x):
+            data, fallen, fall_time, stats = s
+            t, lead, posture, ref, ctrl, ideal, weight = x
             # mjx.swing_attitude_feedback, swing_position_feedback: the swing leg's targets from the measured pelvis
             # rotation and position (the state at the step's start), faded in after lift-off and out over the double
             # support (docs/mjx_models.md#swing-landing). At both gains 0 the correction is exactly 0, so an instance
@@ -514,24 +544,12 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
                 placed = controller.blended_pelvis(posture.pelvis_position, posture.pelvis_rotation, data.qpos[:3],
                                                    ik.quaternion_to_rotation(data.qpos[3:7]),
                                                    opts.swing_attitude_feedback, opts.swing_position_feedback)
-                return (controller.swing_weight(tk, t, ref) * controller.swing_leg_correction(
-                    geometry, lead, floor, posture.joints, *placed)).astype(dtype)
+                return (weight * controller.swing_leg_correction(geometry, lead, floor, posture.joints,
+                                                                 *placed)).astype(dtype)
 
             used = (opts.swing_attitude_feedback != 0) | (opts.swing_position_feedback != 0)
             base = jax.lax.cond(used, swing_correction, lambda _: jnp.zeros(12, dtype), None)
-            ideal = jnp.zeros(3, dtype)
-            if opts.ideal_zmp or feedforward_on:
-                motion = controller.commanded_motion(geometry, tk, t, floor, posture.pelvis_position, opts.ik_iterations)
-            if feedforward_on:
-                # the controller's model is the nominal robot (mass and friction variations are errors it does not know)
-                tau, _ = feedforward.joint_torques(nominal, data if buffers is None else buffers, *motion, ids.feet,
-                                                   ids.soles, floor.rotation[:, 2], ref.support_side,
-                                                   ref.double_support, ref.transfer)
-                ctrl = feedforward.servo_targets(motion[0][7:], motion[1][6:], tau, kp, kv)
             ctrl = ctrl.at[:12].add(base.astype(ctrl.dtype))
-            if opts.ideal_zmp:
-                ideal = dynamics.ideal_zmp(m_bare, data if buffers is None else buffers, *motion, floor.rotation[:, 2],
-                                           ref.plane)
             force = disturbance_force(opts, t)
             xfrc = jnp.zeros_like(data.xfrc_applied).at[ids.pelvis, :3].set(force)
             if opts.force_point == "com":
@@ -585,16 +603,17 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
                               foot_force=readout.foot_force, soles=data.site_xpos[jnp.asarray(ids.soles)],
                               pelvis_height=pelvis_height, tilt=tilt, force=force,
                               valid=use)
-            return (data, posture.pelvis_position, fallen, fall_time, stats), sample
+            return (data, fallen, fall_time, stats), sample
 
-        start = (c.data, c.pelvis, c.fallen, c.fall_time, c.stats)
-        (data, pelvis, fallen, fall_time, stats), samples = jax.lax.scan(substep, start, jnp.arange(n_sub))
+        start = (c.data, c.fallen, c.fall_time, c.stats)
+        (data, fallen, fall_time, stats), samples = jax.lax.scan(
+            substep, start, (times, leads, postures, refs, ctrls, ideals, weights))
         # frozen after a fall (or at once if the physics broke): the state stays finite
         freeze = ~jnp.all(jnp.isfinite(data.qpos)) | ~jnp.all(jnp.isfinite(data.qvel))
         if opts.freeze_on_fall:
             freeze = freeze | c.fallen
         data = jax.tree.map(lambda new, old: jnp.where(freeze, old, new), data, c.data)
-        pelvis = jnp.where(freeze, c.pelvis, pelvis)
+        pelvis = jnp.where(freeze, c.pelvis, last_pelvis)
         record = None
         if opts.record:
             first = jax.tree.map(lambda x: x[0], samples)
