@@ -317,7 +317,9 @@ def whole_body_ik_frames(
         joints, _ = _legs_ik(geometry, pelvis, rot, soles)
         return pelvis + (target - com_position(geometry, pelvis, rot, joints))
 
-    pelvis = jax.lax.fori_loop(0, iterations, step, start)
+    # a warm start's few iterations unrolled (the rollout's every physics step: a loop iteration is a launch and a
+    # predicate check on a GPU); a cold start's 8 stay a loop
+    pelvis = jax.lax.fori_loop(0, iterations, step, start, unroll=iterations <= 4)
     joints, reachable = _legs_ik(geometry, pelvis, rot, soles)
     arms = jnp.asarray(geometry.arm_posture, pelvis.dtype)
     qpos = jnp.concatenate([pelvis, rotation_to_quaternion(rot).astype(pelvis.dtype), joints, arms])

@@ -511,7 +511,8 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
             posture = controller.joint_targets(geometry, lead, floor, pelvis, opts.ik_iterations)
             return posture.pelvis_position, (lead, posture)
 
-        last_pelvis, (leads, postures) = jax.lax.scan(warm_ik, c.pelvis, times)
+        # unrolled: n_sub small IK solves, where a loop's every iteration is a launch and a predicate check on a GPU
+        last_pelvis, (leads, postures) = jax.lax.scan(warm_ik, c.pelvis, times, unroll=True)
 
         def command(t, posture):
             ref = controller.references(tk, t, floor)
