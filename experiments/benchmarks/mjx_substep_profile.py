@@ -10,7 +10,8 @@ docs/mjx_models.md#period-commands) and one ``ismpc.mpc_step``. Each part is jit
 of a mid-swing state, timed as the median of ``--repeats`` calls (wall and process CPU time); compile is excluded. The
 parts do not add up to the coupled step exactly (XLA fuses across them in the rollout), but they say where its time
 goes and which parts could move to the MPC step. The last column is the part's cost per physics step in units of
-one ``mjx.step`` (a per-period part divided by the period's physics steps).
+one ``mjx.step`` (a per-period part divided by the period's physics steps): wall time on a GPU, process CPU time on a
+CPU.
 
     python experiments/benchmarks/mjx_substep_profile.py [--batch 64] [--repeats 20] [--out FILE.md]
     python experiments/benchmarks/mjx_substep_profile.py --gpu --batch 1024 4096 --out results/substep_gpu.md
@@ -166,8 +167,10 @@ def main(argv=None) -> int:
             rows.append((name, statistics.median(wall) * 1e3, statistics.median(cpu) * 1e3, compile_s, serves))
             print(f"B={B} {name}: {rows[-1][1]:.3f} ms wall, {rows[-1][2]:.3f} ms CPU (compile {compile_s:.1f} s)",
                   flush=True)
-        per_step = {name: w / serves for name, w, _, _, serves in rows}
-        unit = per_step["mjx.step"]
+        # the last column's clock: wall on a GPU (the host's CPU time says nothing there), process CPU time on a CPU
+        # (a shared CPU's wall moves with its load)
+        clock = 1 if args.gpu else 2
+        unit = next(r[clock] for r in rows if r[0] == "mjx.step")
         checks = []
         if not args.skip_checks:
             diff = np.abs(np.asarray(jax.jit(jax.vmap(correction))(times, pelvis, qpos))
@@ -182,10 +185,11 @@ def main(argv=None) -> int:
                       f"step's at a time (lax.map): {gap:.2e} rad.", ""]
         sections += [
             f"## B = {B}", "",
-            "| part | serves | wall [ms] | process CPU [ms] | compile [s] | wall per physics step / mjx.step |",
+            f"| part | serves | wall [ms] | process CPU [ms] | compile [s] | {'wall' if args.gpu else 'CPU'} per "
+            "physics step / mjx.step |",
             "|---|---:|---:|---:|---:|---:|",
-            *(f"| {n} | {'1 step' if k == 1 else f'{k} steps'} | {w:.3f} | {c:.3f} | {s:.1f} | {w / k / unit:.2f} |"
-              for n, w, c, s, k in rows), "", *checks,
+            *(f"| {r[0]} | {'1 step' if r[4] == 1 else f'{r[4]} steps'} | {r[1]:.3f} | {r[2]:.3f} | {r[3]:.1f} | "
+              f"{r[clock] / r[4] / unit:.2f} |" for r in rows), "", *checks,
         ]
         write(args, jax, device, jnp.dtype(dtype).name, n_sub, sections, machine)
     return 0
