@@ -202,7 +202,7 @@ def write(args, jax, device, dtype, n_sub, sections, machine) -> None:
         f"configs/mjx_nao_walk.toml ({n_sub} physics steps per MPC period), B perturbed mid-swing states, dtype {dtype}, "
         f"median of {args.repeats} calls per part, jit(vmap) each part alone (compile excluded). "
         f"`python experiments/benchmarks/mjx_substep_profile.py{' --gpu' if args.gpu else ''} --batch "
-        f"{' '.join(map(str, args.batch))} --repeats {args.repeats}{' --skip-four' if args.skip_checks else ''}`.", "",
+        f"{' '.join(map(str, args.batch))} --repeats {args.repeats}{' --skip-checks' if args.skip_checks else ''}`.", "",
         *sections,
     ]
     text = "\n".join(lines)
