@@ -78,20 +78,21 @@ def main(argv=None) -> int:
     def targets(t, p):
         return controller.joint_targets(geometry, controller.references(tick, t, floor), floor, p, opts.ik_iterations)
 
-    def correction(t, p, q):
+    def placed_pelvis(t, p, q):
+        """(references, posture, the swing correction's blended pelvis) at time t [s] from qpos q."""
         ref = controller.references(tick, t, floor)
         posture = controller.joint_targets(geometry, ref, floor, p, opts.ik_iterations)
         placed = controller.blended_pelvis(posture.pelvis_position, posture.pelvis_rotation, q[:3],
                                            ik.quaternion_to_rotation(q[3:7]), opts.swing_attitude_feedback,
                                            opts.swing_position_feedback)
+        return ref, posture, placed
+
+    def correction(t, p, q):
+        ref, posture, placed = placed_pelvis(t, p, q)
         return controller.swing_leg_correction(geometry, ref, floor, posture.joints, *placed)
 
     def correction_four(t, p, q):
-        ref = controller.references(tick, t, floor)
-        posture = controller.joint_targets(geometry, ref, floor, p, opts.ik_iterations)
-        placed = controller.blended_pelvis(posture.pelvis_position, posture.pelvis_rotation, q[:3],
-                                           ik.quaternion_to_rotation(q[3:7]), opts.swing_attitude_feedback,
-                                           opts.swing_position_feedback)
+        ref, posture, placed = placed_pelvis(t, p, q)
         rot = jax.vmap(lambda yaw: floor.rotation @ ik.rotation_z(yaw))(ref.sole_yaws)
         legs = []
         for i, side in enumerate(mjcf.SIDES):
