@@ -109,6 +109,7 @@ SLOWEST_FIRST = (  # full suite on 2 cores, 2026-12-16 (per-file seconds, machin
     "test_robust.py",  # 558
     "test_placement.py",  # 425
     "test_mjx_ch6.py",  # 131 s CPU (loaded, 2026-12-21): one float64 MJX walk-to
+    "test_mjx_ch7.py",  # 84 s (setup, idle core, 2026-12-22): Fig. 7.4's reduced verdict, one float64 MJX program
     "test_tune.py",  # 381
     "test_sim_walk.py",  # 326; its group (SHARED_GROUPS) starts here: test_sim_realize, test_sim_render with it
     "test_cli.py",  # 298

@@ -31,6 +31,8 @@ import mjx_fig7_common as common  # noqa: E402
 # The fixture compiled two MJX programs and ran 16 rollouts in 432 s of one CI worker (fresh clone, 2 cores,
 # 2026-12-21), a third of the whole suite's budget; Fig. 7.8 adds a third program (its pendulum model: 472 s on the
 # loaded 2-core CPU, alone). Opt-in, as tests/test_tune_physics.py: ISMPC_MJX_FIGURES=1.
+# Fig. 7.4's verdict runs alone (three instances, one program: 84 s on an idle core) are in the default tier, the
+# CI check of its REPRODUCED label (docs/testing.md#tiers).
 figures = pytest.mark.skipif(not os.environ.get("ISMPC_MJX_FIGURES"),
                              reason="Ch. 7 MJX figures at reduced size (three MJX compiles, ~12 min estimated): set ISMPC_MJX_FIGURES=1")
 
@@ -61,6 +63,24 @@ def _failed_at(d):
 # instances' forces start at 0.5 s, 90 ms before it, at a tenth of their size). Fig. 7.5's three runs with it on
 # (mjx_fig7_all.py --reduced --figures 7.5; off and on alike): all survive. The nominal runs of 7.6/7.7 and Fig. 7.8's
 # slow-pole variant were measured with it off, not yet with it on.
+@pytest.fixture(scope="module")
+def push_runs():
+    jax.config.update("jax_enable_x64", True)
+    out, walls = common.run(everything.instances(reduced=True, verdict_only=True, figures=(everything.figure("7.4"),)),
+                            duration=everything.REDUCED_DURATION)
+    assert set(walls) == {"known"}
+    return out
+
+
+def test_fig7_4_reduced_verdict_in_the_default_tier(push_runs):
+    """Fig. 7.4's verdict runs alone (one MJX program, feedback "com"), reduced: the REPRODUCED claim's CI check."""
+    v = common.VERDICT
+    nominal, robust = push_runs[f"push_nominal/{v}"], push_runs[f"push_robust/{v}"]
+    assert _failed_at(nominal) is not None and _failed_at(nominal) < everything.REDUCED_ONSET + 0.7
+    assert common.survived(robust)
+    assert fig4.verdict(push_runs) == []
+
+
 @figures
 def test_fig7_4_push_nominal_loses_the_mpc_the_restricted_one_survives(runs):
     v = common.VERDICT
