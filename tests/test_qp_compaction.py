@@ -98,7 +98,7 @@ def test_the_vmapped_solve_iterates_a_sub_batch():
     levels = compaction.sizes(24, settings)
     assert levels == [24, 6, 2]
     assert compaction.sizes(24, qp.Settings()) == [24]  # below the default compaction_min_batch: the plain loop
-    assert compaction.sizes(64, qp.Settings()) == [64, 8]
+    assert compaction.sizes(64, qp.Settings()) == [64, 16, 4]
 
     def loop_batches(fn, *args):
         """Leading sizes of the x carried by the while loops of fn's jaxpr (nested ones included)."""

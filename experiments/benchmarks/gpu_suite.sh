@@ -5,7 +5,7 @@
 #   bash experiments/benchmarks/gpu_suite.sh b   # sweep --gpu, mjx_coupled --gpu
 #   bash experiments/benchmarks/gpu_suite.sh c   # stragglers --gpu (solver.inaccurate_after at B = 16384)
 #   bash experiments/benchmarks/gpu_suite.sh coupled  # issue 12: mjx_coupled --gpu, main (.base/) then this tree,
-#        B = 1024 and 4096, then mjx_substep_profile --gpu (the physics step's parts and the MPC step, B = 1024, 4096)
+#        B = 1024, then mjx_substep_profile --gpu (the physics step's parts and the MPC step, B = 1024)
 #   bash experiments/benchmarks/gpu_suite.sh walks  # issue 12's 10 s walks (mjx_walks_10s.py), both robots
 #   bash experiments/benchmarks/gpu_suite.sh compile  # issue 16: compile_time.py, main (.base/) then this tree
 #   bash experiments/benchmarks/gpu_suite.sh perf  # issue 16: main (.base/, a git archive of main) against this
@@ -98,13 +98,14 @@ coupled)
   # COUPLED_ARGS replaces the device and sizes (a CPU dry run: COUPLED_ARGS="--batch 2 --periods 2 --repeats 1",
   # PROFILE_ARGS="--batch 2 --repeats 1"); the raw loop's program is the same in both trees: a persistent
   # compilation cache lets the second tree load it (its "raw compile" column then reads the load)
-  read -r -a coupled_args <<<"${COUPLED_ARGS:---gpu --batch 1024 4096 --periods 50 --repeats 3}"
-  read -r -a profile_args <<<"${PROFILE_ARGS:---gpu --batch 1024 4096 --repeats 20}"
+  # one B per tree by default: the coupled loop compiles in 120-150 s on an H100 (2026-12-22), so two B do not fit
+  read -r -a coupled_args <<<"${COUPLED_ARGS:---gpu --batch 1024 --periods 50 --repeats 3}"
+  read -r -a profile_args <<<"${PROFILE_ARGS:---gpu --batch 1024 --repeats 20}"
   export JAX_COMPILATION_CACHE_DIR=${JAX_COMPILATION_CACHE_DIR:-/tmp/jax_cache_coupled}
   [ -d .base/ismpc_jax ] || echo "no .base/ (main's tree): the main rows are missing" | tee -a "$log"
-  step coupled_main 200 env PYTHONPATH=/tmp/site:$PWD/.base python3 .base/experiments/benchmarks/mjx_coupled.py \
+  step coupled_main 230 env PYTHONPATH=/tmp/site:$PWD/.base python3 .base/experiments/benchmarks/mjx_coupled.py \
     "${coupled_args[@]}" --budget 1000 --out "$dir/mjx_coupled_main.md"
-  step coupled_branch 200 env PYTHONPATH=/tmp/site:$PWD python3 experiments/benchmarks/mjx_coupled.py \
+  step coupled_branch 230 env PYTHONPATH=/tmp/site:$PWD python3 experiments/benchmarks/mjx_coupled.py \
     "${coupled_args[@]}" --budget 1000 --out "$dir/mjx_coupled_branch.md"
   step substep_profile 200 python3 experiments/benchmarks/mjx_substep_profile.py "${profile_args[@]}" --skip-checks \
     --out "$dir/substep_profile.md"

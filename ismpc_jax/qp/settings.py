@@ -112,13 +112,13 @@ class Settings:
                                      "from this many iterations on, stop as SOLVED_INACCURATE once both residuals are within "
                                      "10× the tolerances (as at the cap); 0: off. Batches: a vmapped solve runs until its "
                                      "slowest instance stops, so this trims the stragglers (experiments/benchmarks/stragglers.py)")
-    compaction_levels: int = _setting(1, _integer(0),
+    compaction_levels: int = _setting(2, _integer(0),
                                       "straggler compaction of a vmapped solve (qp/compaction.py): a batch of B iterates "
                                       "while more than ⌈B·compaction_fraction⌉ instances are undecided, then those are "
                                       "gathered into a sub-batch of that size, and so on for this many levels, the last one "
                                       "finishing; results scattered back. Same statuses, iterations and solutions as the "
-                                      "plain loop; 0: off")
-    compaction_fraction: float = _setting(0.125, _share, "sub-batch size of each compaction level as a share of the level "
+                                      "plain loop; 0: off. Defaults measured on a GPU (experiments/benchmarks/results/issue16_gpu_20261222/)")
+    compaction_fraction: float = _setting(0.25, _share, "sub-batch size of each compaction level as a share of the level "
                                           "above, in (0, 1] (rounded up)")
     compaction_min_batch: int = _setting(64, _integer(1), "compaction only for vmapped batches of at least this many "
                                          "instances (each level compiles another copy of the loop: small batches, "
