@@ -167,3 +167,39 @@ def test_gradients_through_a_float32_floor_aware_solve_match_float64():
     g32 = np.asarray(grad(jnp.float32, qp.Settings(rho_update="floor_aware", **tight)), float)
     assert np.all(np.isfinite(g32)) and np.max(np.abs(g64)) > 1e-3
     np.testing.assert_allclose(g32, g64, rtol=0, atol=1e-2 * np.max(np.abs(g64)))
+
+
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
+def test_the_rules_decision_in_each_case_under_jit_and_vmap(dtype):
+    """qp.admm.rho_ratio on hand-set residuals: OSQP's ratio outside the dead band; inside it, floor_aware steps ρ
+    down when the primal is met at its floor and the dual is not, up in the mirror case (the half that the measured
+    workloads never reached), and keeps OSQP's ratio when both or neither are met or the met one is above its floor."""
+    from ismpc_jax.qp.admm import rho_ratio
+    eps = float(jnp.finfo(dtype).eps)
+    floor = FLOOR.rho_update_floor * eps
+    tol = FLOOR.adaptive_rho_tolerance
+    met, unmet, tiny, above = 1e-5, 1e-2, 0.5 * floor, 10 * floor  # residuals against eps_prim = eps_dual = 1e-4
+    # (p_rel, d_rel, prim, dual): the floored one's normalized residual is tiny, the ratio √(p_rel/d_rel) inside the band
+    cases = {
+        "primal met at its floor": ((tiny, tiny * 4, met, unmet), "down"),
+        "dual met at its floor": ((tiny * 4, tiny, unmet, met), "up"),
+        "both met": ((tiny, tiny * 4, met, met), "osqp"),
+        "neither met": ((tiny, tiny * 4, unmet, unmet), "osqp"),
+        "primal met above its floor": ((above, above * 4, met, unmet), "osqp"),
+        "dual met above its floor": ((above * 4, above, unmet, met), "osqp"),
+        "outside the band": ((tiny, tiny * 100, met, unmet), "osqp"),
+    }
+    args = np.array([c for c, _ in cases.values()], dtype)
+    eps_tol = jnp.full(len(cases), 1e-4, dtype)
+    run = jax.jit(jax.vmap(lambda p_rel, d_rel, prim, dual, e: rho_ratio(p_rel, d_rel, prim, dual, e, e, FLOOR)))
+    got = np.asarray(run(*args.T, eps_tol))
+    osqp = np.asarray(jax.vmap(lambda p, d: rho_ratio(p, d, p, d, p, d, OSQP))(args[:, 0], args[:, 1]))
+    np.testing.assert_allclose(osqp, np.sqrt(args[:, 0] / args[:, 1]), rtol=1e-6)
+    for (name, (_, expected)), r, o in zip(cases.items(), got, osqp):
+        if expected == "down":
+            assert r < 1 / tol and r > 0.99 / tol, name  # just beyond the band: OSQP's smallest step down
+        elif expected == "up":
+            assert r > tol and r < 1.01 * tol, name
+        else:
+            assert r == o, name
+    assert (1 / tol <= osqp[0] <= tol) and (1 / tol <= osqp[1] <= tol)  # the floored cases are inside OSQP's band

@@ -324,3 +324,19 @@ def test_blended_pelvis_under_jit_and_vmap_over_the_gains():
     np.testing.assert_allclose(r[-1], measured, atol=1e-12)
     angle = [np.arccos(np.clip((np.trace(np.asarray(rot).T @ ri) - 1) / 2, -1, 1)) for ri in r]
     assert np.all(np.diff(angle) > 0), angle
+
+
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
+def test_inverse3_is_numpys_inverse_under_jit_vmap_and_grad(dtype):
+    """controller.inverse3 (the adjugate) against numpy.linalg.inv on near-identity matrices like ∂CoM/∂p and on
+    general well-conditioned ones; its gradient against -A⁻ᵀ Ḡ A⁻ᵀ, the derivative of the inverse."""
+    rng = np.random.default_rng(3)
+    a = np.concatenate([np.eye(3) + 0.1 * rng.standard_normal((8, 3, 3)),
+                        rng.standard_normal((8, 3, 3)) + 3 * np.eye(3)]).astype(dtype)
+    got = np.asarray(jax.jit(jax.vmap(controller.inverse3))(a))
+    rtol = 1e-5 if dtype == jnp.float32 else 1e-12
+    np.testing.assert_allclose(got, np.linalg.inv(a.astype(np.float64)), rtol=rtol, atol=rtol)
+    weight = rng.standard_normal((3, 3)).astype(dtype)
+    grad = np.asarray(jax.grad(lambda m: jnp.sum(weight * controller.inverse3(m)))(a[0]))
+    inv = np.linalg.inv(a[0].astype(np.float64))
+    np.testing.assert_allclose(grad, -inv.T @ weight @ inv.T, rtol=10 * rtol, atol=10 * rtol)

@@ -33,7 +33,7 @@ from ismpc_jax.qp.settings import Settings
 from ismpc_jax.qp.operators import RHO_MAX, RHO_MIN, Operator
 from ismpc_jax.qp.problem import INFINITY, Status
 
-__all__ = ["Iterate", "run"]
+__all__ = ["Iterate", "run", "rho_ratio"]
 
 _DIVISION_TOL = 1e-30
 INACCURATE = 10.0  # "solved inaccurate" at the cap within this factor of the tolerances, as OSQP
@@ -93,11 +93,11 @@ def _residuals(op, q, x, z, y, s: Settings):
     # OSQP's normalized scaled-space residuals, which its ρ update balances
     p_rel = s_r / (jnp.maximum(s_Ax, s_z) + 1e-30)
     d_rel = s_g / (jnp.maximum(jnp.maximum(s_Px, s_ATy), s_q) + 1e-30)
-    rho_ratio = _rho_ratio(p_rel, d_rel, prim, dual, eps_prim, eps_dual, s)
-    return prim, dual, eps_prim, eps_dual, rho_ratio
+    ratio = rho_ratio(p_rel, d_rel, prim, dual, eps_prim, eps_dual, s)
+    return prim, dual, eps_prim, eps_dual, ratio
 
 
-def _rho_ratio(p_rel: Array, d_rel: Array, prim: Array, dual: Array, eps_prim: Array, eps_dual: Array, s: Settings) -> Array:
+def rho_ratio(p_rel: Array, d_rel: Array, prim: Array, dual: Array, eps_prim: Array, eps_dual: Array, s: Settings) -> Array:
     """The factor ρ is scaled by at a ρ update (``s.rho_update``); moves ρ only outside [1/tol, tol] (``_adapt_rho``).
 
     "osqp": √(p_rel / d_rel), OSQP's. "floor_aware": the same, except where OSQP would keep ρ while one residual

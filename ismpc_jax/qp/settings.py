@@ -23,7 +23,7 @@ __all__ = ["Settings", "INFEASIBILITY_TOLERANCE", "AUTO", "RHO_UPDATES", "RHO_UP
 
 AUTO = "auto"
 
-# the ρ-update rules of the ADMM loop (qp/admm.py, ``_rho_ratio``): OSQP's, or OSQP's with a residual at its rounding
+# the ρ-update rules of the ADMM loop (qp/admm.py, ``rho_ratio``): OSQP's, or OSQP's with a residual at its rounding
 # floor read as met (docs/architecture.md#rho-floor). The default, one line to flip:
 RHO_UPDATES = ("osqp", "floor_aware")
 RHO_UPDATE = "floor_aware"

@@ -36,7 +36,7 @@ from ismpc_jax.swing import quintic, swing_pose, terrain_swing_pose
 from ismpc_jax.timeline import wrap_angle
 
 __all__ = ["Floor", "flat_floor", "tilted_floor", "TerrainTick", "Tick", "References", "tick", "references", "joint_targets",
-           "commanded_motion", "swing_weight", "blended_pelvis", "swing_leg_correction"]
+           "commanded_motion", "inverse3", "swing_weight", "blended_pelvis", "swing_leg_correction"]
 
 
 @pytree_dataclass
@@ -232,7 +232,7 @@ def commanded_motion(geometry: LegGeometry, k: Tick, t: Array, floor: Floor, pel
     # p_c*'s, a drag that the servos' kv (q̇* - q̇) term applied every period (docs/mjx_models.md#commanded-motion).
     # Chord-Newton steps p <- p + J⁻¹ (c* - CoM(p)), J = ∂CoM/∂p at t, converge to the same point with their
     # tangents exact to first order after one step and to second order after two.
-    inverse = _inverse3(jax.jacfwd(lambda p: com_of(p, references(k, t, floor)))(pelvis))
+    inverse = inverse3(jax.jacfwd(lambda p: com_of(p, references(k, t, floor)))(pelvis))
 
     def coordinates(s):
         ref = references(k, t + s, floor)
@@ -251,7 +251,7 @@ def commanded_motion(geometry: LegGeometry, k: Tick, t: Array, floor: Floor, pel
     return jnp.concatenate([x[:3], quaternion, x[4:], arms]), spin(v), spin(a)
 
 
-def _inverse3(a: Array) -> Array:
+def inverse3(a: Array) -> Array:
     """Inverse (3, 3) of a (3, 3) by its adjugate: rows (a₁ × a₂, a₂ × a₀, a₀ × a₁) / det over the columns a_i.
 
     Elementwise, so that XLA fuses it with the Jacobian (an LU factorization is a separate library call per batch on

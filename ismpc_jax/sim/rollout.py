@@ -514,6 +514,8 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
         # unrolled: n_sub small IK solves, where a loop's every iteration is a launch and a predicate check on a GPU
         last_pelvis, (leads, postures) = jax.lax.scan(warm_ik, c.pelvis, times, unroll=True)
 
+        scratch = c.data if buffers is None else buffers  # the inverse dynamics' work buffers (its outputs are not state)
+
         def command(t, posture):
             ref = controller.references(tk, t, floor)
             ctrl = posture.qpos[7:]  # the legs' IK and the held arms
@@ -522,12 +524,12 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
                 motion = controller.commanded_motion(geometry, tk, t, floor, posture.pelvis_position, opts.ik_iterations)
             if feedforward_on:
                 # the controller's model is the nominal robot (mass and friction variations are errors it does not know)
-                tau, _ = feedforward.joint_torques(nominal, c.data if buffers is None else buffers, *motion, ids.feet,
+                tau, _ = feedforward.joint_torques(nominal, scratch, *motion, ids.feet,
                                                    ids.soles, floor.rotation[:, 2], ref.support_side,
                                                    ref.double_support, ref.transfer)
                 ctrl = feedforward.servo_targets(motion[0][7:], motion[1][6:], tau, kp, kv)
             if opts.ideal_zmp:
-                ideal = dynamics.ideal_zmp(m_bare, c.data if buffers is None else buffers, *motion,
+                ideal = dynamics.ideal_zmp(m_bare, scratch, *motion,
                                            floor.rotation[:, 2], ref.plane)
             return ref, ctrl, ideal, controller.swing_weight(tk, t, ref)
 
