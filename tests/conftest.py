@@ -158,3 +158,22 @@ def pytest_collection_modifyitems(session, config, items):
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
     for item in items:
         item.add_marker(pytest.mark.xdist_group(SHARED_GROUPS.get(item.path.name, item.nodeid.split("::", 1)[0])))
+
+
+# Per-file time (setup + call + teardown of its tests, summed on the controller from every worker's reports), printed
+# at the end of the run: the figures SLOWEST_FIRST is ordered by (docs/testing.md#per-file-times)
+_FILE_SECONDS: dict[str, float] = {}
+
+
+def pytest_runtest_logreport(report):
+    name = report.nodeid.split("::", 1)[0].rsplit("/", 1)[-1]
+    _FILE_SECONDS[name] = _FILE_SECONDS.get(name, 0.0) + report.duration
+
+
+def pytest_terminal_summary(terminalreporter):
+    if not _FILE_SECONDS:
+        return
+    ranked = sorted(_FILE_SECONDS.items(), key=lambda kv: -kv[1])
+    terminalreporter.write_sep("-", f"per-file seconds, slowest 30 of {len(ranked)} (sum {sum(_FILE_SECONDS.values()):.0f} s)")
+    for name, seconds in ranked[:30]:
+        terminalreporter.write_line(f"{seconds:8.1f}  {name}")
