@@ -114,3 +114,13 @@ def test_the_feedback_hold_zeroes_the_blend_near_a_planned_touchdown_only():
     np.testing.assert_array_equal(gains[:, 0], [0.1, 0.0, 0.0, 0.0, 0.1])
     np.testing.assert_array_equal(rollout.held_feedback(columns, 1.2, 1.2, 0.0), columns)  # 0: never held
     np.testing.assert_array_equal(rollout.held_feedback(columns, 1.2, jnp.inf, 0.2), columns)  # no touchdown yet
+
+
+def test_the_model_corrected_observer_zmp_needs_the_ideal_zmp():
+    cfg, opts = options.load(Path("configs") / "mjx_nao_robust.toml")
+    assert opts.observer_zmp == "measured"  # the default: the CoP, as Sect. 7.5
+    options.override(cfg, opts, {"mjx.observer_zmp": "model_corrected"})  # ideal_zmp is on by default
+    with pytest.raises(ConfigError, match="mjx.observer_zmp = 'model_corrected' with mjx.ideal_zmp = false"):
+        options.override(cfg, opts, {"mjx.observer_zmp": "model_corrected", "mjx.ideal_zmp": False})
+    with pytest.raises(ConfigError, match="observer_zmp"):
+        options.override(cfg, opts, {"mjx.observer_zmp": "filtered"})

@@ -16,8 +16,9 @@ from ismpc_jax.sim import options, rollout
 FORCE = 3.0  # [N] lateral, from 0.2 s rising over 0.5 s
 
 
-def _runs(automatic):
+def _runs(automatic, **mjx):
     cfg, opts = options.load("configs/mjx_nao_robust.toml")
+    opts = options.from_dict(mjx, base=opts)
     cfg = config.override(cfg, {"simulation.duration": 2.5, "robust.compensation": "observer",
                                 "footstep_placement.automatic": automatic})
     rb = rollout.robot("nao")
@@ -29,7 +30,9 @@ def _runs(automatic):
 
 @pytest.fixture(scope="module")
 def fixed():
-    return _runs(False)
+    # the observer corrects from the measured CoP less the commanded motion's own multibody ZMP excess over the MPC's
+    # ZMP: with the raw CoP the 3 N run loses its MPC at 1.50 s (docs/mjx_models.md#observer-issue-12)
+    return _runs(False, observer_zmp="model_corrected")
 
 
 @pytest.fixture(scope="module")
@@ -37,22 +40,20 @@ def automatic():
     return _runs(True)
 
 
-# run=False: its fixture costs ~90 s of CI's 15 minutes and its outcome is known (issue 12 stays open on it)
-@pytest.mark.xfail(run=False, reason="issue 12 regression, open: on the models with arms and the 5 ms sole contact the "
-                   "3 N run loses its MPC at about 1.5 s with these observer poles (feed-forward: before 1.5 s; kinematic "
-                   "inner loop: 1.55 s); the poles were tuned for the old models and need re-tuning")
 def test_the_observer_estimates_an_unknown_force_from_the_measurements(fixed):
     mass, r = fixed
     s, rec = r.summary, r.record
     assert not s.fallen.any() and not s.mpc_failed[0], (s.fall_time, s.mpc_failed_time)
-    # from 1.5 s (the estimate has settled: poles -2 ... -3.5 1/s) while the MPC runs
+    # from 1.5 s (the estimate has settled: poles -2 ... -3.5 1/s; measured: ŵ_y 1.03 at 1.5 s, 1.12 at 1.8–2.0 s, 1.03 at
+    # 2.5 s) while the MPC runs
     window = (rec.time >= 1.5) & ~rec.mpc_failed
     assert window.sum(axis=1).min() >= 30
     w_hat = np.stack([rec.compensation[i, window[i]].mean(axis=0) for i in range(2)])  # (instance, axis)
     assert np.all(np.abs(w_hat[0]) < 0.15)
     assert abs(w_hat[1, 0]) < 0.15
     # the right sign and size: the force acts at the torso's centre of mass, 1.43 times higher than the robot's,
-    # so its moment moves the measured ZMP as w ≈ 1.43 F/m would (measured: ŵ ≈ 1.45 F/m at 4.5 N)
+    # so its moment moves the measured ZMP as w ≈ 1.43 F/m would (measured: ŵ ≈ 1.45 F/m at 4.5 N on the old models;
+    # on today's, 1.93 F/m over this window, still decaying: 1.58 F/m at 3.8 s)
     assert 0.7 < w_hat[1, 1] / (FORCE / mass) < 2.0
 
 

@@ -45,11 +45,12 @@ from ismpc_jax.config import (
     vector,
 )
 
-__all__ = ["Mjx", "FEEDBACK_MODES", "INNER_LOOPS", "INTEGRATORS", "SLOPE_MODES", "FORCE_POINTS", "load", "loads", "from_dict", "to_toml", "override", "validate",
+__all__ = ["Mjx", "FEEDBACK_MODES", "INNER_LOOPS", "OBSERVER_ZMPS", "INTEGRATORS", "SLOPE_MODES", "FORCE_POINTS", "load", "loads", "from_dict", "to_toml", "override", "validate",
            "substeps", "stack"]
 
 FEEDBACK_MODES = ("none", "com", "com_zmp")
 INNER_LOOPS = ("kinematic", "feedforward")
+OBSERVER_ZMPS = ("measured", "model_corrected")
 INTEGRATORS = ("euler", "implicitfast")
 SLOPE_MODES = ("gravity", "floor")
 FORCE_POINTS = ("torso", "com")
@@ -113,6 +114,14 @@ class Mjx(Section):
                                    "compute the ideal multibody ZMP of the commanded motion every physics step (inverse "
                                    "dynamics, sim/dynamics.py) and split the ZMP error into tracking and model error; "
                                    "false: those summary entries read -1")
+    # the x_z the observer of Sect. 7.5 corrects from: the measured CoP, or the measured CoP less what the commanded
+    # motion's own multibody ZMP adds to the MPC's ZMP (the swing leg's and pelvis's dynamics the LIP lacks; the
+    # nominal model's, known to the controller), so that ŵ is what the plant does beyond the commanded motion
+    # (docs/mjx_models.md#observer-issue-12)
+    observer_zmp: str = static_param("measured", choice(*OBSERVER_ZMPS),
+                                     "the observer's x_z measurement: 'measured' (the CoP) or 'model_corrected' (the CoP "
+                                     "− (ideal ZMP of the commanded motion − the MPC's ZMP) at the same physics step; "
+                                     "needs mjx.ideal_zmp = true)")
     # --- controller (traced)
     feedback_gain: float = traced_param(1.0, unit_closed, "blend of the measurement into the MPC state, 0 (model) … 1 (measured)")
     # around touchdown (docs/mjx_models.md#swing-landing): the swing sole's height h·64τ³(1−τ)³ creeps within 0.05 mm
@@ -200,6 +209,9 @@ def validate(cfg: Config, opts: Mjx) -> None:
             # checked, and the feet stand on the last footsteps at the end (no swing leg there)
             raise ConfigError(f"mjx.{name} = {np.asarray(getattr(opts, name)).tolist()}: with terrain.enabled = true "
                               "the swing follows the planner's checked path; use 0")
+    if opts.observer_zmp == "model_corrected" and not opts.ideal_zmp:
+        raise ConfigError("mjx.observer_zmp = 'model_corrected' with mjx.ideal_zmp = false: the correction is the ideal "
+                          "ZMP of the commanded motion; set ideal_zmp = true or observer_zmp = 'measured'")
     if cfg.two_mass.enabled and (opts.feedback != "none" or cfg.robust.compensation == "observer"):
         # the measured CoM and CoP are the whole body's, not the primary mass's state that the two-mass MPC runs on
         raise ConfigError(f"two_mass.enabled = true with mjx.feedback = {opts.feedback!r}, robust.compensation = "

@@ -6,7 +6,8 @@ Per MPC period [t_k, t_k + period):
    the MPC's initial state (Sect. 5.5: "one may either use measured data or the current model
    prediction"); the robust scheme's observer (``robust.compensation = "observer"``, run inside
    ``ismpc.mpc_step``) corrects its estimate from the measured x_c and x_z whatever the feedback
-   (Sect. 7.5: they are the measured quantities);
+   (Sect. 7.5: they are the measured quantities; with ``mjx.observer_zmp = "model_corrected"`` its x_z is the
+   CoP less the commanded motion's own multibody ZMP excess over the MPC's ZMP);
 2. one IS-MPC step (``ismpc.mpc_step``) at t_k; an instance that has fallen skips its QP. The MPC's
    own model state for the next period is its prediction (7.4) with the w it compensated (0, the known
    w, or the observer's ŵ). With ``footstep_placement.automatic`` the step's plan carries the footsteps
@@ -312,6 +313,8 @@ class _Carry:
     stats: Stats
     kick: Array | None = None  # (2, 5) see Rollout.kick
     touchdown: Array | None = None  # () the last MPC step's planned touchdown (its ds_start) [s]; +inf before the first swing
+    # (2,) at the last physics step: the commanded motion's ideal ZMP − the MPC's ZMP [m] (mjx.observer_zmp)
+    zmp_excess: Array | None = None
 
 
 def _measured_lip(rb: Robot, m: mjx.Model, data: mjx.Data, fallback: Array, own: Array | None = None) -> Array:
@@ -475,11 +478,15 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
         gain = held_feedback(columns, t_k, c.touchdown, opts.feedback_hold)
         # x and y rows (a 3-D LIP's z row has no measurement: it runs on its own model)
         state = replace(c.mpc, lip=c.mpc.lip.at[:2].add(gain * (measured - c.mpc.lip[:2])))
+        # mjx.observer_zmp = "model_corrected": the observer's x_z leaves out what the commanded motion's own multibody
+        # ZMP adds to the MPC's (at the physics step the CoP is of), a part of the CoP the LIP lacks but the controller
+        # knows; the feedback above keeps the measured CoP (docs/mjx_models.md#observer-issue-12)
+        seen = measured if c.zmp_excess is None else measured.at[:, 2].add(-c.zmp_excess)
         # "known": the true w of the force and the gravity slope; "observer": mpc_step's observer supplies ŵ
         w_known = known_disturbance(t_k) if compensation == "known" else None
         # a fallen instance skips its QP (the batch does not wait on it) and keeps its MPC state
         nxt, out, plan, _ = ismpc.mpc_step(cfg, mpc_model, replace(state, failed=state.failed | c.fallen), None, w_known,
-                                           measured=measured)
+                                           measured=seen)
         # the plant is MJX: the MPC's model state moves on by its prediction (7.4) with the w it compensated
         nxt = replace(nxt, lip=jnp.where(nxt.failed, nxt.lip, out.prediction),
                       failed=jnp.where(c.fallen, state.failed, nxt.failed),
@@ -627,12 +634,16 @@ def rollout(rb: Robot, cfg: Config, opts: Mjx, steps: int | None = None, kick: t
                 measured_state=measured, **first,
             )
         touchdown = jnp.where(state.gait.support_side == 0, jnp.inf, plan.ds_start[0]).astype(dtype)
-        nc = _Carry(nxt, data, pelvis, fallen, fall_time, stats, kicked, touchdown)
+        excess = None
+        if c.zmp_excess is not None:
+            excess = jnp.where(freeze, c.zmp_excess, ideals[-1, :2] - refs.zmp[-1]).astype(dtype)
+        nc = _Carry(nxt, data, pelvis, fallen, fall_time, stats, kicked, touchdown, excess)
         return nc, record
 
     carry0 = _Carry(state0, data0, posture0.pelvis_position, jnp.asarray(False), jnp.asarray(-1.0, dtype),
                     Stats.zeros(dtype, m.nu), None if kick is None else jnp.zeros((2, 5), dtype),
-                    jnp.asarray(jnp.inf, dtype))
+                    jnp.asarray(jnp.inf, dtype),
+                    jnp.zeros(2, dtype) if opts.observer_zmp == "model_corrected" else None)
     final, record = jax.lax.scan(period_step, carry0, jnp.arange(K))
     s = final.stats
     ss_n, ds_n = jnp.maximum(s.ss[0], 1.0), jnp.maximum(s.ds[0], 1.0)
