@@ -3,7 +3,8 @@
 Each robot's walk config (inner loop "feedforward", feedback "com") runs four instances in one compiled batch:
 feedback gain 0 (open loop: the MPC propagates its own LIP), the config's gain (the MPC starts from the measured
 CoM and CoM velocity, filtered: docs/deviations.md#mjx-feedback-filter), and two commands the robot cannot follow
-(a CoM out of the legs' reach; a robot 4x heavier than its model), which must come back as status bits, not NaN.
+(a CoM out of the legs' reach; a robot heavier than its model: 4x the NAO-like, 8x the HRP-4-like, see HEAVY), which
+must come back as status bits, not NaN.
 The NAO-like batch is test_sim_walk.py's (tests/mjx_walks.py: one compile and one run for both files, 3 s, with a
 fifth instance, the push, that this file does not look at); the HRP-4-like one is this file's own.
 """
@@ -25,6 +26,11 @@ DURATION = {"nao": 3.0, "hrp4": 1.5}  # [s]: NAO mjx_walks' walk; HRP-4 the init
 TRACKING_SS_RMS = {"nao": 0.003, "hrp4": 0.006}
 TRACKING_MAX = {"nao": 0.010, "hrp4": 0.020}
 COM_RMS = 0.005  # [m]
+# mass_scale of the "heavy" instance, a robot its servos cannot carry through the walk. The NAO-like one is mjx_walks'
+# 4x. The HRP-4-like one, measured in one batch of this fixture's program (open loop, 1.5 s): 4x peaks at 84 % of the
+# 200 N m limit (left ankle pitch 168.8 N m) and saturates nothing, 5x touches the limit in 0.17 % of the physics steps,
+# 6x in 17 %, 8x in 66 % (hips, knees, ankles at 200 N m; it still stands), 10x falls: 8x, far from the threshold
+HEAVY = {"nao": 4.0, "hrp4": 8.0}
 
 
 # the HRP-4-like walk is its own MJX program (~3 min of CI): extended tier; the NAO-like one is mjx_walks' batch
@@ -34,6 +40,7 @@ def batch(request):
     if robot == "nao":  # the shared batch, in the order of the instances below
         names = ("walk", "feedback", "unreachable", "heavy")
         assert mjx_walks.setup()[1].simulation.duration == DURATION[robot]
+        assert mjx_walks.BATCH["heavy"]["mass_scale"] == HEAVY[robot]
         summary = jax.tree.map(lambda x: np.asarray(x)[[mjx_walks.index(n) for n in names]], mjx_walks.batch().summary)
         return robot, summary
     cfg, opts = options.load(CONFIGS[robot])
@@ -43,7 +50,7 @@ def batch(request):
         options.from_dict({"feedback_gain": 0.0}, base=opts),
         opts,  # the config's feedback gain
         options.from_dict({"feedback_gain": 0.0, "com_height_error": 0.2}, base=opts),  # beyond the stretched legs
-        options.from_dict({"feedback_gain": 0.0, "mass_scale": 4.0}, base=opts),
+        options.from_dict({"feedback_gain": 0.0, "mass_scale": HEAVY[robot]}, base=opts),
     ]
     run = jax.jit(jax.vmap(rollout.rollout, in_axes=(None, None, 0)))
     summary = run(rollout.robot(robot), cfg, options.stack(instances)).summary
