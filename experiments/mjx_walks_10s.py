@@ -18,7 +18,8 @@ push_summary.md, push_summary_<robot>.json and push_trace_<robot>.npz. The thesi
 (Sect. 7.6) is that the nominal scheme loses its MPC and the restricted one survives, so the verdict asserts survival
 of the restricted feedback walks only (exit 1 otherwise); everything else is reported. ``--schemes`` picks among
 nominal, restricted and restricted_77 ((7.7)'s largest linear r = d/(2 T_c)); ``--push-equivalence zmp`` (a VARIANT)
-scales the force to the thesis's ZMP shift F z̄_c/(m g) instead of its w (docs/mjx_models.md#walks-under-push).
+scales the force to the thesis's ZMP shift F z̄_c/(m g) instead of its w (docs/mjx_models.md#walks-under-push);
+``--restriction-slope`` (a VARIANT) gives the restricted scheme another r (docs/mjx_models.md#walks-under-push-why).
 
 Targets (issue 12): tracking error (measured CoP − ideal multibody ZMP of the commanded motion) single-support rms
 ≤ 3 mm (NAO-like) / ≤ 6 mm (HRP-4-like), its max over single and double support ≤ 10 / ≤ 20 mm, CoM tracking ≤ 5 mm
@@ -26,7 +27,7 @@ rms, survives (no fall, every QP solved), no actuator at its force limit.
 
     python experiments/mjx_walks_10s.py [--robots nao hrp4] [--duration 10] [--dtype float32] [--out results]
                                         [--push [--push-onset 2.5] [--schemes nominal restricted]
-                                         [--push-equivalence w]]
+                                         [--push-equivalence w] [--restriction-slope 0.071]]
 """
 
 from __future__ import annotations
@@ -52,9 +53,9 @@ MODES = ("open loop", "feedback com")
 SCHEMES = ("nominal", "restricted", "restricted_77")  # --push's: r = 0, the thesis's 0.071 m/s, (7.7)'s d/(2 T_c)
 
 
-def scheme_slope(scheme: str, cfg) -> float:
-    """r [m/s] of a --push scheme on the config ``cfg`` (0: no restriction)."""
-    return {"nominal": 0.0, "restricted": fig4.R_THESIS,
+def scheme_slope(scheme: str, cfg, restricted: float = fig4.R_THESIS) -> float:
+    """r [m/s] of a --push scheme on the config ``cfg`` (0: no restriction); ``restricted``: the restricted scheme's."""
+    return {"nominal": 0.0, "restricted": restricted,
             "restricted_77": float(cfg.robot.zmp_box_y) / (2 * float(cfg.mpc.control_horizon))}[scheme]
 
 
@@ -156,8 +157,9 @@ def run_push(args) -> int:
              "(VARIANT) scaled to each model's mass and by the thesis's z̄_c 0.33 m / the walk's (the thesis's ZMP shift "
              "w/η²)") + ", along +y through the "
              f"whole-body CoM, from {args.push_onset:g} s rising over {fig4.RAMP} s, then constant to the end; the MPC is "
-             f"told {fig4.TOLD:.0%} of w (robust.compensation \"known\"). Nominal: r = 0; restricted: the thesis's "
-             f"r = {fig4.R_THESIS} m/s, Δ_max = {fig4.DMAX} m/s², saturated at d/2; restricted_77: (7.7)'s largest linear "
+             f"told {fig4.TOLD:.0%} of w (robust.compensation \"known\"). Nominal: r = 0; restricted: "
+             + ("the thesis's " if args.restriction_slope == fig4.R_THESIS else "(VARIANT, --restriction-slope) ")
+             + f"r = {args.restriction_slope:g} m/s, Δ_max = {fig4.DMAX} m/s², saturated at d/2; restricted_77: (7.7)'s largest linear "
              "r = d/(2 T_c). The walk configs' own parameters "
              "(ZMP box, timing, z̄_c, footsteps generated from the reference velocity), not Sect. 7.6's: an analogue of Fig. 7.4, not a "
              "reproduction. Verdict: the restricted feedback walks survive; the rest reported.", ""]
@@ -171,7 +173,7 @@ def run_push(args) -> int:
         limits = [float(abs(mj.actuator_forcerange[i, 1])) if mj.actuator_forcelimited[i] else float("inf")
                   for i in range(mj.nu)]
         force_y = push_force(robot, float(cfg.robot.com_height), args.push_equivalence)
-        slopes = {s: scheme_slope(s, cfg) for s in args.schemes}
+        slopes = {s: scheme_slope(s, cfg, args.restriction_slope) for s in args.schemes}
         runs, walls = common.run(push_instances(robot, gain, args.push_onset, force_y, slopes), ROOT / CONFIGS[robot],
                                  args.duration)
         wall = sum(walls.values())
@@ -219,7 +221,11 @@ def main(argv=None) -> int:
                    help="--push: nominal (r = 0), restricted (the thesis's r = 0.071), restricted_77 ((7.7)'s d/(2 T_c))")
     p.add_argument("--push-equivalence", choices=("w", "zmp"), default="w",
                    help="--push: keep the thesis's w = F/m (default) or, a VARIANT, its ZMP shift F z̄_c/(m g)")
+    p.add_argument("--restriction-slope", type=float, default=fig4.R_THESIS,
+                   help="--push: the restricted scheme's r [m/s] (default the thesis's 0.071; another is a VARIANT)")
     args = p.parse_args(argv)
+    if not 0 < args.restriction_slope < float("inf"):
+        p.error(f"--restriction-slope = {args.restriction_slope}: must be > 0 and finite [m/s]")
     import jax
 
     if args.dtype == "float64":
