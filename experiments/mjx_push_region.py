@@ -53,10 +53,12 @@ def report(name: str, record: dict, m: dict, window: tuple[float, float]) -> str
     end = outside[0] if outside.size else len(t)
     inside = (t >= window[0]) & (t <= window[1]) & (np.arange(len(t)) < end)
     drift = (m["xu_measured"] - m["xu"])[inside]
+    if not inside.any():  # the run failed before the window
+        return f"| {name} | nothing measured in the window {window[0]:g}–{window[1]:g} s before a failure | | | | | |"
     first = (f"{t[end]:.3f} s (axis {'xy'[int(np.argmin(margin[end]))]}, by {-margin[end].min() * 1e3:.3f} mm, "
              f"QP status {int(status[end])})") if outside.size else "never"
-    low = [f"{margin[inside, a].min() * 1e3:.3f}" if inside.any() else "-" for a in range(2)]
-    where = [f"{t[inside][np.argmin(margin[inside, a])]:.3f}" if inside.any() else "-" for a in range(2)]
+    low = [f"{margin[inside, a].min() * 1e3:.3f}" for a in range(2)]
+    where = [f"{t[inside][np.argmin(margin[inside, a])]:.3f}" for a in range(2)]
     failed = np.flatnonzero(record["record_mpc_failed"])
     failed_at = f"{t[failed[0]]:.3f} s" if failed.size else "none"
     return (f"| {name} | {failed_at} | {first} | x {low[0]} mm ({where[0]} s), y {low[1]} mm ({where[1]} s) | "
@@ -86,7 +88,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("results", type=Path, help="a mjx_walks_10s.py --push output folder")
     p.add_argument("--robot", default="hrp4")
-    p.add_argument("--window", type=float, nargs=2, default=(2.5, 10.0), help="[s] from the push's onset")
+    p.add_argument("--window", type=float, nargs=2, default=(2.5, 10.0), help="[s]: the steps the margins and means span (the push's onset to the end)")
     p.add_argument("--lip", action="store_true", help="also run each instance's MPC on the exact LIP plant")
     p.add_argument("--lip-slopes", type=float, nargs="*", default=[],
                    help="[m/s]: the last instance's MPC on the LIP at each restriction slope r")
