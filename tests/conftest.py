@@ -102,29 +102,32 @@ def pytest_unconfigure(config):
 # whole files (groups, below) to the workers in collection order (with --no-loadscope-reorder, pyproject.toml), so a long
 # file started late would run alone at the end while the other core idles. Files not named keep their
 # order after these. A stale list only costs balance, never correctness.
-SLOWEST_FIRST = (  # full suite on 2 cores, 2026-12-16 (per-file seconds, machine loaded ~3x)
-    "test_ismpc.py",  # 991
-    "test_qp_admm.py",  # 849
-    "test_planner.py",  # 591
-    "test_robust.py",  # 558
-    "test_placement.py",  # 425
-    "test_mjx_ch6.py",  # 131 s CPU (loaded, 2026-12-21): one float64 MJX walk-to
-    "test_mjx_ch7.py",  # 84 s (setup, idle core, 2026-12-22): Fig. 7.4's reduced verdict, one float64 MJX program
-    "test_tune.py",  # 381
-    "test_sim_walk.py",  # 326; its group (SHARED_GROUPS) starts here: test_sim_realize, test_sim_render with it
-    "test_cli.py",  # 298
-    "test_vertical.py",  # 228
-    "test_feasibility.py",  # 225
-    "test_sim_realize.py",  # 165
-    "test_disturbances.py",  # 143
-    "test_sim_ik.py",  # 129
-    # files added later in the session, by their largest single items on 2 idle cores (s)
-    "test_two_mass_mjx.py",  # 90 (setup)
-    "test_sim_robust.py",  # 71 (setup)
-    "test_sim_stairs.py",  # 57 (setup)
-    "test_sim_render.py",  # 54
-    "test_two_mass_placement.py",  # 32 + 31
-    "test_sweep_multi_gpu.py",  # 31
+SLOWEST_FIRST = (  # per-file seconds of a full run on 2 cores, 2026-12-22 (#per-file-times; loaded ~3x: 2300 s wall)
+    "test_sim_walk.py",  # 705; its group (SHARED_GROUPS) starts here: test_sim_realize, test_sim_render with it
+    "test_qp_rho_update.py",  # 434
+    "test_sim_robust.py",  # the observer test, default tier since 2026-12-22: 129 s CPU alone (about 300 at that load)
+    "test_two_mass_placement.py",  # 256
+    "test_sim_controller.py",  # 194
+    "test_ismpc.py",  # 181
+    "test_qp_compaction.py",  # 177
+    "test_mjx_ch7.py",  # 164
+    "test_sim_dynamics.py",  # 155
+    "test_sweep_engine.py",  # 130
+    "test_qp_admm.py",  # 126
+    "test_packaging.py",  # 118
+    "test_cli.py",  # 115
+    "test_vertical.py",  # 115
+    "test_memory.py",  # 109
+    "test_sim_standing.py",  # 99
+    "test_sim_variations.py",  # 99
+    "test_two_mass.py",  # 79
+    "test_mjx_push_region.py",  # new (35 s CPU alone on an idle machine)
+    "test_planner.py",  # 73
+    "test_sweep_multi_gpu.py",  # 70
+    "test_feasibility.py",  # 69
+    "test_placement.py",  # 68
+    "test_mjx_ch6.py",  # 65
+    "test_tune_chance.py",  # 61
 )
 
 
