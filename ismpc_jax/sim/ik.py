@@ -145,10 +145,9 @@ def leg_ik(
     ``geometry.knee_range``: the foot keeps the target orientation, the ankle lies on the line from the
     hip towards its target, and ``reachable`` is False. Values and gradients stay finite.
     """
-    i = _side(side)
-    p = _check(pelvis_position, (3,), "pelvis_position")
-    rot = _check(pelvis_rotation, (3, 3), "pelvis_rotation")
-    return leg_ik_at_hip(geometry, jnp.asarray(geometry.hip_offset)[i], p, rot, sole_position, sole_rotation)
+    # leg_ik_at_hip checks every array's shape
+    return leg_ik_at_hip(geometry, jnp.asarray(geometry.hip_offset)[_side(side)], pelvis_position, pelvis_rotation,
+                         sole_position, sole_rotation)
 
 
 def leg_ik_at_hip(
