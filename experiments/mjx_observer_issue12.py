@@ -31,6 +31,8 @@ jax.config.update("jax_enable_x64", True)  # as the test suite runs
 from ismpc_jax import config, lip  # noqa: E402
 from ismpc_jax.sim import options, rollout  # noqa: E402
 
+import mjx_robust  # noqa: E402  (experiments/ is the script's folder: the torso's lever)
+
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "mjx_nao_robust.toml"
 # the config's poles, slower and faster ones, the LIP experiments' (thesis-scale) ones
@@ -68,25 +70,10 @@ def implied_w(t: np.ndarray, s: np.ndarray, eta2: float) -> np.ndarray:
     return np.gradient(s[:, :, 1], t, axis=0) - eta2 * (s[:, :, 0] - s[:, :, 2])
 
 
-def lever_ratio(qpos: np.ndarray) -> float:
-    """Height of the torso's (pelvis body's) centre of mass over the whole-body CoM height at the NAO posture qpos."""
-    import mujoco
-
-    from ismpc_jax.sim import model
-
-    m = model.load_mj_model("nao")
-    d = mujoco.MjData(m)
-    d.qpos[:] = qpos
-    mujoco.mj_kinematics(m, d)
-    mujoco.mj_comPos(m, d)
-    pelvis = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "pelvis")
-    return float(d.xipos[pelvis][2] / d.subtree_com[0][2])
-
-
 def report(variants, force, mass, eta2, box, res) -> list[str]:
     """Markdown lines: one block per run."""
     r, s = res.record, res.summary
-    lever = lever_ratio(r.qpos[1, r.time.shape[1] // 4])  # the first forced run, at a quarter of its duration
+    lever = mjx_robust.lever_ratio("nao", r.qpos[1, r.time.shape[1] // 4])  # the first forced run, at a quarter of its duration
     lines = [f"m = {mass:.3f} kg, F = {force:g} N, F/m = {force / mass:.3f} m/s², η² = {eta2:.2f} 1/s²; the torso's "
              f"CoM is {lever:.2f} times as high as the robot's: the LIP-equivalent w of the force, (F/m) h_torso/z_c, "
              f"is {lever * force / mass:.3f} m/s²", ""]

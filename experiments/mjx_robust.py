@@ -108,7 +108,7 @@ def main(argv=None) -> int:
     w_hat = np.asarray(rec.compensation)[k_const][late].mean(axis=0)
     # the force acts at the torso's centre of mass, above the robot's: its moment shifts the ZMP as a LIP
     # disturbance w = (F/m) h_torso / z_c would (the observer sees that); h from the run's own posture
-    lever = _lever_ratio(base_cfg.robot.name, np.asarray(rec.qpos)[k_const][len(t) // 2])
+    lever = lever_ratio(base_cfg.robot.name, np.asarray(rec.qpos)[k_const][len(t) // 2])
     w_true = lever * np.asarray(SCENARIOS["constant"]["force_constant"]) / mass
     tracking = float(np.linalg.norm(w_hat - w_true) / np.linalg.norm(w_true))
 
@@ -145,7 +145,7 @@ def main(argv=None) -> int:
     return 0 if ok else 1
 
 
-def _lever_ratio(robot: str, qpos: np.ndarray) -> float:
+def lever_ratio(robot: str, qpos: np.ndarray) -> float:
     """Height of the torso's (pelvis body's) centre of mass over the whole-body CoM height at posture qpos."""
     import mujoco
 
