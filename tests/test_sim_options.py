@@ -119,8 +119,12 @@ def test_the_feedback_hold_zeroes_the_blend_near_a_planned_touchdown_only():
 def test_the_model_corrected_observer_zmp_needs_the_ideal_zmp():
     cfg, opts = options.load(Path("configs") / "mjx_nao_robust.toml")
     assert opts.observer_zmp == "measured"  # the default: the CoP, as Sect. 7.5
-    options.override(cfg, opts, {"mjx.observer_zmp": "model_corrected"})  # ideal_zmp is on by default
+    observer = {"robust.compensation": "observer", "mjx.observer_zmp": "model_corrected"}
+    options.override(cfg, opts, observer)  # ideal_zmp is on by default
     with pytest.raises(ConfigError, match="mjx.observer_zmp = 'model_corrected' with mjx.ideal_zmp = false"):
-        options.override(cfg, opts, {"mjx.observer_zmp": "model_corrected", "mjx.ideal_zmp": False})
+        options.override(cfg, opts, {**observer, "mjx.ideal_zmp": False})
+    # without the observer the correction would change nothing: an error, not a silent no-op
+    with pytest.raises(ConfigError, match="mjx.observer_zmp = 'model_corrected' with robust.compensation = 'none'"):
+        options.override(cfg, opts, {"mjx.observer_zmp": "model_corrected"})
     with pytest.raises(ConfigError, match="observer_zmp"):
         options.override(cfg, opts, {"mjx.observer_zmp": "filtered"})

@@ -209,6 +209,11 @@ def validate(cfg: Config, opts: Mjx) -> None:
             # checked, and the feet stand on the last footsteps at the end (no swing leg there)
             raise ConfigError(f"mjx.{name} = {np.asarray(getattr(opts, name)).tolist()}: with terrain.enabled = true "
                               "the swing follows the planner's checked path; use 0")
+    if opts.observer_zmp == "model_corrected" and cfg.robust.compensation != "observer":
+        # the correction changes only what the observer of Sect. 7.5 is fed; without it the option would do nothing
+        raise ConfigError(f"mjx.observer_zmp = 'model_corrected' with robust.compensation = "
+                          f"{cfg.robust.compensation!r}: it corrects the observer's measurement; use compensation = "
+                          "'observer' or observer_zmp = 'measured'")
     if opts.observer_zmp == "model_corrected" and not opts.ideal_zmp:
         raise ConfigError("mjx.observer_zmp = 'model_corrected' with mjx.ideal_zmp = false: the correction is the ideal "
                           "ZMP of the commanded motion; set ideal_zmp = true or observer_zmp = 'measured'")
