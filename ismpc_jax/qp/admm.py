@@ -22,6 +22,7 @@ infeasibility certificate is almost met: that one iterates on).
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import jax
@@ -33,7 +34,7 @@ from ismpc_jax.qp.settings import Settings
 from ismpc_jax.qp.operators import RHO_MAX, RHO_MIN, Operator
 from ismpc_jax.qp.problem import INFINITY, Status
 
-__all__ = ["Iterate", "run", "rho_ratio"]
+__all__ = ["Iterate", "run", "rho_ratio", "dual_infeasibility_possible"]
 
 _DIVISION_TOL = 1e-30
 INACCURATE = 10.0  # "solved inaccurate" at the cap within this factor of the tolerances, as OSQP
@@ -58,7 +59,11 @@ def _inf_norm(v: Array) -> Array:
 
 
 def _inf_norms(*vectors: Array) -> tuple[Array, ...]:
-    """∞-norms of equal-length vectors in one reduction (the CPU backend compiles each reduction to two kernels)."""
+    """∞-norms of equal-length vectors: one stacked reduction on the CPU, which compiles each reduction to two
+    kernels; one reduction each elsewhere, where the stack is a copy of every vector (an H100's termination check
+    went from 971 to 783 µs at B = 32768, docs/architecture.md#cheaper-check). ∞-norms are exact either way."""
+    if jax.default_backend() != "cpu":
+        return tuple(_inf_norm(v) for v in vectors)
     norms = jnp.max(jnp.abs(jnp.stack(vectors)), axis=-1, initial=0.0)
     return tuple(norms[i] for i in range(len(vectors)))
 
@@ -159,7 +164,26 @@ def _dual_infeasible(certificate, c: Array, eps: float) -> Array:
 
 
 def _finite(*arrays) -> Array:
-    return jnp.all(jnp.isfinite(jnp.concatenate([jnp.ravel(a) for a in arrays])))  # one reduction
+    """Whether every entry is finite: one reduction of the concatenation on the CPU, one per array elsewhere (as
+    ``_inf_norms``)."""
+    if jax.default_backend() != "cpu":
+        return jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in arrays]))
+    return jnp.all(jnp.isfinite(jnp.concatenate([jnp.ravel(a) for a in arrays])))
+
+
+def dual_infeasibility_possible(op, s: Settings) -> bool:
+    """Whether OSQP's dual infeasibility certificate can be met at all (static, from ``op.cost_floor``).
+
+    An operator may state ``cost_floor`` (static, default 0): an h with ‖D⁻¹P̄δx‖∞ ≥ c·h·‖Dδx‖∞/√n for every δx
+    (n the variables). The structured IS-MPC operator has D = I and P̄ = c·H_c, H_c = h0_c I + h1_c δ² LᵀL with
+    h1_c ≥ 0, so λ_min(P̄) ≥ c·min h0_c and h = min h0_c. The certificate's ‖D⁻¹P̄δx‖∞ < c·ε·‖Dδx‖∞ then needs
+    h < ε√n: with h ≥ 10·ε√n (a margin for rounding) it never passes, and its products (P̄δx, Āδx: a mat-vec and its reductions per check) are skipped
+    (docs/architecture.md#cheaper-check). A strictly convex QP is never dual infeasible; this is that fact, made
+    exact for the certificate as computed.
+    """
+    floor = getattr(op, "cost_floor", 0.0)
+    n = op.D.shape[-1]
+    return not floor >= 10.0 * s.eps_dual_infeasible * math.sqrt(n)
 
 
 def undecided(it: Iterate, s: Settings) -> Array:
@@ -173,6 +197,7 @@ def _body(q: Array, l: Array, u: Array, s: Settings):
 
     def body(carry):
         it, op_c = carry
+        dual_possible = dual_infeasibility_possible(op_c, s)
         # the solve's ρ-dependent factors once per pass (ρ changes only at the pass's end)
         op_i = op_c.iterating() if hasattr(op_c, "iterating") else op_c
 
@@ -186,15 +211,19 @@ def _body(q: Array, l: Array, u: Array, s: Settings):
         finite = _finite(x_new, z_new, y_new, prim, dual)
         solved = (prim <= eps_p) & (dual <= eps_d)
         p_cert = _primal_certificate(op_c, l, u, y_new - it.y)
-        d_cert = _dual_certificate(op_c, q, l, u, x_new - it.x)
         p_inf = _primal_infeasible(p_cert, s.eps_primal_infeasible)
-        d_inf = _dual_infeasible(d_cert, op_c.c, s.eps_dual_infeasible)
+        if dual_possible:
+            d_cert = _dual_certificate(op_c, q, l, u, x_new - it.x)
+            d_inf = _dual_infeasible(d_cert, op_c.c, s.eps_dual_infeasible)
+            d_near = _dual_infeasible(d_cert, op_c.c, INACCURATE * s.eps_dual_infeasible)
+        else:  # neither test can pass (``dual_infeasibility_possible``): skipping them changes no status
+            d_inf = d_near = jnp.zeros((), bool)
         close = (prim <= INACCURATE * eps_p) & (dual <= INACCURATE * eps_d)
         # the cap's verdict, as OSQP's, except that an almost-met infeasibility certificate wins over an almost-met
         # solution: a problem within 10× the tolerances of infeasible is never reported solved. A certificate is a property of δy (δx) alone, valid whenever it is met, so it is remembered:
         # in float32 the late iterate differences of a nearly infeasible problem are rounding noise
         p_near = _primal_infeasible(p_cert, INACCURATE * s.eps_primal_infeasible) | (it.at_cap == Status.PRIMAL_INFEASIBLE_INACCURATE)
-        d_near = _dual_infeasible(d_cert, op_c.c, INACCURATE * s.eps_dual_infeasible) | (it.at_cap == Status.DUAL_INFEASIBLE_INACCURATE)
+        d_near = d_near | (it.at_cap == Status.DUAL_INFEASIBLE_INACCURATE)
         at_cap = jnp.where(p_near, Status.PRIMAL_INFEASIBLE_INACCURATE,
                  jnp.where(d_near, Status.DUAL_INFEASIBLE_INACCURATE,
                  jnp.where(close, Status.SOLVED_INACCURATE, Status.MAX_ITER))).astype(jnp.int32)

@@ -172,6 +172,7 @@ class ZmpOperator(_ZmpRows):
     rho_eq_scale: float = static_field(1e3)
     stability: bool = static_field(True)
     height_cost: bool = static_field(False)  # H_c has a LᵀL term (the vertical ZMP cost of Ch. 8)
+    cost_floor: float = static_field(0.0)  # min h0_c when known at build time, else 0 (admm.dual_infeasibility_possible)
 
     # eigen-diagonal of K; O(kC), recomputed from ρ
     def _diag(self) -> Array:
@@ -382,4 +383,15 @@ def zmp_operator(angles: Array, delta: float, weights: Array | None, settings: S
     height_cost = not (isinstance(cost1, (int, float)) and cost1 == 0)
     return ZmpOperator(jnp.cos(angles), jnp.sin(angles), wbar, V, jnp.asarray(V_np.T, dtype), lam, h0, h1, wbar @ V, step,
                        jnp.ones(k * C, dtype), E, c, sigma=s.sigma, rho_eq_scale=s.rho_eq_scale, stability=stability,
-                       height_cost=height_cost)
+                       height_cost=height_cost, cost_floor=_static_floor(cost0, cost1))
+
+
+def _static_floor(cost0, cost1) -> float:
+    """min h0_c when cost0 and cost1 are concrete (Python or NumPy numbers) with cost1 ≥ 0, else 0 (unknown)."""
+    if isinstance(cost0, jax.core.Tracer) or isinstance(cost1, jax.core.Tracer):
+        return 0.0
+    try:
+        h0, h1 = np.asarray(cost0, float), np.asarray(cost1, float)
+    except (TypeError, jax.errors.ConcretizationTypeError):
+        return 0.0
+    return float(max(0.0, h0.min())) if h1.size and h1.min() >= 0 else 0.0
