@@ -7,6 +7,9 @@ iteration:
     x⁺ = αx̃ + (1−α)x,  ẑ = αz̃ + (1−α)z
     z⁺ = Π_[l̄,ū](ẑ + y/ρ),  y⁺ = y + ρ∘(ẑ − z⁺)
 
+Where the operator has an orthogonal basis B that diagonalizes K (``iterates_in_basis``: the structured IS-MPC
+operators) the loop carries x̂ = Bᵀx instead of x, and the checks read x = Bx̂ (docs/architecture.md#eigenbasis-iteration).
+
 Termination (checked every ``check_every`` iterations) uses OSQP's unscaled ∞-norm
 criteria; primal and dual infeasibility use OSQP's certificates on the last iterate
 differences, with tolerances resolved from the dtype (``Settings.resolve``). At the cap the
@@ -34,7 +37,7 @@ from ismpc_jax.qp.settings import Settings
 from ismpc_jax.qp.operators import RHO_MAX, RHO_MIN, Operator
 from ismpc_jax.qp.problem import INFINITY, Status
 
-__all__ = ["Iterate", "run", "rho_ratio", "dual_infeasibility_possible"]
+__all__ = ["Iterate", "run", "rho_ratio", "dual_infeasibility_possible", "iterates_in_basis"]
 
 _DIVISION_TOL = 1e-30
 INACCURATE = 10.0  # "solved inaccurate" at the cap within this factor of the tolerances, as OSQP
@@ -66,6 +69,19 @@ def _inf_norms(*vectors: Array) -> tuple[Array, ...]:
         return tuple(_inf_norm(v) for v in vectors)
     norms = jnp.max(jnp.abs(jnp.stack(vectors)), axis=-1, initial=0.0)
     return tuple(norms[i] for i in range(len(vectors)))
+
+
+class _InBasis:
+    """An operator seen on x̂ = Bᵀx (``Operator.to_basis``): the products and the solve the iteration uses."""
+
+    def __init__(self, op):
+        self.sigma, self.rho = op.sigma, op.rho
+        self.rmatvec, self.kkt_solve, self.matvec = op.rmatvec_basis, op.kkt_solve_basis, op.matvec_basis
+
+
+def iterates_in_basis(op, s: Settings) -> bool:
+    """Whether the loop iterates x̂ = Bᵀx (``s.iteration_basis`` and an operator with ``to_basis``); static."""
+    return s.iteration_basis == "eigen" and getattr(op, "has_basis", False)
 
 
 def _step(op, q, l, u, x, z, y, alpha: float):
@@ -200,20 +216,25 @@ def _body(q: Array, l: Array, u: Array, s: Settings):
         dual_possible = dual_infeasibility_possible(op_c, s)
         # the solve's ρ-dependent factors once per pass (ρ changes only at the pass's end)
         op_i = op_c.iterating() if hasattr(op_c, "iterating") else op_c
+        # in the basis (``iterates_in_basis``) it.x holds x̂ = Bᵀx; the checks read x = Bx̂
+        basis = iterates_in_basis(op_c, s)
+        stepper, q_step = (_InBasis(op_i), op_c.to_basis(q)) if basis else (op_i, q)
+        natural = op_c.from_basis if basis else (lambda v: v)
 
         def inner(_, xzy):
-            return _step(op_i, q, l, u, *xzy, s.alpha)
+            return _step(stepper, q_step, l, u, *xzy, s.alpha)
 
         # unrolled: the k steps between checks become one straight-line block (fewer loop launches on GPUs; on the
         # CPU a rolled loop compiled 25 % faster but ran the nao closed loop 14 % slower, docs/architecture.md#compile-time)
         x_new, z_new, y_new = jax.lax.fori_loop(0, k, inner, (it.x, it.z, it.y), unroll=True)
-        prim, dual, eps_p, eps_d, ratio = _residuals(op_c, q, x_new, z_new, y_new, s)
+        x_check = natural(x_new)
+        prim, dual, eps_p, eps_d, ratio = _residuals(op_c, q, x_check, z_new, y_new, s)
         finite = _finite(x_new, z_new, y_new, prim, dual)
         solved = (prim <= eps_p) & (dual <= eps_d)
         p_cert = _primal_certificate(op_c, l, u, y_new - it.y)
         p_inf = _primal_infeasible(p_cert, s.eps_primal_infeasible)
         if dual_possible:
-            d_cert = _dual_certificate(op_c, q, l, u, x_new - it.x)
+            d_cert = _dual_certificate(op_c, q, l, u, natural(x_new - it.x))
             d_inf = _dual_infeasible(d_cert, op_c.c, s.eps_dual_infeasible)
             d_near = _dual_infeasible(d_cert, op_c.c, INACCURATE * s.eps_dual_infeasible)
         else:  # neither test can pass (``dual_infeasibility_possible``): skipping them changes no status
@@ -267,14 +288,16 @@ def run(op: Operator, q: Array, l: Array, u: Array, settings: Settings, x0: Arra
     s = settings.resolve(dtype)  # "auto" tolerances for this dtype
     zero = jnp.asarray(0.0, dtype)
     start = jnp.asarray(Status.UNSOLVED, jnp.int32) if status0 is None else status0
-    init = Iterate(x0, jnp.clip(z0, l, u), y0, start, jnp.asarray(0, jnp.int32),
+    basis = iterates_in_basis(op, s)
+    init = Iterate(op.to_basis(x0) if basis else x0, jnp.clip(z0, l, u), y0, start, jnp.asarray(0, jnp.int32),
                    zero, zero, jnp.asarray(1.0, dtype), jnp.asarray(Status.MAX_ITER, jnp.int32))  # residuals: 0 until checked
     if s.compaction_levels == 0:
         final, op_final = _loop(op, q, l, u, s, init)
     else:
         final, op_final = compaction.solve(_body, undecided, op, q, l, u, s, init)
     status = jnp.where(final.status == Status.UNSOLVED, final.at_cap, final.status).astype(jnp.int32)
-    return final._replace(status=status), op_final
+    x = op_final.from_basis(final.x) if basis else final.x
+    return final._replace(x=x, status=status), op_final
 
 
 def _adapt_rho(op, it: Iterate, ratio: Array, s: Settings, due: Array):

@@ -47,6 +47,8 @@ class BorderedZmpOperator:
     E_all: Array | None = None  # every iteration, and inside its while loop they would be rebuilt each time
     rho_rel: Array | None = None
     ZT: Array | None = None  # (M, C) Zᵀ, stored: the operator is carried by the ADMM loop, where a transpose of a leaf is a copy per iteration
+    Zb: Array | None = None  # (C, M) VᵀZ, Z in a ZmpOperator base's eigenbasis (the basis iteration); None otherwise
+    ZbT: Array | None = None  # (M, C) its transpose, stored (see ZT)
     M: int = static_field(0)  # footstep positions per axis (the first 2M entries of v are f_x, f_y)
 
     @property
@@ -126,6 +128,57 @@ class BorderedZmpOperator:
         pad = jnp.zeros((b.k - 2, b.C), corr.dtype)
         return jnp.concatenate([x_u0 - jnp.concatenate([corr, pad]).reshape(-1), x_v])
 
+    # x̂ = Bᵀx with B = blockdiag(the base's eigenbasis, I on v) (admm.iterates_in_basis,
+    # docs/architecture.md#eigenbasis-iteration): a ZmpOperator base only
+    @property
+    def has_basis(self) -> bool:
+        return isinstance(self.base, ZmpOperator)
+
+    def to_basis(self, x: Array) -> Array:
+        """Bᵀx: (n,) → (n,)."""
+        return jnp.concatenate([self.base.to_basis(x[: self.n_u]), x[self.n_u:]])
+
+    def from_basis(self, xb: Array) -> Array:
+        """B x̂: (n,) → (n,)."""
+        return jnp.concatenate([self.base.from_basis(xb[: self.n_u]), xb[self.n_u:]])
+
+    def matvec_basis(self, xb: Array) -> Array:
+        """Ā B x̂: (n,) → (m,)."""
+        ub, v = xb[: self.n_u], xb[self.n_u:]
+        b = self.base
+        Ub = ub.reshape(b.k, b.C)
+        P = Ub @ b.LVT  # L U with U = V Û
+        P = jnp.concatenate([P[:2] - self._footsteps(v) @ self.W.T, P[2:]])
+        rows = b._rotate(P).reshape(-1)
+        if b.stability:
+            rows = jnp.concatenate([rows, jnp.sum(b.weights_v * Ub, axis=-1)])
+        return jnp.concatenate([rows, self.extra @ v])
+
+    def rmatvec_basis(self, y: Array) -> Array:
+        """BᵀĀᵀy: (m,) → (n,)."""
+        b = self.base
+        y_base, y_extra = y[: self.m_base], y[self.m_base:]
+        G, st = b._split(y_base)
+        back = b._rotate_back(G)
+        g_u = back @ b.LV
+        if b.stability:
+            g_u = g_u + b.weights_v * st[:, None]
+        g_f = -(back[:2] @ self.W).reshape(-1)
+        g_v = (self.extra.T @ y_extra).at[: 2 * self.M].add(g_f)
+        return jnp.concatenate([g_u.reshape(-1), g_v])
+
+    def kkt_solve_basis(self, rhs_b: Array) -> Array:
+        """Bᵀ K⁻¹ B r̂: the base's diagonal solve and the Schur complement with Z in the eigenbasis."""
+        r_u, r_v = rhs_b[: self.n_u], rhs_b[self.n_u:]
+        b = self.base
+        x_u0 = b.kkt_solve_basis(r_u)
+        R = r_u.reshape(b.k, b.C)[:2]
+        kvu = jnp.zeros(self.extra.shape[1], rhs_b.dtype).at[: 2 * self.M].set((R @ self.Zb).reshape(-1))
+        x_v = self.S_inv @ (r_v - kvu)
+        corr = self._footsteps(x_v) @ self.ZbT  # Vᵀ Z x_v per axis
+        pad = jnp.zeros((b.k - 2, b.C), corr.dtype)
+        return jnp.concatenate([x_u0 - jnp.concatenate([corr, pad]).reshape(-1), x_v])
+
     def iterating(self) -> "BorderedZmpOperator":
         """The base's solve factors computed once (``ZmpOperator.iterating``), for the iterations between two ρ updates."""
         return replace(self, base=self.base.iterating()) if hasattr(self.base, "iterating") else self
@@ -173,15 +226,17 @@ def _factor(op: BorderedZmpOperator) -> BorderedZmpOperator:
             gamma = rho_eq / (1.0 + rho_eq * jnp.sum(dv * base.weights_v[0]))
             T = T - gamma * dv[:, None] * (dv @ S_v)[None, :]
         Z = base.V @ T  # (C, M)
+        Zb = T  # VᵀZ
     else:
         # any other base (a dense cost block, the two-mass scheme of Ch. 9): M solves with its K_uu on the x axis
         pad = jnp.zeros(((base.k - 1) * base.C,), K_uv1.dtype)
         Z = jax.vmap(lambda col: base.kkt_solve(jnp.concatenate([col, pad]))[: base.C], in_axes=1, out_axes=1)(K_uv1)
+        Zb = None
     K_vv = jnp.diag(op.cost_v + op.sigma) + rho * (op.extra.T * op.rho_extra[None, :]) @ op.extra
     block = rho * (op.W.T @ op.W) - K_uv1.T @ Z  # the footstep block of K_vv − K_vu Z, per axis
     S = K_vv.at[:M, :M].add(block).at[M:2 * M, M:2 * M].add(block)
     S = (S + S.T) / 2
-    return replace(op, Z=Z, S_inv=jnp.linalg.inv(S), ZT=Z.T)
+    return replace(op, Z=Z, S_inv=jnp.linalg.inv(S), ZT=Z.T, Zb=Zb, ZbT=None if Zb is None else Zb.T)
 
 
 @full_precision

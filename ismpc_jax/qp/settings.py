@@ -124,6 +124,12 @@ class Settings:
                                          "instances (each level compiles another copy of the loop: small batches, "
                                          "tests among them, keep one)")
     check_every: int = _setting(5, _integer(1), "termination checked every k iterations")
+    iteration_basis: str = _setting("eigen", _choice("eigen", "natural"),
+                                    "coordinates of x between checks: \"eigen\" iterates x̂ = Bᵀx where the operator "
+                                    "has an orthogonal basis B that diagonalizes its ADMM matrix (the structured IS-MPC "
+                                    "operator: two products with a C×C matrix per iteration instead of four; "
+                                    "docs/architecture.md#eigenbasis-iteration), \"natural\" iterates x itself; "
+                                    "operators without such a basis always iterate x")
     eps_abs: float = _setting(1e-4, _positive, "absolute tolerance (∞-norm)")
     eps_rel: float = _setting(1e-4, _nonnegative, "relative tolerance (∞-norm)")
     eps_primal_infeasible: float | str = _setting(AUTO, _positive_or_auto,

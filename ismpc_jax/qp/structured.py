@@ -38,7 +38,8 @@ from ismpc_jax._pytree import pytree_dataclass, replace, static_field
 from ismpc_jax.qp.settings import Settings
 from ismpc_jax.qp.problem import full_precision
 
-__all__ = ["ZmpOperator", "DenseCostZmpOperator", "zmp_operator", "dense_cost_zmp_operator", "cumsum_eigenbasis"]
+__all__ = ["ZmpOperator", "DenseCostZmpOperator", "zmp_operator", "dense_cost_zmp_operator", "cumsum_eigenbasis",
+           "cumsum_in_eigenbasis"]
 
 
 @functools.lru_cache(maxsize=64)
@@ -52,6 +53,12 @@ def cumsum_eigenbasis(C: int) -> tuple[np.ndarray, np.ndarray]:
 @functools.lru_cache(maxsize=64)
 def _ones_lower(C: int) -> np.ndarray:
     return np.tril(np.ones((C, C)))
+
+
+@functools.lru_cache(maxsize=64)
+def cumsum_in_eigenbasis(C: int) -> np.ndarray:
+    """L V (C, C) float64: the cumulative sum of a vector given by its coordinates in the eigenbasis V of LᵀL."""
+    return _ones_lower(C) @ cumsum_eigenbasis(C)[1]
 
 
 def _by_product(C: int) -> bool:
@@ -164,6 +171,8 @@ class ZmpOperator(_ZmpRows):
     cost0: Array  # (k,) h0_c
     cost1: Array  # (k,) h1_c δ² (coefficient of LᵀL in H_c)
     weights_v: Array  # (k, C) Vᵀ ā_c
+    LV: Array  # (C, C) L V (shared constant): the cumulative sums of the eigenbasis iteration
+    LVT: Array  # (C, C) (L V)ᵀ, stored (see VT)
     step: Array  # () ρ on the ZMP rows (scaled space); ρ_eq = rho_eq_scale · ρ
     D: Array  # (n,) column scaling (ones)
     E: Array  # (m,) row scaling
@@ -209,6 +218,50 @@ class ZmpOperator(_ZmpRows):
     def kkt_solve(self, rhs: Array) -> Array:
         return self.solve_with(rhs, self.solve_factors())
 
+    # The same operator on x̂ = Bᵀx, B = blockdiag_c(V) (orthogonal): the ADMM iteration's basis
+    # (admm.py, docs/architecture.md#eigenbasis-iteration). There K⁻¹ is diagonal plus rank one, and Ā B, BᵀĀᵀ
+    # are one product with the constant L V each: two products with a C×C matrix per iteration, not four.
+    @property
+    def has_basis(self) -> bool:
+        """Whether ``to_basis`` and the ``*_basis`` products exist (``admm.iterates_in_basis``)."""
+        return True
+
+    def to_basis(self, x: Array) -> Array:
+        """Bᵀx: (n,) → (n,)."""
+        return (x.reshape(self.k, self.C) @ self.V).reshape(-1)
+
+    def from_basis(self, xb: Array) -> Array:
+        """B x̂: (n,) → (n,)."""
+        return (xb.reshape(self.k, self.C) @ self.VT).reshape(-1)
+
+    def matvec_basis(self, xb: Array) -> Array:
+        """Ā B x̂: (n,) → (m,)."""
+        Xb = xb.reshape(self.k, self.C)
+        rows = self._rotate(Xb @ self.LVT).reshape(-1)
+        if not self.stability:
+            return rows
+        return jnp.concatenate([rows, jnp.sum(self.weights_v * Xb, axis=-1)])
+
+    def rmatvec_basis(self, y: Array) -> Array:
+        """BᵀĀᵀy: (m,) → (n,)."""
+        G, st = self._split(y)
+        g = self._rotate_back(G) @ self.LV
+        if self.stability:
+            g = g + self.weights_v * st[:, None]
+        return g.reshape(-1)
+
+    def solve_basis_with(self, rhs_b: Array, factors: tuple[Array, Array | None, Array | None]) -> Array:
+        """Bᵀ K⁻¹ B r̂ from ``solve_factors()``: O(kC), no product with V."""
+        d, dv, gamma = factors
+        R = rhs_b.reshape(self.k, self.C)
+        T = d * R
+        if self.stability:  # Sherman–Morrison for the stability row of each coordinate
+            T = T - (gamma * jnp.sum(dv * R, axis=-1))[:, None] * dv
+        return T.reshape(-1)
+
+    def kkt_solve_basis(self, rhs_b: Array) -> Array:
+        return self.solve_basis_with(rhs_b, self.solve_factors())
+
     def iterating(self) -> "FactoredZmpOperator":
         """This operator with its ρ-dependent solve factors computed once, for the iterations between two ρ updates."""
         return FactoredZmpOperator(self, self.solve_factors())
@@ -245,6 +298,9 @@ class FactoredZmpOperator:
 
     def kkt_solve(self, rhs: Array) -> Array:
         return self.op.solve_with(rhs, self.factors)
+
+    def kkt_solve_basis(self, rhs_b: Array) -> Array:
+        return self.op.solve_basis_with(rhs_b, self.factors)
 
 
 @pytree_dataclass
@@ -381,7 +437,9 @@ def zmp_operator(angles: Array, delta: float, weights: Array | None, settings: S
     E = jnp.concatenate([jnp.full((m_zmp,), 1.0 / delta, dtype), row_scale.astype(dtype)])
     step = jnp.asarray(s.rho if rho is None else rho, dtype)
     height_cost = not (isinstance(cost1, (int, float)) and cost1 == 0)
-    return ZmpOperator(jnp.cos(angles), jnp.sin(angles), wbar, V, jnp.asarray(V_np.T, dtype), lam, h0, h1, wbar @ V, step,
+    LV_np = cumsum_in_eigenbasis(C)
+    return ZmpOperator(jnp.cos(angles), jnp.sin(angles), wbar, V, jnp.asarray(V_np.T, dtype), lam, h0, h1, wbar @ V,
+                       jnp.asarray(LV_np, dtype), jnp.asarray(LV_np.T, dtype), step,
                        jnp.ones(k * C, dtype), E, c, sigma=s.sigma, rho_eq_scale=s.rho_eq_scale, stability=stability,
                        height_cost=height_cost, cost_floor=_static_floor(cost0, cost1))
 
