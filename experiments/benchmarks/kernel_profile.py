@@ -126,7 +126,7 @@ def profile_cold(args, device) -> dict:
 
 
 def profile_closed_loop(args, device) -> dict:
-    cfg = closed_loop.scheme_config("nao", "basic", args.duration)
+    cfg = closed_loop.scheme_config("nao", args.scheme, args.duration)
     arg = jax.device_put(closed_loop.batch_config(cfg, args.closed_loop, 0), device)
     compiled, _ = common.compile_timed(closed_loop.batched_summary, arg)
     return traced(compiled, (arg,), 1)
@@ -161,30 +161,33 @@ def main(argv=None) -> int:
     p.add_argument("--trace", action="store_true", help="profile the cold solve's kernels")
     p.add_argument("--calls", type=int, default=3, help="traced calls of the cold solve")
     p.add_argument("--closed-loop", type=int, default=0, help="also profile the nao basic closed loop at this B")
+    p.add_argument("--scheme", default="basic", choices=closed_loop.SCHEMES, help="closed loop's scheme")
     p.add_argument("--duration", type=float, default=1.0)
+    p.add_argument("--no-split", action="store_true", help="skip the iteration/check split")
     p.add_argument("--top", type=int, default=25)
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = p.parse_args(argv)
     device = common.bench_device(args.gpu)
     info = common.machine_info(device, jnp.float32)
-    data = dict(info=info, split=iteration_split(args, device))
-    sp = data["split"]
-    bandwidth = sp["floor_bytes"] / sp["iteration_s"] / 1e9
-    lines = ["# Where a batched ADMM iteration's time goes (issue 16)", "", *common.header_lines(info), "",
-             f"## Iteration and check cost, cold IS-MPC QP, C = {args.C}, B = {args.B}", "",
-             "| solve (max_iter / check_every) | median | iterations |", "|---|---|---|"]
-    lines += [f"| {k} (N = {args.iterations}) | {v['seconds'] * 1e3:.2f} ms | {v['iterations']} |" for k, v in sp["runs"].items()]
-    lines += ["", f"- one batched ADMM iteration: **{sp['iteration_s'] * 1e6:.1f} µs** "
-              f"({sp['iteration_s'] / args.B * 1e9:.2f} ns per instance); a fused iteration's floor moves "
-              f"{sp['floor_bytes'] / 1e6:.1f} MB, so it runs at {bandwidth:.0f} GB/s of effective bandwidth",
-              f"- one termination check (every 5 iterations by default): **{sp['check_s'] * 1e6:.1f} µs** "
-              f"= {sp['check_s'] / sp['iteration_s']:.2f} iterations", ""]
+    data = dict(info=info)
+    lines = ["# Where a batched ADMM iteration's time goes (issue 16)", "", *common.header_lines(info), ""]
+    if not args.no_split:
+        data["split"] = sp = iteration_split(args, device)
+        bandwidth = sp["floor_bytes"] / sp["iteration_s"] / 1e9
+        lines += [f"## Iteration and check cost, cold IS-MPC QP, C = {args.C}, B = {args.B}", "",
+                  "| solve (max_iter / check_every) | median | iterations |", "|---|---|---|"]
+        lines += [f"| {k} (N = {args.iterations}) | {v['seconds'] * 1e3:.2f} ms | {v['iterations']} |" for k, v in sp["runs"].items()]
+        lines += ["", f"- one batched ADMM iteration: **{sp['iteration_s'] * 1e6:.1f} µs** "
+                  f"({sp['iteration_s'] / args.B * 1e9:.2f} ns per instance); a fused iteration's floor moves "
+                  f"{sp['floor_bytes'] / 1e6:.1f} MB, so it runs at {bandwidth:.0f} GB/s of effective bandwidth",
+                  f"- one termination check (every 5 iterations by default): **{sp['check_s'] * 1e6:.1f} µs** "
+                  f"= {sp['check_s'] / sp['iteration_s']:.2f} iterations", ""]
     if args.trace:
         data["cold"] = profile_cold(args, device)
         lines += _table_lines(f"Kernels of the cold solve (default settings), B = {args.B}", data["cold"], args.top)
     if args.closed_loop:
         data["closed_loop"] = profile_closed_loop(args, device)
-        lines += _table_lines(f"Kernels of the nao basic closed loop, B = {args.closed_loop}, {args.duration} s",
+        lines += _table_lines(f"Kernels of the nao {args.scheme} closed loop, B = {args.closed_loop}, {args.duration} s",
                               data["closed_loop"], args.top)
     text = "\n".join(lines) + "\n"
     common.write_report(args.out, text, data)
