@@ -30,6 +30,16 @@ from ismpc_jax.qp.structured import DenseCostZmpOperator, ZmpOperator, _cumsum, 
 __all__ = ["BorderedZmpOperator", "bordered_operator"]
 
 
+def _small(a: Array, b: Array) -> Array:
+    """a @ b for the per-instance small factors (W, Z, S⁻¹, the extra rows; one side ≤ n_v wide) as a broadcast
+    product and a sum. Under vmap a product with a per-instance matrix becomes a batched GEMV or GEMM call, which on
+    an H100 took 27–390 µs each, 24 % of the closed loop with automatic footstep placement; the sum fuses with its
+    neighbours (docs/architecture.md#bordered-small-products). (p, q) @ (q, r) or (p, q) @ (q,)."""
+    if b.ndim == 1:
+        return jnp.sum(a * b[None, :], axis=-1)
+    return jnp.sum(a[:, :, None] * b[None, :, :], axis=1)
+
+
 @pytree_dataclass
 class BorderedZmpOperator:
     """Scaled operator for x = (u (kC,), v (n_v,)); see the module docstring."""
@@ -93,11 +103,11 @@ class BorderedZmpOperator:
         U = u.reshape(b.k, b.C)
         # the footsteps shift the box centres before the rotation: R_iᵀ(L_i U − W_i V_f), one rotation for both
         P = _cumsum(U)
-        P = jnp.concatenate([P[:2] - self._footsteps(v) @ self.W.T, P[2:]])
+        P = jnp.concatenate([P[:2] - _small(self._footsteps(v), self.W.T), P[2:]])
         rows = b._rotate(P).reshape(-1)
         if b.stability:
             rows = jnp.concatenate([rows, jnp.sum(b.weights * U, axis=-1)])
-        return jnp.concatenate([rows, self.extra @ v])
+        return jnp.concatenate([rows, _small(self.extra, v)])
 
     def rmatvec(self, y: Array) -> Array:
         b = self.base
@@ -107,8 +117,8 @@ class BorderedZmpOperator:
         g_u = _rcumsum(back)
         if b.stability:
             g_u = g_u + b.weights * s[:, None]
-        g_f = -(back[:2] @ self.W).reshape(-1)  # (2M,)
-        g_v = self.extra.T @ y_extra
+        g_f = -_small(back[:2], self.W).reshape(-1)  # (2M,)
+        g_v = _small(self.extra.T, y_extra)
         g_v = g_v.at[: 2 * self.M].add(g_f)
         return jnp.concatenate([g_u.reshape(-1), g_v])
 
@@ -122,9 +132,9 @@ class BorderedZmpOperator:
         x_u0 = b.kkt_solve(r_u)
         # K_vu K_uu⁻¹ r_u = Zᵀ r_u per axis (K_uu is symmetric): a (2, C)·(C, M) product instead of one through L
         R = r_u.reshape(b.k, b.C)[:2]
-        kvu = jnp.zeros(self.extra.shape[1], rhs.dtype).at[: 2 * self.M].set((R @ self.Z).reshape(-1))
-        x_v = self.S_inv @ (r_v - kvu)
-        corr = self._footsteps(x_v) @ self.ZT  # (2, C): Z x_v per axis
+        kvu = jnp.zeros(self.extra.shape[1], rhs.dtype).at[: 2 * self.M].set(_small(R, self.Z).reshape(-1))
+        x_v = _small(self.S_inv, r_v - kvu)
+        corr = _small(self._footsteps(x_v), self.ZT)  # (2, C): Z x_v per axis
         pad = jnp.zeros((b.k - 2, b.C), corr.dtype)
         return jnp.concatenate([x_u0 - jnp.concatenate([corr, pad]).reshape(-1), x_v])
 
@@ -148,11 +158,11 @@ class BorderedZmpOperator:
         b = self.base
         Ub = ub.reshape(b.k, b.C)
         P = Ub @ b.LVT  # L U with U = V Û
-        P = jnp.concatenate([P[:2] - self._footsteps(v) @ self.W.T, P[2:]])
+        P = jnp.concatenate([P[:2] - _small(self._footsteps(v), self.W.T), P[2:]])
         rows = b._rotate(P).reshape(-1)
         if b.stability:
             rows = jnp.concatenate([rows, jnp.sum(b.weights_v * Ub, axis=-1)])
-        return jnp.concatenate([rows, self.extra @ v])
+        return jnp.concatenate([rows, _small(self.extra, v)])
 
     def rmatvec_basis(self, y: Array) -> Array:
         """BᵀĀᵀy: (m,) → (n,)."""
@@ -163,8 +173,8 @@ class BorderedZmpOperator:
         g_u = back @ b.LV
         if b.stability:
             g_u = g_u + b.weights_v * st[:, None]
-        g_f = -(back[:2] @ self.W).reshape(-1)
-        g_v = (self.extra.T @ y_extra).at[: 2 * self.M].add(g_f)
+        g_f = -_small(back[:2], self.W).reshape(-1)
+        g_v = _small(self.extra.T, y_extra).at[: 2 * self.M].add(g_f)
         return jnp.concatenate([g_u.reshape(-1), g_v])
 
     def kkt_solve_basis(self, rhs_b: Array) -> Array:
@@ -173,9 +183,9 @@ class BorderedZmpOperator:
         b = self.base
         x_u0 = b.kkt_solve_basis(r_u)
         R = r_u.reshape(b.k, b.C)[:2]
-        kvu = jnp.zeros(self.extra.shape[1], rhs_b.dtype).at[: 2 * self.M].set((R @ self.Zb).reshape(-1))
-        x_v = self.S_inv @ (r_v - kvu)
-        corr = self._footsteps(x_v) @ self.ZbT  # Vᵀ Z x_v per axis
+        kvu = jnp.zeros(self.extra.shape[1], rhs_b.dtype).at[: 2 * self.M].set(_small(R, self.Zb).reshape(-1))
+        x_v = _small(self.S_inv, r_v - kvu)
+        corr = _small(self._footsteps(x_v), self.ZbT)  # Vᵀ Z x_v per axis
         pad = jnp.zeros((b.k - 2, b.C), corr.dtype)
         return jnp.concatenate([x_u0 - jnp.concatenate([corr, pad]).reshape(-1), x_v])
 
