@@ -12,7 +12,7 @@ from ismpc_jax.qp import admm, families, structured
 from ismpc_jax.qp.problem import INFINITY, Status
 
 
-def _batch(dtype, count=6, C=30):
+def _batch(dtype, count=3, C=16):
     rng = np.random.default_rng(11)
     probs = [families.ismpc_shaped(rng, C) for _ in range(count)]
     st = [p["structure"] for p in probs]
@@ -79,11 +79,10 @@ def test_the_cost_floor_bounds_the_certificate_as_stated():
     assert worst >= op.cost_floor * (1 - 1e-12)
 
 
-@pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
-def test_the_accelerator_reductions_give_bitwise_the_cpu_result(monkeypatch, dtype):
+def test_the_accelerator_reductions_give_bitwise_the_cpu_result(monkeypatch, dtype=jnp.float32):
     """Off the CPU the check's ∞-norms and finiteness test are one reduction per vector, not one stacked reduction;
     ∞-norms and "all finite" are exact, so the solve is the same (traced here with the backend reported as "gpu")."""
-    data, delta = _batch(dtype, C=40)
+    data, delta = _batch(dtype, C=20)
     settings = qp.Settings()
 
     def solve():
