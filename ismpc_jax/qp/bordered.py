@@ -97,46 +97,59 @@ class BorderedZmpOperator:
         """(2, M) scaled footstep positions (x, y)."""
         return v[: 2 * self.M].reshape(2, self.M)
 
-    def matvec(self, x: Array) -> Array:
+    # The products in the natural coordinates and in the basis (below) differ only in the cumulative sums, the
+    # stability rows' weights, the base's solve and Z: one implementation each, given those.
+    def _rows(self, x: Array, cumsum, weights: Array) -> Array:
+        """Āx from U's cumulative sums ``cumsum(U)`` (k, C) and the stability rows' ``weights`` (k, C)."""
         u, v = x[: self.n_u], x[self.n_u:]
         b = self.base
         U = u.reshape(b.k, b.C)
         # the footsteps shift the box centres before the rotation: R_iᵀ(L_i U − W_i V_f), one rotation for both
-        P = _cumsum(U)
+        P = cumsum(U)
         P = jnp.concatenate([P[:2] - _small(self._footsteps(v), self.W.T), P[2:]])
         rows = b._rotate(P).reshape(-1)
         if b.stability:
-            rows = jnp.concatenate([rows, jnp.sum(b.weights * U, axis=-1)])
+            rows = jnp.concatenate([rows, jnp.sum(weights * U, axis=-1)])
         return jnp.concatenate([rows, _small(self.extra, v)])
 
-    def rmatvec(self, y: Array) -> Array:
+    def _columns(self, y: Array, rcumsum, weights: Array) -> Array:
+        """Āᵀy from the reversed cumulative sums ``rcumsum(G)`` (k, C) and the stability rows' ``weights``."""
         b = self.base
         y_base, y_extra = y[: self.m_base], y[self.m_base:]
         G, s = b._split(y_base)
         back = b._rotate_back(G)  # shared by the u and the footstep columns
-        g_u = _rcumsum(back)
+        g_u = rcumsum(back)
         if b.stability:
-            g_u = g_u + b.weights * s[:, None]
+            g_u = g_u + weights * s[:, None]
         g_f = -_small(back[:2], self.W).reshape(-1)  # (2M,)
-        g_v = _small(self.extra.T, y_extra)
-        g_v = g_v.at[: 2 * self.M].add(g_f)
+        g_v = _small(self.extra.T, y_extra).at[: 2 * self.M].add(g_f)
         return jnp.concatenate([g_u.reshape(-1), g_v])
+
+    def _solve(self, rhs: Array, base_solve, Z: Array, ZT: Array) -> Array:
+        """K⁻¹ rhs from the base's solve, Z (C, M) and Zᵀ: v by its Schur complement, then u."""
+        r_u, r_v = rhs[: self.n_u], rhs[self.n_u:]
+        b = self.base
+        x_u0 = base_solve(r_u)
+        # K_vu K_uu⁻¹ r_u = Zᵀ r_u per axis (K_uu is symmetric): a (2, C)·(C, M) product instead of one through L
+        R = r_u.reshape(b.k, b.C)[:2]
+        kvu = jnp.zeros(self.extra.shape[1], rhs.dtype).at[: 2 * self.M].set(_small(R, Z).reshape(-1))
+        x_v = _small(self.S_inv, r_v - kvu)
+        corr = _small(self._footsteps(x_v), ZT)  # (2, C): Z x_v per axis
+        pad = jnp.zeros((b.k - 2, b.C), corr.dtype)
+        return jnp.concatenate([x_u0 - jnp.concatenate([corr, pad]).reshape(-1), x_v])
+
+    def matvec(self, x: Array) -> Array:
+        return self._rows(x, _cumsum, self.base.weights)
+
+    def rmatvec(self, y: Array) -> Array:
+        return self._columns(y, _rcumsum, self.base.weights)
 
     def pmatvec(self, x: Array) -> Array:
         u, v = x[: self.n_u], x[self.n_u:]
         return jnp.concatenate([self.base.pmatvec(u), self.cost_v * v])
 
     def kkt_solve(self, rhs: Array) -> Array:
-        r_u, r_v = rhs[: self.n_u], rhs[self.n_u:]
-        b = self.base
-        x_u0 = b.kkt_solve(r_u)
-        # K_vu K_uu⁻¹ r_u = Zᵀ r_u per axis (K_uu is symmetric): a (2, C)·(C, M) product instead of one through L
-        R = r_u.reshape(b.k, b.C)[:2]
-        kvu = jnp.zeros(self.extra.shape[1], rhs.dtype).at[: 2 * self.M].set(_small(R, self.Z).reshape(-1))
-        x_v = _small(self.S_inv, r_v - kvu)
-        corr = _small(self._footsteps(x_v), self.ZT)  # (2, C): Z x_v per axis
-        pad = jnp.zeros((b.k - 2, b.C), corr.dtype)
-        return jnp.concatenate([x_u0 - jnp.concatenate([corr, pad]).reshape(-1), x_v])
+        return self._solve(rhs, self.base.kkt_solve, self.Z, self.ZT)
 
     # x̂ = Bᵀx with B = blockdiag(the base's eigenbasis, I on v) (admm.iterates_in_basis,
     # docs/architecture.md#eigenbasis-iteration): a ZmpOperator base only
@@ -153,41 +166,16 @@ class BorderedZmpOperator:
         return jnp.concatenate([self.base.from_basis(xb[: self.n_u]), xb[self.n_u:]])
 
     def matvec_basis(self, xb: Array) -> Array:
-        """Ā B x̂: (n,) → (m,)."""
-        ub, v = xb[: self.n_u], xb[self.n_u:]
-        b = self.base
-        Ub = ub.reshape(b.k, b.C)
-        P = Ub @ b.LVT  # L U with U = V Û
-        P = jnp.concatenate([P[:2] - _small(self._footsteps(v), self.W.T), P[2:]])
-        rows = b._rotate(P).reshape(-1)
-        if b.stability:
-            rows = jnp.concatenate([rows, jnp.sum(b.weights_v * Ub, axis=-1)])
-        return jnp.concatenate([rows, _small(self.extra, v)])
+        """Ā B x̂: (n,) → (m,); L U with U = V Û is Û (L V)ᵀ, the stability rows read Vᵀā."""
+        return self._rows(xb, lambda Ub: Ub @ self.base.LVT, self.base.weights_v)
 
     def rmatvec_basis(self, y: Array) -> Array:
         """BᵀĀᵀy: (m,) → (n,)."""
-        b = self.base
-        y_base, y_extra = y[: self.m_base], y[self.m_base:]
-        G, st = b._split(y_base)
-        back = b._rotate_back(G)
-        g_u = back @ b.LV
-        if b.stability:
-            g_u = g_u + b.weights_v * st[:, None]
-        g_f = -_small(back[:2], self.W).reshape(-1)
-        g_v = _small(self.extra.T, y_extra).at[: 2 * self.M].add(g_f)
-        return jnp.concatenate([g_u.reshape(-1), g_v])
+        return self._columns(y, lambda back: back @ self.base.LV, self.base.weights_v)
 
     def kkt_solve_basis(self, rhs_b: Array) -> Array:
-        """Bᵀ K⁻¹ B r̂: the base's diagonal solve and the Schur complement with Z in the eigenbasis."""
-        r_u, r_v = rhs_b[: self.n_u], rhs_b[self.n_u:]
-        b = self.base
-        x_u0 = b.kkt_solve_basis(r_u)
-        R = r_u.reshape(b.k, b.C)[:2]
-        kvu = jnp.zeros(self.extra.shape[1], rhs_b.dtype).at[: 2 * self.M].set(_small(R, self.Zb).reshape(-1))
-        x_v = _small(self.S_inv, r_v - kvu)
-        corr = _small(self._footsteps(x_v), self.ZbT)  # Vᵀ Z x_v per axis
-        pad = jnp.zeros((b.k - 2, b.C), corr.dtype)
-        return jnp.concatenate([x_u0 - jnp.concatenate([corr, pad]).reshape(-1), x_v])
+        """Bᵀ K⁻¹ B r̂: the base's diagonal solve and the Schur complement with Z in the eigenbasis (VᵀZ)."""
+        return self._solve(rhs_b, self.base.kkt_solve_basis, self.Zb, self.ZbT)
 
     def iterating(self) -> "BorderedZmpOperator":
         """The base's solve factors computed once (``ZmpOperator.iterating``), for the iterations between two ρ updates."""
