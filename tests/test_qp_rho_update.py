@@ -24,23 +24,31 @@ class _Captured(Exception):
 
 @functools.lru_cache(maxsize=8)
 def _first_qp(path: str, changes: tuple, dtype):
-    """The closed loop's first QP (operator, q, l, u, warm start, shift) of the config at ``path`` with ``changes``."""
+    """The closed loop's first QP (operator, q, l, u, warm start, shift) of the config at ``path`` with ``changes``.
+
+    Captured under jit, as the closed loop forms it (inside its compiled step): prepare, the initial state and the
+    step up to its QP are one program. Called eagerly they compiled each of their operations on its own (739 and
+    439 compiles in the two tests that capture first)."""
     cfg = ismpc.config_cast(config.override(config.load(path), dict(changes)), dtype)
-    found = {}
 
-    def capture(op, q, l, u, settings, warm_start=None, status0=None, return_operator=False, shift=None):
-        found["qp"] = (op, q, l, u, warm_start, shift)
-        raise _Captured
+    def capture_first_qp(cfg):
+        found = {}
 
-    original = ismpc.qp.solve_operator
-    ismpc.qp.solve_operator = capture
-    try:
-        ismpc.mpc_step(cfg, ismpc.prepare(cfg), ismpc.initial_state(cfg))
-    except _Captured:
-        pass
-    finally:
-        ismpc.qp.solve_operator = original
-    return found["qp"]
+        def capture(op, q, l, u, settings, warm_start=None, status0=None, return_operator=False, shift=None):
+            found["qp"] = (op, q, l, u, warm_start, shift)
+            raise _Captured
+
+        original = ismpc.qp.solve_operator
+        ismpc.qp.solve_operator = capture
+        try:
+            ismpc.mpc_step(cfg, ismpc.prepare(cfg), ismpc.initial_state(cfg))
+        except _Captured:
+            pass
+        finally:
+            ismpc.qp.solve_operator = original
+        return found["qp"]  # tracers of this trace: the jitted function's outputs
+
+    return jax.jit(capture_first_qp)(cfg)
 
 
 def _solve_captured(captured, settings):
