@@ -13,6 +13,7 @@ from ismpc_jax.planner import PlannerSettings, PlannerStatus, plan, swing_trajec
 from ismpc_jax.planner.checker import check_plan
 from ismpc_jax.terrain import ElevationMap
 from ismpc_jax.terrain_scenarios import ditch_scenario, stairs_scenario
+from xla_env import RUN_BOUND
 
 START = np.array([[0.0, 0.09, 0.0, 0.0], [0.0, -0.09, 0.0, 0.0]])
 ORIGIN, SIZE = np.array([-0.4, -0.8]), np.array([3.2, 1.6])
@@ -25,7 +26,9 @@ def check(boxes, result, s, origin=ORIGIN, size=SIZE):
                       s.max_height_step, origin, size)
 
 
-_plan_batch = jax.jit(jax.vmap(lambda emap, key: plan(emap, START, GOAL, SMALL, key), in_axes=(None, 0)))
+# run-bound (24 plans of 400 iterations in the random-maps test): LLVM level 2 (RUN_BOUND)
+_plan_batch = jax.jit(jax.vmap(lambda emap, key: plan(emap, START, GOAL, SMALL, key), in_axes=(None, 0)),
+                      compiler_options=RUN_BOUND)
 
 
 def _box(draw):
@@ -168,7 +171,8 @@ def test_settings_from_config_and_validation():
 def _solve_scenario(scenario, seeds, iterations, dtype=jnp.float64):
     emap = scenario.elevation_map(dtype=dtype)
     s = PlannerSettings.from_config(config.preset("hrp4"), max_iterations=iterations)
-    fn = jax.jit(jax.vmap(lambda k: plan(emap, scenario.start, scenario.goal, s, k)))
+    # run-bound (up to 5000 iterations): LLVM level 2 (RUN_BOUND)
+    fn = jax.jit(jax.vmap(lambda k: plan(emap, scenario.start, scenario.goal, s, k)), compiler_options=RUN_BOUND)
     return fn(jnp.stack([jax.random.key(k) for k in seeds])), s
 
 

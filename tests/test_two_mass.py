@@ -13,6 +13,7 @@ from ismpc_jax.config import ConfigError
 from ismpc_jax.schemes import standard
 from ismpc_jax.schemes import two_mass as scheme
 from two_mass_helpers import ACCURATE, check_fraction_gradient
+from xla_env import RUN_BOUND
 
 G = 9.81
 CONFIG = "configs/nao_two_mass.toml"
@@ -117,7 +118,8 @@ def test_the_scheme_reduces_to_basic_ismpc_at_zero_secondary_mass():
 def _batch_run(dtype, fractions):
     cfg = _cfg(**{"simulation.duration": 1.2})
     batch = config.stack([config.override(cfg, {"two_mass.secondary_mass_fraction": f}) for f in fractions])
-    return cfg, jax.jit(jax.vmap(lambda c: ismpc.simulate(c, dtype=dtype)))(batch)
+    # run-bound (float32: 17 of its 24 s at level 0 ran the loop): LLVM level 2 (RUN_BOUND)
+    return cfg, jax.jit(jax.vmap(lambda c: ismpc.simulate(c, dtype=dtype)), compiler_options=RUN_BOUND)(batch)
 
 
 @pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
