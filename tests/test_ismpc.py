@@ -11,16 +11,20 @@ from ismpc_jax.config import ConfigError
 from ismpc_jax.qp.problem import Status
 from ismpc_jax.schemes import standard
 from qp_helpers import dot_precisions
+from xla_env import RUN_BOUND
 
 SIMULATE = jax.jit(ismpc.simulate, static_argnames=("steps",))
+# Sim 1 (5 s at C = 150): run-bound at level 0 (its standard MPC: 13.6 s of run, 3.6 of compile), LLVM level 2 for
+# it (RUN_BOUND: 2.9 and 5.8; the test 23.6 -> 15.8 CPU s). Not Sim 2 (C = 100): 15.1 -> 18.7
+SIMULATE_LONG = jax.jit(ismpc.simulate, static_argnames=("steps",), compiler_options=RUN_BOUND)
 
 
-def _run(path, **changes):
+def _run(path, long=False, **changes):
     cfg = config.load(path)
     if changes:
         cfg = config.override(cfg, changes)
     ismpc.validate(cfg)
-    return cfg, SIMULATE(cfg)
+    return cfg, (SIMULATE_LONG if long else SIMULATE)(cfg)
 
 
 def _offset(traj):
@@ -45,8 +49,8 @@ def test_sim2_standard_mpc_diverges_while_ismpc_stays_within_5_53():
 
 def test_sim1_both_schemes_bounded():
     """Sim 1 (T_c = 1.5 s): both gaits are stable."""
-    cfg, ism = _run("configs/sim1_stability.toml", **{"simulation.duration": 5.0})
-    _, std = _run("configs/sim1_stability.toml", **{"simulation.duration": 5.0, "mpc.scheme": "standard"})
+    cfg, ism = _run("configs/sim1_stability.toml", long=True, **{"simulation.duration": 5.0})
+    _, std = _run("configs/sim1_stability.toml", long=True, **{"simulation.duration": 5.0, "mpc.scheme": "standard"})
     assert int(ism.final.failed_step) == -1 and int(std.final.failed_step) == -1
     assert _offset(std).max() < 0.2 and _offset(ism).max() < 0.2
 
