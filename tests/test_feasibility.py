@@ -14,7 +14,9 @@ from ismpc_jax.qp.problem import Status
 from ismpc_jax.timeline import timeline
 
 TAILS = ["anticipative", "truncated", "periodic", "anticipative_velocity"]
-ACCURATE = Solver(eps_abs=1e-8, eps_rel=1e-8, max_iter=20000, eps_primal_infeasible=1e-6)
+# compaction_levels 0: the grid's 81 QPs are one vmapped batch (>= compaction_min_batch), which straggler compaction
+# would compile as three ADMM loops (81, 21, 6); this file asserts statuses, not compaction (tests/test_qp_compaction.py)
+ACCURATE = Solver(eps_abs=1e-8, eps_rel=1e-8, max_iter=20000, eps_primal_infeasible=1e-6, compaction_levels=0)
 # grid points are placed at least 3 % of the region's width (≥ 0.3 mm) from its boundary
 FRACTIONS = np.array([-0.6, -0.2, -0.03, 0.03, 0.5, 0.97, 1.03, 1.2, 1.6])
 
