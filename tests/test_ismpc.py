@@ -182,10 +182,11 @@ def test_a_scheme_registered_from_a_test_runs_in_the_loop():
     assert scheme.name in schemes.names()
     with pytest.raises(ValueError, match="already registered"):
         schemes.register(_OffsetIsMpc())
-    cfg = _short(0.5)
-    run = jax.jit(lambda c, o: ismpc.rollout(c, options=o).records, static_argnums=1)
-    moved = run(cfg, ismpc.StepOptions(scheme=scheme.name))
-    base = run(cfg, ismpc.StepOptions())
+    # 1.5 s: the nao preset's static config of test_vmap_over_instances' single runs, so that `base` is SIMULATE's
+    # program of that test (compiled once in this file; only the registered scheme's loop compiles here)
+    cfg = _short(1.5)
+    moved = jax.jit(lambda c: ismpc.simulate(c, options=ismpc.StepOptions(scheme=scheme.name)))(cfg).steps
+    base = SIMULATE(cfg).steps
     assert np.all(np.asarray(moved.status) == Status.SOLVED)
     # the ZMP keeps to the offset box (to the solver's tolerance), and the offset changed the gait
     shifted = replace(moved, box_center=moved.box_center + jnp.asarray(_OffsetIsMpc.offset))
