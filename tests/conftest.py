@@ -102,32 +102,35 @@ def pytest_unconfigure(config):
 # whole files (groups, below) to the workers in collection order (with --no-loadscope-reorder, pyproject.toml), so a long
 # file started late would run alone at the end while the other core idles. Files not named keep their
 # order after these. A stale list only costs balance, never correctness.
-SLOWEST_FIRST = (  # per-file seconds of a full run on 2 cores, 2026-12-22 (#per-file-times; loaded ~3x: 2300 s wall)
-    "test_sim_walk.py",  # 705; its group (SHARED_GROUPS) starts here: test_sim_realize, test_sim_render with it
-    "test_qp_rho_update.py",  # 434
-    "test_sim_robust.py",  # the observer test, default tier since 2026-12-22: 129 s CPU alone (about 300 at that load)
-    "test_two_mass_placement.py",  # 256
-    "test_sim_controller.py",  # 194
-    "test_ismpc.py",  # 181
-    "test_qp_compaction.py",  # 177
-    "test_mjx_ch7.py",  # 164
-    "test_sim_dynamics.py",  # 155
-    "test_sweep_engine.py",  # 130
-    "test_qp_admm.py",  # 126
-    "test_packaging.py",  # 118
-    "test_cli.py",  # 115
-    "test_vertical.py",  # 115
-    "test_memory.py",  # 109
-    "test_sim_standing.py",  # 99
-    "test_sim_variations.py",  # 99
-    "test_two_mass.py",  # 79
-    "test_mjx_push_region.py",  # new (35 s CPU alone on an idle machine)
-    "test_planner.py",  # 73
-    "test_sweep_multi_gpu.py",  # 70
-    "test_feasibility.py",  # 69
-    "test_placement.py",  # 68
-    "test_mjx_ch6.py",  # 65
-    "test_tune_chance.py",  # 61
+SLOWEST_FIRST = (  # per-file seconds of the idle fresh-clone run on 2 cores (2026-12-22 evening, 1110 s of pytest), the
+    # files changed since (#ci-2026-12-22-night) at their measured share of that
+    "test_sim_walk.py",  # 252; its group (SHARED_GROUPS) starts here: test_sim_realize, test_sim_render with it
+    "test_ismpc.py",  # 120 (about 108 after #ci-2026-12-22-night)
+    "test_sim_robust.py",  # 120: the MJX observer test
+    "test_mjx_ch7.py",  # 115: Fig. 7.4's verdict
+    "test_two_mass_placement.py",  # 81
+    "test_placement.py",  # 72
+    "test_two_mass.py",  # 86 (about 75)
+    "test_mjx_ch6.py",  # 68
+    "test_qp_admm.py",  # 65
+    "test_qp_rho_update.py",  # 104 (about 63)
+    "test_planner.py",  # 78 (about 60)
+    "test_sweep_engine.py",  # 57
+    "test_tune_chance.py",  # 55
+    "test_robust.py",  # 46
+    "test_sim_controller.py",  # 45
+    "test_qp_compaction.py",  # 45
+    "test_sweep_multi_gpu.py",  # 44
+    "test_packaging.py",  # 42
+    "test_tune.py",  # 37
+    "test_vertical.py",  # 37
+    "test_feasibility.py",  # 39 (about 25)
+    "test_sim_dynamics.py",  # the files below: under 37 s in that run, in the order of the loaded run before it
+    "test_cli.py",
+    "test_memory.py",
+    "test_sim_standing.py",
+    "test_sim_variations.py",
+    "test_mjx_push_region.py",
 )
 
 
