@@ -82,14 +82,17 @@ def estimate(cfg: Config, batch: int = 1, itemsize: int = 4, per_step_outputs: b
     C, P = m.control_samples, m.preview_samples
     K = ismpc.steps_in(cfg)
     n, rows = ismpc.qp_size(cfg)
-    # the cumulative-sum eigenbasis (qp.structured): L, LᵀL and V, C×C in float64 while it is built,
-    # then V and L as constants of the program
-    shared = 3 * C * C * 8 + 2 * C * C * itemsize
+    # the cumulative-sum eigenbasis (qp.structured): L, LᵀL and V, C×C in float64 while it is built, then V, Vᵀ,
+    # L, L V and (L V)ᵀ as constants of the program (the last two: the eigenbasis iteration,
+    # docs/architecture.md#eigenbasis-iteration)
+    shared = 3 * C * C * 8 + 5 * C * C * itemsize
     if m.scheme == "standard":  # jerk map J, H = JᵀJ and the dense (2C)² ADMM matrix and its factor
         shared += (2 * C * C + 2 * (2 * C) ** 2) * itemsize
     if cfg.footstep_placement.automatic:  # the bordered operator's footstep columns, dense over the ZMP rows
         shared += 4 * n * (n - 2 * C) * itemsize
     per_instance = _WORKING_VECTORS * (n + rows + 2 * P)
+    if cfg.footstep_placement.automatic:  # the bordered operator's Z, Zᵀ, VᵀZ and its transpose, (C, M) each
+        per_instance += 4 * C * (n - 2 * C)
     if m.scheme == "standard":  # its ADMM matrix is rotated by each instance's footstep angles
         per_instance += 2 * (2 * C) ** 2
     working = batch * per_instance * itemsize
