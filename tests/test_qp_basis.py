@@ -48,6 +48,22 @@ def test_the_basis_products_are_the_natural_ones_in_the_basis(name):
 
     for got, want in pairs(op, x, y, r):
         np.testing.assert_allclose(got, want, atol=1e-11, rtol=1e-12)
+    # batched: a shared operator over a batch of vectors, as the iteration's products run under vmap
+    X, Y = (jnp.asarray(rng.normal(size=(3, k))) for k in (n, m))
+    batched = jax.jit(lambda op, X, Y: (jax.vmap(lambda x: op.matvec_basis(op.to_basis(x)))(X),
+                                        jax.vmap(lambda y: op.from_basis(op.rmatvec_basis(y)))(Y),
+                                        jax.vmap(op.matvec)(X), jax.vmap(op.rmatvec)(Y)))(op, X, Y)
+    np.testing.assert_allclose(batched[0], batched[2], atol=1e-11)
+    np.testing.assert_allclose(batched[1], batched[3], atol=1e-11)
+
+
+def test_the_eigenbasis_cumulative_sum_is_l_times_v():
+    """cumsum_in_eigenbasis(C) = L V, and its columns are the cumulative sums of V's (numpy, float64)."""
+    C = 9
+    lam, V = structured.cumsum_eigenbasis(C)
+    LV = structured.cumsum_in_eigenbasis(C)
+    np.testing.assert_allclose(LV, np.cumsum(V, axis=0), atol=1e-14)
+    np.testing.assert_allclose(LV.T @ LV, np.diag(lam), atol=1e-12)  # (LV)ᵀ(LV) = Vᵀ LᵀL V = Λ
 
 
 def test_a_dense_cost_base_has_no_basis_and_iterates_naturally():

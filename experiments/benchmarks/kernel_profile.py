@@ -36,13 +36,14 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from experiments.benchmarks import closed_loop, common, qp_solvers  # noqa: E402
-from ismpc_jax import qp  # noqa: E402
 
 DEFAULT_OUT = Path("results/benchmarks/kernel_profile.md")
 
 
-def _solver(settings: qp.Settings, **changes) -> qp.Settings:
-    return dataclasses.replace(settings, **changes)
+def _cold_batch(args, device) -> tuple:
+    """The qp_solvers family's cold batch (angles, weights, q, l, u), float32 on ``device``."""
+    arrays = qp_solvers.batch_arrays(args.C, args.B, 0, args.workers)
+    return tuple(jax.device_put(jnp.asarray(arrays[k], jnp.float32), device) for k in ("angles", "weights", "q", "l", "u"))
 
 
 def iteration_split(args, device) -> dict:
@@ -51,12 +52,11 @@ def iteration_split(args, device) -> dict:
     # an unreachable tolerance and no infeasibility detection: every instance runs to max_iter
     unreachable = dict(eps_abs=1e-30, eps_rel=1e-30, eps_primal_infeasible=1e-30, eps_dual_infeasible=1e-30,
                        compaction_levels=0, adaptive_rho=False)
-    arrays = qp_solvers.batch_arrays(args.C, args.B, 0, args.workers)
-    batch = tuple(jax.device_put(jnp.asarray(arrays[k], jnp.float32), device) for k in ("angles", "weights", "q", "l", "u"))
+    batch = _cold_batch(args, device)
     N = args.iterations
     out = {}
     for name, (max_iter, check_every) in {"N/10": (N, 10), "2N/10": (2 * N, 10), "2N/5": (2 * N, 5)}.items():
-        v = dataclasses.replace(base, settings=_solver(base.settings, max_iter=max_iter, check_every=check_every, **unreachable))
+        v = dataclasses.replace(base, settings=dataclasses.replace(base.settings, max_iter=max_iter, check_every=check_every, **unreachable))
         compiled, compile_s = common.compile_timed(qp_solvers.batched_function(v), *batch)
         seconds, samples, sol = common.median_time(compiled, *batch, repeats=args.repeats)
         its = np.asarray(sol.iterations)
@@ -115,8 +115,7 @@ def traced(fn, arg_tuple, calls: int) -> dict:
 
 def profile_cold(args, device) -> dict:
     v = qp_solvers.our_variants(qp_solvers.parse_args(["--C", str(args.C)]))[0]
-    arrays = qp_solvers.batch_arrays(args.C, args.B, 0, args.workers)
-    batch = tuple(jax.device_put(jnp.asarray(arrays[k], jnp.float32), device) for k in ("angles", "weights", "q", "l", "u"))
+    batch = _cold_batch(args, device)
     compiled, _ = common.compile_timed(qp_solvers.batched_function(v), *batch)
     sol = compiled(*batch)
     table = traced(compiled, batch, args.calls)

@@ -206,14 +206,8 @@ class ZmpOperator(_ZmpRows):
         return d, dv, gamma
 
     def solve_with(self, rhs: Array, factors: tuple[Array, Array | None, Array | None]) -> Array:
-        """K⁻¹ rhs from ``solve_factors()``."""
-        d, dv, gamma = factors
-        R = rhs.reshape(self.k, self.C)
-        S = R @ self.V  # rows: Vᵀ r_c
-        T = d * S
-        if self.stability:  # Sherman–Morrison for the stability row of each coordinate
-            T = T - (gamma * jnp.sum(dv * S, axis=-1))[:, None] * dv
-        return (T @ self.VT).reshape(-1)
+        """K⁻¹ rhs from ``solve_factors()``: B (Bᵀ K⁻¹ B) Bᵀ rhs."""
+        return self.from_basis(self.solve_basis_with(self.to_basis(rhs), factors))
 
     def kkt_solve(self, rhs: Array) -> Array:
         return self.solve_with(rhs, self.solve_factors())
@@ -448,8 +442,5 @@ def _static_floor(cost0, cost1) -> float:
     """min h0_c when cost0 and cost1 are concrete (Python or NumPy numbers) with cost1 ≥ 0, else 0 (unknown)."""
     if isinstance(cost0, jax.core.Tracer) or isinstance(cost1, jax.core.Tracer):
         return 0.0
-    try:
-        h0, h1 = np.asarray(cost0, float), np.asarray(cost1, float)
-    except (TypeError, jax.errors.ConcretizationTypeError):
-        return 0.0
+    h0, h1 = np.asarray(cost0, float), np.asarray(cost1, float)
     return float(max(0.0, h0.min())) if h1.size and h1.min() >= 0 else 0.0
