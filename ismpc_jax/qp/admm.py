@@ -44,7 +44,7 @@ INACCURATE = 10.0  # "solved inaccurate" at the cap within this factor of the to
 
 
 class Iterate(NamedTuple):
-    """Scaled ADMM iterates and bookkeeping."""
+    """Scaled ADMM iterates and bookkeeping; inside the loop x is x̂ = Bᵀx where ``iterates_in_basis``, ``run`` returns x."""
 
     x: Array
     z: Array
@@ -80,7 +80,7 @@ class _InBasis:
 
 
 def iterates_in_basis(op, s: Settings) -> bool:
-    """Whether the loop iterates x̂ = Bᵀx (``s.iteration_basis`` and an operator with ``to_basis``); static."""
+    """Whether the loop iterates x̂ = Bᵀx (``s.iteration_basis`` "eigen" and an operator whose ``has_basis`` is true); static."""
     return s.iteration_basis == "eigen" and getattr(op, "has_basis", False)
 
 
